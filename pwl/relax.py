@@ -33,7 +33,7 @@ ends with an error naming the event.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -76,8 +76,13 @@ class Jump:
     changed: np.ndarray
 
 
-def _linear_system(m: Model, status, sgn, dn, dt_base):
-    """A du = b for fixed statuses: forces are affine in du."""
+def _linear_system(m: Model, status, sgn, dn, dt_base, du_pin=None):
+    """A du = b for fixed statuses: forces are affine in du.
+
+    Pinned dofs (dynamic rattlers, free rotations) are held at ``du_pin``
+    (0 when not given): their rows are decoupled, so ``f0`` carries
+    ``-pin * du_pin`` there.
+    """
     closed = status != Status.OPEN
     eff, pins, _ = m.structure(closed)
     st = np.where(eff, status, Status.OPEN)
@@ -93,6 +98,8 @@ def _linear_system(m: Model, status, sgn, dn, dt_base):
     d = np.zeros(m.dofs.n_dof)
     d[pins] = m.pin_stiffness
     A = sp.csr_matrix(A + sp.diags(d))
+    if du_pin is not None:
+        f0 = f0 - d * du_pin
     if m.strain_controlled:  # the top wall is prescribed: its row is the constraint
         keep = np.ones(m.dofs.n_dof)
         keep[m.dofs.top] = 0.0
@@ -119,7 +126,15 @@ def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
 
 
 def relax(m: Model, u, dt, status, sgn, dsig, direction, step) -> Jump | None:
-    """Jump from an unstable equilibrium to the equilibrium at ``dsig + direction*step``."""
+    """Jump from an unstable equilibrium to the equilibrium at ``dsig + direction*step``.
+
+    The active-set iteration starts from the current statuses; if it cycles
+    or meets a singular system (a status guess in which a disk's closed
+    contacts all slide, with no torque-free equilibrium), the statuses are
+    taken instead from the convex Tresca route (:func:`_tresca`) and the
+    active-set iteration polishes that state to the exact Coulomb
+    equilibrium.  ``None``: no equilibrium was found (the sample failed).
+    """
     load = dsig + direction * step
     dn0 = m.dn0 + m.cnT @ u
     closed0 = status != Status.OPEN
@@ -128,10 +143,48 @@ def relax(m: Model, u, dt, status, sgn, dsig, direction, step) -> Jump | None:
     f_ext = m.external_force(m.stress(dn0, dt_base, closed0, load))
     if m.strain_controlled:
         f_ext[m.dofs.top] = direction * step * m.gdot[m.dofs.top]  # prescribed du_top
-    st, sg = status.copy(), sgn.copy()
+    base = (u, dt, status, dn0, dt_base, f_ext, load, applied0)
+    jump = _active_set(m, base, status, sgn)
+    if jump is not None:
+        return jump
+    start = _tresca(m, dn0, dt_base, f_ext)
+    if start is None:
+        return None
+    du, st, sg = start
+    jump = _active_set(m, base, st, sg, du_pin=du)
+    return None if jump is None else _seat_rattlers(m, jump)
+
+
+def _seat_rattlers(m: Model, jump: Jump) -> Jump:
+    """Put the dynamic rattlers of the Tresca route exactly on their near contacts.
+
+    The Tresca minimisation leaves a rattler's gaps at zero only to its
+    tolerance (``POLISHABLE`` in force); a rattler carries no load, so it is
+    translated (least squares, as :meth:`pwl.rates.RateSolver.carry` does)
+    until those gaps are zero to rounding, and its contacts' tangential
+    springs are reset, so that no contact on it exerts a force.
+    """
+    closed = jump.status != Status.OPEN
+    effective, _, rattler = m.structure(closed)
+    u, dt = jump.u.copy(), np.where(closed & ~effective, 0.0, jump.dt)
+    dn = m.dn0 + m.cnT @ u
+    near = np.abs(m.kn * dn) <= POLISHABLE * m.force_scale
+    i, j = m.packing.contacts_i, m.packing.contacts_j
+    for disk in np.flatnonzero(rattler):
+        cols = np.flatnonzero(near & ((i == disk) | (j == disk)))
+        if cols.size:
+            d = int(m.dofs.disk_dof[disk])
+            u[d:d + 2] += np.linalg.lstsq(m.cn[d:d + 2, cols].toarray().T, -dn[cols], rcond=None)[0]
+    return replace(jump, u=u, dt=dt)
+
+
+def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
+    """The primal-dual active-set iteration from statuses (st, sg) (module doc, step 2)."""
+    u, dt, status, dn0, dt_base, f_ext, load, applied0 = base
+    st, sg = st.copy(), sg.copy()
     seen, single = set(), False
     for it in range(1, MAX_ITERATIONS + 1):
-        A, f0, st_eff = _linear_system(m, st, sg, dn0, dt_base)
+        A, f0, st_eff = _linear_system(m, st, sg, dn0, dt_base, du_pin)
         try:
             du = spla.splu(A).solve(f_ext - f0)
         except RuntimeError:
@@ -158,6 +211,130 @@ def relax(m: Model, u, dt, status, sgn, dsig, direction, step) -> Jump | None:
         seen.add(key)
         st, sg = new, new_sg
     return None
+
+
+def _tresca(m: Model, dn0, dt_base, f_ext):
+    """Statuses of the jump's end state by the convex route.
+
+    With the friction bounds ``g = mu Fn`` held fixed (Tresca friction) the
+    finite-increment problem is the minimisation of the convex, C1,
+    piecewise-quadratic potential
+
+        Pi(du) = sum 1/2 Kn min(Dn, 0)^2 + sum h_g(Dt) - f . du,
+
+    ``h_g`` the Huber function of the elastic-plastic tangential spring
+    (``1/2 Kt Dt^2`` inside the cone, ``g |Dt| - g^2/(2 Kt)`` outside).  It
+    is minimised by a regularised semi-smooth Newton method with Armijo
+    backtracking (globally convergent), and ``g`` is updated from the new
+    normal forces until it settles (the Coulomb fixed point).  Dynamic
+    rattlers need no pins here: a rattler is pushed out of overlap and its
+    position is otherwise left alone.
+
+    Returns ``(du, status, sgn)`` or ``None`` (no settled minimum: the load
+    is beyond what the packing can hold, or the fixed point does not settle).
+    """
+    free = np.ones(m.dofs.n_dof, dtype=bool)
+    du = np.zeros(m.dofs.n_dof)
+    f = f_ext.copy()
+    if m.strain_controlled:  # the top wall is prescribed
+        free[m.dofs.top] = False
+        du[m.dofs.top], f[m.dofs.top] = f_ext[m.dofs.top], 0.0
+    g = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn0, 0.0), 0.0)
+    for _ in range(MAX_ITERATIONS):
+        du = _minimise(m, dn0, dt_base, f, g, du, free)
+        if du is None:
+            return None
+        dn = dn0 + m.cnT @ du
+        g_new = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn, 0.0), 0.0)
+        settled = np.abs(g_new - g).max() <= SETTLE * m.force_scale
+        g = g_new
+        if settled:
+            dt_trial = dt_base + m.ctT @ du
+            status = np.where(dn < 0, Status.STICK, Status.OPEN).astype(np.int8)
+            st, sg = _update_statuses(m, status, np.ones(m.n_contacts), dn, dt_trial)
+            return du, st.astype(np.int8), sg
+    return None
+
+
+SETTLE = 1e-13  # force change, relative to the mean contact force, at which g has settled
+
+
+def _huber(m: Model, x, g):
+    """``h_g(x)`` and its derivative ``Kt x`` clipped to ``[-g, g]``, per contact."""
+    kt = np.where(m.kt > 0, m.kt, 1.0)
+    inside = np.abs(m.kt * x) <= g
+    h = np.where(inside, 0.5 * m.kt * x * x, g * np.abs(x) - g * g / (2 * kt))
+    return np.where(m.frictional, h, 0.0), np.where(m.frictional, np.clip(m.kt * x, -g, g), 0.0), inside
+
+
+def _minimise(m: Model, dn0, dt_base, f, g, du, free):
+    """Minimise Pi(du) at fixed g (see :func:`_tresca`); None if it diverges or stalls.
+
+    Each Newton direction is followed by an exact line search: along it
+    ``dPi/dt`` is piecewise linear and increasing (Pi is convex), so its
+    root is bracketed by doubling and found by bisection, without comparing
+    values of Pi (their differences sink below rounding near the minimum).
+    """
+    def gradient(x):
+        dn, dt = dn0 + m.cnT @ x, dt_base + m.ctT @ x
+        _, ft, _ = _huber(m, dt, g)
+        grad = m.cn @ (m.kn * np.minimum(dn, 0.0)) + m.ct @ ft - f
+        # the generalised Hessian takes the stiff side of contacts at a kink
+        # (within POLISHABLE), so a kink does not look like a flat direction
+        comp = m.kn * dn <= POLISHABLE * m.force_scale
+        stick = m.frictional & (np.abs(m.kt * dt) <= g + POLISHABLE * m.force_scale)
+        return np.where(free, grad, 0.0), comp, stick
+
+    reg = np.where(free, NEWTON_REGULARISATION * m.kn.mean(), 1.0)
+    keep = sp.diags(free.astype(float))
+    grad, comp, stick = gradient(du)
+    for _ in range(MAX_ITERATIONS):
+        if np.abs(grad).max() <= SETTLE * m.force_scale:
+            return du
+        H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
+        step = -spla.splu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg))).solve(grad)
+        t = _line_search(lambda t: float(gradient(du + t * step)[0] @ step),
+                         DIVERGED * m.length_scale / max(np.abs(step).max(), 1e-300))
+        if t is None:
+            return None  # unbounded below: a mechanism under the dead load
+        new = du + t * step
+        grad_new, comp, stick = gradient(new)
+        if np.array_equal(new, du):
+            break  # no progress in float64: the polish takes it from here
+        du, grad = new, grad_new
+    return du if np.abs(grad).max() <= POLISHABLE * m.force_scale else None
+
+
+def _line_search(slope, t_max: float):
+    """Root of the increasing piecewise-linear ``slope(t)`` on ``(0, t_max]``; None if none."""
+    lo, hi, s_lo = 0.0, 1.0, slope(0.0)
+    if s_lo >= 0.0:
+        return 0.0
+    s_hi = slope(hi)
+    while s_hi < 0.0:
+        lo, s_lo, hi = hi, s_hi, 2.0 * hi
+        if hi > t_max:
+            return None
+        s_hi = slope(hi)
+    for _ in range(100):
+        mid = lo - s_lo * (hi - lo) / (s_hi - s_lo)  # the secant is exact on a linear piece
+        if not lo < mid < hi:
+            mid = 0.5 * (lo + hi)
+        s_mid = slope(mid)
+        if s_mid == 0.0:
+            return mid
+        if s_mid < 0.0:
+            lo, s_lo = mid, s_mid
+        else:
+            hi, s_hi = mid, s_mid
+        if hi - lo <= 1e-15 * hi:
+            break
+    return hi if abs(s_hi) <= abs(s_lo) else lo
+
+
+NEWTON_REGULARISATION = 1e-12  # relative to the mean Kn: fixes the flat directions (rattlers)
+POLISHABLE = 1e-9  # gradient, relative to the mean contact force, that the polish can finish from
+DIVERGED = 10.0  # displacements beyond this many mean radii: the linearised model has no minimum
 
 
 def _jump(m, u, du, status0, status, sgn, dn1, dt_trial, load, applied0, dt0, it) -> Jump:

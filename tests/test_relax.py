@@ -21,6 +21,7 @@ from pwl.contacts import Status
 from pwl.model import build_model
 from pwl.observables import elastic_energy, equilibrium_residual
 from pwl.protocol import sine
+import pwl.relax as relax_module
 from pwl.relax import relax
 from pwl.runner import run
 
@@ -33,7 +34,19 @@ def loaded_state(packing50):
     return states[-1]
 
 
-def test_relax_restores_an_admissible_equilibrium(packing50, loaded_state):
+@pytest.mark.parametrize("route", ["active_set", "tresca"])
+def test_relax_restores_an_admissible_equilibrium(packing50, loaded_state, monkeypatch, route):
+    """Both routes of relax(): the active-set iteration from the current
+    statuses, and (forced here by failing the first) the convex Tresca route
+    whose statuses the active-set iteration then polishes."""
+    if route == "tresca":
+        real, calls = relax_module._active_set, []
+
+        def first_fails(*args, **kw):
+            calls.append(kw.get("du_pin") is not None)
+            return None if len(calls) == 1 else real(*args, **kw)
+
+        monkeypatch.setattr(relax_module, "_active_set", first_fails)
     p, s = packing50, loaded_state
     weak = replace(p, material=replace(p.material, mu=0.6 * p.material.mu))
     m = build_model(weak)
@@ -43,6 +56,8 @@ def test_relax_restores_an_admissible_equilibrium(packing50, loaded_state):
     assert ((np.abs(ft) > m.mu * fn) & closed).any()        # inadmissible to start with
     jump = relax(m, s.u, s.dt, s.status, s.sgn, s.dsig, 1.0, 0.0)
     assert jump is not None
+    if route == "tresca":
+        assert calls == [False, True]  # the polish started from the Tresca statuses
     dn1 = m.dn0 + m.cnT @ jump.u
     assert equilibrium_residual(m, dn1, jump.dt, jump.status, jump.dsig) < 1e-9
     cl = jump.status != Status.OPEN
