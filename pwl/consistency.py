@@ -53,6 +53,7 @@ from .tolerances import Tolerances
 __all__ = ["Resolution", "resolve", "critical_sets"]
 
 MAX_APEX_ENUMERATION = 8
+MAX_APEX_FLIPS = 200
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,43 @@ def _assignments(apex: np.ndarray, natural: np.ndarray):
             yield closed
 
 
+def _search(apex: np.ndarray, natural: np.ndarray, feedback: dict):
+    """Normal assignments to try: all of them by Hamming distance from the
+    natural guess (:func:`_assignments`) up to ``MAX_APEX_ENUMERATION`` apex
+    contacts; beyond, flips of the inconsistent ones first (:func:`_flips`),
+    then Hamming distance 2 at most.
+
+    The flip phase is the active-set iteration of the normal statuses:
+    ``feedback["bad"]`` (set by the caller after each try) marks the apex
+    contacts whose rates contradict their assigned status; all of them are
+    flipped, and after a repeated assignment one at a time (least index
+    first), from the natural guess, for at most ``MAX_APEX_FLIPS`` tries.
+    """
+    if apex.size <= MAX_APEX_ENUMERATION:
+        yield from _assignments(apex, natural)
+        return
+    yield from _flips(natural, feedback)
+    yield from _assignments(apex, natural)
+
+
+def _flips(natural: np.ndarray, feedback: dict):
+    closed, seen, single = natural.copy(), set(), False
+    for _ in range(MAX_APEX_FLIPS):
+        if closed.tobytes() in seen:
+            if single:
+                return
+            single, seen = True, set()
+        seen.add(closed.tobytes())
+        feedback["bad"] = None
+        yield closed
+        bad = feedback.get("bad")
+        if bad is None or not bad.any():
+            return  # friction LCP failed or the assignment was consistent
+        flip = np.flatnonzero(bad)[:1] if single else np.flatnonzero(bad)
+        closed = closed.copy()
+        closed[flip] = ~closed[flip]
+
+
 def _variables(model, fric, branch, apex, apex_closed, effective):
     ap = apex[apex_closed & model.frictional[apex] & effective[apex]]
     a = np.concatenate([fric, ap, ap]).astype(int)
@@ -148,10 +186,10 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     res = solve_lcp(q, M, start, tol=tol.rate, max_pivots=tol.max_pivots,
                     enumerate_max=tol.enumerate_max)
     if not res.solved:
-        return None, res
+        return None, res, None
     slide = res.basis & (res.z > 0)
     if np.unique(a[slide]).size < a[slide].size:
-        return None, res  # both branches of one apex contact: degenerate, reject
+        return None, res, None  # both branches of one apex contact: degenerate, reject
     v = rs.velocities(a[slide], s[slide], res.z[slide], direction)
     # rattlers move with the contacts that carry them; a carried contact itself is
     # judged with its rattler held still (it needs a closing tendency)
@@ -163,13 +201,13 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     vscale = tol.rate * max(np.abs(model.cnT @ v).mean(), 1e-300)
     ok = np.where(apex_closed, vn <= vscale, vn >= -vscale)
     if not ok.all():
-        return None, res
+        return None, res, ~ok
     new_status, new_sgn = status.copy(), sgn.copy()
     new_status[np.concatenate([fric, apex[apex_closed]]).astype(int)] = Status.STICK
     new_status[apex[~apex_closed]] = Status.OPEN
     new_status[a[slide]] = Status.SLIP
     new_sgn[a[slide]] = s[slide]
-    return (new_status, new_sgn), res
+    return (new_status, new_sgn), res, None
 
 
 def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np.ndarray,
@@ -186,11 +224,18 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     for k, a in enumerate(apex):
         natural[k] = {"open": False, "close": True}.get(trig.get(int(a), ""), bool(closed_now[k]))
     critical = np.union1d(fric, apex)
-    pivots, reason = 0, "no consistent normal assignment"
-    for tried, apex_closed in enumerate(_assignments(apex, natural), start=1):
+    pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
+    feedback = {}
+    for apex_closed in _search(apex, natural, feedback):
+        key = apex_closed.tobytes()
+        if key in bad_of:  # tried already (and inconsistent)
+            feedback["bad"] = bad_of[key]
+            continue
+        tried += 1
         rs.set_closed(apex, apex_closed)
-        found, res, why = _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed,
-                                          direction, tol)
+        found, res, why, bad = _try_assignment(model, rs, status, sgn, fric, branch, apex,
+                                               apex_closed, direction, tol)
+        feedback["bad"] = bad_of[key] = bad
         pivots += res.pivots if res is not None else 0
         reason = why or reason
         if found is not None:
@@ -206,11 +251,11 @@ def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, dir
     lost = (status != Status.OPEN) & ~rs.effective
     lost[apex] = False
     if lost.any():
-        return None, None, "a loaded contact would be decoupled from a new rattler"
+        return None, None, "a loaded contact would be decoupled from a new rattler", None
     keep = rs.effective[fric]
     fric, branch = fric[keep], branch[keep]
     try:
-        found, res = _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol)
+        found, res, bad = _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol)
     except np.linalg.LinAlgError as exc:
-        return None, None, f"singular stiffness for this assignment ({exc})"
-    return found, res, "" if found is not None else (res.reason or "inconsistent normal rates")
+        return None, None, f"singular stiffness for this assignment ({exc})", None
+    return found, res, "" if found is not None else (res.reason or "inconsistent normal rates"), bad
