@@ -130,6 +130,7 @@ class TieRow:
     bound: float = math.nan
     v_rel: float = math.nan
     scale: float = 0.0
+    carried: bool = False  # the contact was carried by a rattler: not in S before the event
     scalars: dict = field(default_factory=dict)
     skipped: str = ""
 
@@ -238,6 +239,7 @@ def tie_events(model, protocol, events, states, *, eq30=eq30_numeric):
     sticking before / sliding after, or a different slip sign).
     """
     from pwl.contacts import Status
+    from pwl.rates import carry
 
     d = _Dense(model)
     m = model
@@ -255,11 +257,12 @@ def tie_events(model, protocol, events, states, *, eq30=eq30_numeric):
         sg = float(s1.sgn[a])
         assert sg == float(r["sgn_dt"]), f"event {e}: logged sgn_dt {r['sgn_dt']} != state {sg}"
         direction = protocol.direction(min(s0.segment, protocol.n_segments - 1))
-        eff, pins, _ = m.structure(s0.status != Status.OPEN)
+        eff, pins, rattler = m.structure(s0.status != Status.OPEN)
         st0 = np.where(eff, s0.status, Status.OPEN)
         S0 = d.S(st0, s0.sgn)
         H = d.H(S0, pins)
         v = np.linalg.solve(H, m.gdot)  # per unit lambda (H v = gdot), any direction
+        v = carry(m, rattler, v, (s0.status != Status.OPEN) & ~eff)  # rattlers move with their pushers
         Y = float(d.Gamma @ v)
         V = d.C.T @ v / Y  # V* per unit gamma
         kt, ratio = m.kt[a], m.mu[a] * m.kn[a] / m.kt[a]
@@ -269,16 +272,19 @@ def tie_events(model, protocol, events, states, *, eq30=eq30_numeric):
         st1, sgn1 = st0.copy(), s0.sgn.copy()
         st1[a], sgn1[a] = Status.SLIP, sg
         S1 = d.S(st1, sgn1)
+        # a contact carried by a rattler is not in S before the event (it re-engages
+        # sliding): Eq. 28's S' - S is then not its one-block change, so (b) is not defined
         dk_s = float(V @ (d.kdiag[:, None] * (S1 - S0)) @ V)
         changes = _changes(s0, s1)
         closed = st0 != Status.OPEN
         vrms = float(np.sqrt(np.mean(np.concatenate([V[0::2][closed], V[1::2][closed]]) ** 2)))
-        vfloor = RTOL_EQ30 * vrms
+        vfloor = vrms  # V of a zero-force contact is compared on the scale of the others
         row = TieRow(event=e, contact=a, direction=direction, sgn=sg, n_changes=int(changes.size),
                      logged_eq30=float(r["dk_eq30"]), eq30=float(eq30(kt, vt, vs, sg)), dk_s=dk_s,
                      logged_exact=float(r["dk_exact"]), scale=float(kt * vrms**2),
                      v_rel=max(TieRow.rel(vn, r["vn"], vfloor), TieRow.rel(vt, r["vt"], vfloor),
                                TieRow.rel(vs, r["vs"], vfloor)))
+        row.carried = not eff[a]
         rows.append(row)
         if e in jump_events:
             n_jump += 1
@@ -335,8 +341,10 @@ def verdicts(rep: TieReport, *, min_events=10, rtol_eq30=RTOL_EQ30, rtol_exact=R
                 "for the exact formula"))
     add("Tie Eq30 (a) eq30_numeric", [r.err_eq30 for r in rows], rtol_eq30,
         "proved Eq. 30 at the recomputed V* = logged dk_eq30", len(rows))
-    add("Tie Eq28 (b) V*^T K (S'-S) V*", [r.err_dk_s for r in rows], rtol_eq30,
-        "status matrices S, S' at the recomputed V* = logged dk_eq30", len(rows))
+    in_s = [r for r in rows if not r.carried]
+    add("Tie Eq28 (b) V*^T K (S'-S) V*", [r.err_dk_s for r in in_s], rtol_eq30,
+        "status matrices S, S' at the recomputed V* = logged dk_eq30 (contacts carried by a "
+        f"rattler, {len(rows) - len(in_s)}, are not in S)", len(in_s))
     add("Tie exact (c) exact_dk_numeric", [r.err_exact for r in single], rtol_exact,
         "Sherman-Morrison closed form (per lambda) = logged dk_exact", len(single))
     add("Tie exact (c) exact_dk_gamma_numeric", [r.err_exact_gamma for r in single], rtol_exact,

@@ -20,8 +20,9 @@ contacts with every frictional contact sticking (DESIGN.md section 5), plus a
 * a rotation dof with no closed frictional contact (e.g. a disk touching
   only frictionless walls).  Nothing loads it, so pinning it changes no
   other dof's solution and only fixes the choice ``omega = 0`` for it;
-* every dof of a *dynamic rattler*: a disk that openings have left with
-  fewer than two load-bearing contacts (DESIGN.md section 5).  It is frozen
+* every dof of a *dynamic rattler*: a disk that the closed set leaves with
+  fewer than two load-bearing contacts (DESIGN.md section 5), the prepared
+  packing's rattlers included (every disk has dofs).  It is frozen
   (``v = 0``), its contacts are decoupled, and its gaps are still tracked;
   when a gap closes on it, the consistency step re-engages it if the closed
   set holds it again.
@@ -138,10 +139,10 @@ class Model:
         pinned : ndarray of int
             Sorted dof indices.
         rattler : ndarray of bool, shape (N,)
-            Dynamic rattlers (static ones have no dofs and are not included).
+            Dynamic rattlers, the prepared packing's rattlers among them.
         """
         p = self.packing
-        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed) & ~p.rattler
+        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed)
         i, j = p.contacts_i, p.contacts_j
         touches = rat[i] | ((j >= 0) & rat[np.maximum(j, 0)])
         effective = closed & ~touches
@@ -210,10 +211,10 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
     if not closed.any():
         raise PwlInputError("contacts", "no closed contact: nothing carries the load",
                             "prepare the packing at a positive pressure")
-    # Known limitation (README): the prepared packing's rattlers get no dofs, so a
-    # wall or neighbour that reaches one meets a fixed obstacle.  Giving every
-    # disk dofs (and not excluding p.rattler in structure()) fixes it.
-    dofs = DofMap.from_rattlers(p.rattler)
+    # every disk has dofs: the prepared rattlers are dynamic rattlers from the
+    # start (pinned and decoupled by structure()), carried when a neighbour or a
+    # wall reaches them and re-engaged when the closed set holds them
+    dofs = DofMap.from_rattlers(np.zeros(p.n_disks, dtype=bool))
     normals, _ = contact_geometry(p.positions, p.radii, p.box, i, j)
     c = contact_matrix(normals, p.radii, i, j, dofs)
     cn, ct = sp.csc_matrix(c[:, 0::2]), sp.csc_matrix(c[:, 1::2])

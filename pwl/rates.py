@@ -40,7 +40,7 @@ from .errors import DegeneracyWarning
 from .factor import LowRankLU
 from .model import Model
 
-__all__ = ["Rates", "RateSolver"]
+__all__ = ["Rates", "RateSolver", "carry"]
 
 
 @dataclass(frozen=True)
@@ -214,22 +214,8 @@ class RateSolver:
         return np.linalg.lstsq(M, -q, rcond=1e-12)[0]
 
     def carry(self, v: np.ndarray, carried: np.ndarray) -> np.ndarray:
-        """Translate dynamic rattlers with the contacts that push them (zero force).
-
-        A rattler touched by closed contacts that cannot hold it is carried:
-        its translation keeps those gaps at zero (least squares if several),
-        its rotation stays zero, and it exerts no force on anyone.
-        """
-        m, v = self.model, v.copy()
-        for disk in np.flatnonzero(self.rattler):
-            d = int(m.dofs.disk_dof[disk])
-            cols = np.flatnonzero(carried & ((m.packing.contacts_i == disk) | (m.packing.contacts_j == disk)))
-            if cols.size == 0:
-                continue
-            B = m.cn[d:d + 2, cols].toarray().T
-            vn0 = m.cnT[cols] @ v
-            v[d:d + 2] += np.linalg.lstsq(B, -vn0, rcond=None)[0]
-        return v
+        """Translate the dynamic rattlers with the contacts that push them (:func:`carry`)."""
+        return carry(self.model, self.rattler, v, carried)
 
     def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
         """Rates of the piece with the given statuses."""
@@ -248,3 +234,29 @@ class RateSolver:
         ddt = np.where(status == Status.SLIP, slip_ddt, ddt)
         ddt = np.where(m.frictional | (status == Status.OPEN), ddt, 0.0)
         return Rates(v=v, vn=vn, vt=vt, ddt=ddt, direction=direction)
+
+
+def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray) -> np.ndarray:
+    """Translate dynamic rattlers with the contacts that push them (zero force).
+
+    A rattler touched by closed contacts that cannot hold it is carried:
+    its translation keeps those gaps at zero (least squares if several),
+    its rotation stays zero, and it exerts no force on anyone.
+
+    Parameters
+    ----------
+    rattler : ndarray of bool, shape (N,)
+    v : ndarray, shape (n_dof,)
+    carried : ndarray of bool, shape (M,)
+        Closed contacts on rattlers.
+    """
+    m, v = model, v.copy()
+    for disk in np.flatnonzero(rattler):
+        d = int(m.dofs.disk_dof[disk])
+        cols = np.flatnonzero(carried & ((m.packing.contacts_i == disk) | (m.packing.contacts_j == disk)))
+        if cols.size == 0:
+            continue
+        B = m.cn[d:d + 2, cols].toarray().T
+        vn0 = m.cnT[cols] @ v
+        v[d:d + 2] += np.linalg.lstsq(B, -vn0, rcond=None)[0]
+    return v

@@ -31,7 +31,7 @@ from proofs import tie
 from proofs.eq28_30 import exact_dk_numeric
 from pwl.protocol import sine
 
-MIN_EVENTS = 10  # the run has 13 stick_to_slip events, all single-change
+MIN_EVENTS = 10  # the run has 21 stick_to_slip events, 16 of them single-change
 RTOL_EQ30 = 1e-12
 RTOL_EXACT = 1e-9
 
@@ -65,9 +65,17 @@ def test_enough_events_and_both_conventions_covered(report):
     assert {r.sgn for r in report.single} == {1.0, -1.0}
     # the recomputed V* of the flipping contact is the logged one
     assert _worst([r.v_rel for r in rows]) < 1e-12
-    # no round-off zero here: the floor of the (a)/(b) error never applies, so those
-    # comparisons are the plain relative ones
-    assert all(abs(r.logged_eq30) > 1e6 * tie.RTOL_EQ30 * r.scale for r in rows)
+    # round-off zeros (a contact of a zero-force disk starting to slide, V at
+    # round-off) occur only in multi-change events; elsewhere the floor of the
+    # (a)/(b) error never applies, so those comparisons are the plain relative ones
+    zeros = [r for r in rows if r not in _resolved(rows)]
+    assert all(r.n_changes > 1 for r in zeros), [(r.event, r.logged_eq30) for r in zeros]
+    assert len(_resolved(report.single)) == len(report.single)
+
+
+def _resolved(rows):
+    """Rows whose Eq. 30 value is far above round-off (1e6 times the (a)/(b) floor)."""
+    return [r for r in rows if abs(r.logged_eq30) > 1e6 * tie.RTOL_EQ30 * r.scale]
 
 
 def test_eq30_a_matches_logged(report):
@@ -76,8 +84,10 @@ def test_eq30_a_matches_logged(report):
 
 
 def test_eq28_b_status_matrices_match_logged(report):
-    bad = [(r.event, r.err_dk_s) for r in report.rows if not r.err_dk_s <= RTOL_EQ30]
+    bad = [(r.event, r.err_dk_s) for r in report.rows if not r.carried and not r.err_dk_s <= RTOL_EQ30]
     assert not bad, bad
+    # a contact carried by a rattler is not in S: the one-block S' - S cannot be its change
+    assert all(r.err_dk_s > RTOL_EQ30 for r in report.rows if r.carried)
 
 
 @pytest.mark.parametrize("which", ["exact", "exact_gamma", "exact_direct"])
@@ -117,7 +127,7 @@ def test_eq30_with_flipped_sign_does_not_match(run100):
     model, proto, result, states = run100
     rep = tie.tie_events(model, proto, result.events, states,
                          eq30=lambda kt, vt, vs, sgn: kt * vt * vs * sgn)
-    assert all(r.err_eq30 > 1.0 for r in rep.rows)  # off by 2x everywhere
+    assert all(r.err_eq30 > 1.0 for r in _resolved(rep.rows))  # off by 2x wherever not round-off
     assert not _label_ok(tie.verdicts(rep), "Tie Eq30 (a) eq30_numeric")
     assert _label_ok(tie.verdicts(rep), "Tie Eq28 (b) V*^T K (S'-S) V*")  # untouched
 
