@@ -2,11 +2,12 @@
 
 Contract
 --------
-* Degrees of freedom (:class:`DofMap`): every non-rattler disk has three,
+* Degrees of freedom (:class:`DofMap`): every disk not excluded has three,
   ``(x, y, r*theta)`` — the rotation is stored as the arc length so that all
   columns of ``c`` are dimensionless and ``V = c^T v`` is a velocity — then the
   right wall (x) and the top wall (y).  The left and bottom walls are fixed
-  supports; rattlers have no dofs.
+  supports.  :class:`~pwl.model.Model` gives every disk dofs (rattlers are
+  pinned there instead); ``DofMap.from_rattlers`` can exclude disks.
 * Contact ``a`` owns columns ``2a`` (normal) and ``2a+1`` (tangential) of
   ``c`` (shape ``(n_dof, 2M)``).  Column ``2a`` has ``n`` on i's (x, y) rows,
   ``-n`` on j's, column ``2a+1`` has ``t`` and ``-t`` and ``+1`` on both
