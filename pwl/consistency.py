@@ -54,6 +54,7 @@ __all__ = ["Resolution", "resolve", "critical_sets"]
 
 MAX_APEX_ENUMERATION = 8
 MAX_APEX_FLIPS = 200
+MAX_ASSIGNMENTS = 300  # normal assignments tried per event at most (2^8 = 256 fit)
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,9 @@ def _search(apex: np.ndarray, natural: np.ndarray, feedback: dict):
     """Normal assignments to try: all of them by Hamming distance from the
     natural guess (:func:`_assignments`) up to ``MAX_APEX_ENUMERATION`` apex
     contacts; beyond, flips of the inconsistent ones first (:func:`_flips`),
-    then Hamming distance 2 at most.
+    then Hamming distance 2 at most.  :func:`resolve` stops after
+    ``MAX_ASSIGNMENTS`` of them (many simultaneous apex contacts: each try is
+    a rank update and a friction LCP) and then reports no consistent set.
 
     The flip phase is the active-set iteration of the normal statuses:
     ``feedback["bad"]`` (set by the caller after each try) marks the apex
@@ -226,7 +229,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     critical = np.union1d(fric, apex)
     pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
     feedback = {}
-    for apex_closed in _search(apex, natural, feedback):
+    for apex_closed in itertools.islice(_search(apex, natural, feedback), MAX_ASSIGNMENTS):
         key = apex_closed.tobytes()
         if key in bad_of:  # tried already (and inconsistent)
             feedback["bad"] = bad_of[key]

@@ -240,20 +240,30 @@ def _tresca(m: Model, dn0, dt_base, f_ext):
         free[m.dofs.top] = False
         du[m.dofs.top], f[m.dofs.top] = f_ext[m.dofs.top], 0.0
     g = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn0, 0.0), 0.0)
-    for _ in range(MAX_ITERATIONS):
+    for it in range(MAX_ITERATIONS):
         du = _minimise(m, dn0, dt_base, f, g, du, free)
         if du is None:
             return None
         dn = dn0 + m.cnT @ du
         g_new = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn, 0.0), 0.0)
         settled = np.abs(g_new - g).max() <= SETTLE * m.force_scale
-        g = g_new
+        g = g + _damping(it) * (g_new - g)
         if settled:
             dt_trial = dt_base + m.ctT @ du
             status = np.where(dn < 0, Status.STICK, Status.OPEN).astype(np.int8)
             st, sg = _update_statuses(m, status, np.ones(m.n_contacts), dn, dt_trial)
             return du, st.astype(np.int8), sg
     return None
+
+
+def _damping(iteration: int) -> float:
+    """Step of the fixed-point update of the friction bounds ``g <- g + w (mu Fn - g)``.
+
+    Plain substitution (``w = 1``) first; the iteration is a contraction only
+    for small mu, and where it oscillates (its map has a slope below -1) the
+    damped steps ``w = 1/2`` and then ``1/4`` make it one again.
+    """
+    return 1.0 if iteration < 20 else 0.5 if iteration < 80 else 0.25
 
 
 SETTLE = 1e-13  # force change, relative to the mean contact force, at which g has settled

@@ -174,3 +174,19 @@ def test_case4_joint_normal_change_or_instability(seed100_3):
     rows = [r for r in result.events if r["kind"] == "instability"]
     assert all(r["released"] >= 0 for r in rows)
     assert abs(s["energy_balance_error"]) < 1e-9 and s["max_residual"] < 1e-9
+
+
+@pytest.mark.slow
+def test_400_disk_seed5_passes_its_instabilities():
+    """400 disks, seed 5: on the first loading no consistent status set exists
+    (2^17 friction sets enumerated), and the relaxation's Coulomb fixed point
+    only settles with damped steps; the run must go on through it and verify."""
+    from pwl.verify import verify_run
+    import tempfile
+    p = pwl.prepare(400, seed=5)
+    with tempfile.TemporaryDirectory() as d:
+        result = run(p, sine(0.2 * p.pressure, 2), outdir=d)
+        assert not result.summary["failure"], result.summary["failure"]
+        assert result.summary["instabilities"] >= 1
+        report = verify_run(d)
+        assert report.ok, report.first_failure
