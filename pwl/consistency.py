@@ -54,6 +54,7 @@ __all__ = ["Resolution", "resolve", "critical_sets"]
 
 MAX_APEX_ENUMERATION = 8
 MAX_APEX_FLIPS = 200
+MAX_CARRY_ROUNDS = 4  # rattler-pushes-rattler rounds of _decide_local
 MAX_ASSIGNMENTS = 300  # normal assignments tried per event at most (2^8 = 256 fit)
 
 
@@ -82,7 +83,10 @@ class Resolution:
     flips : int
         Hamming distance of the accepted normal assignment from the natural
         guess (>= 2: only a joint change of several apex contacts was
-        consistent).
+        consistent), over the enumerated apex contacts.
+    n_local : int
+        Apex contacts on disks that stay rattlers whatever the assignment,
+        decided each on its own and not enumerated (:func:`_local`).
     """
 
     status: np.ndarray
@@ -95,6 +99,7 @@ class Resolution:
     assignments: int = 0
     apex: np.ndarray = None
     flips: int = 0
+    n_local: int = 0
 
 
 def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
@@ -181,8 +186,48 @@ def _variables(model, fric, branch, apex, apex_closed, effective):
     return a, s
 
 
-def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol):
-    """Solve the friction LCP for one normal assignment; None if inconsistent."""
+def _local(model: Model, status: np.ndarray, apex: np.ndarray) -> np.ndarray:
+    """Apex contacts on disks that stay rattlers whatever the apex statuses (shape of apex).
+
+    The wall-anchored 2-core only grows when contacts close, so a disk that
+    is a rattler with every apex contact closed is one for every assignment:
+    its contacts never enter H_e and their statuses change no rate.  Each is
+    decided on its own (:func:`_decide_local`) instead of being enumerated.
+    """
+    closed = status != Status.OPEN
+    closed[apex] = True
+    _, _, rattler = model.structure(closed)
+    i, j = model.packing.contacts_i[apex], model.packing.contacts_j[apex]
+    return rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+
+
+def _decide_local(model, rs, v, status, apex, apex_closed, local, vscale):
+    """Statuses of the local apex contacts for the rates v of the other contacts.
+
+    A local contact is closed (it carries its rattler) iff its gap closes
+    with the rattler held still; an open one that its carried rattler runs
+    into closes too (a few rounds, for chains of rattlers).
+    """
+    ac = apex_closed.copy()
+    ac[local] = model.cnT[apex[local]] @ v <= vscale
+    closed_after = status != Status.OPEN
+    for _ in range(MAX_CARRY_ROUNDS):
+        closed_after[apex] = ac
+        v_moved = rs.carry(v, closed_after & ~rs.effective)
+        hit = local & ~ac & (model.cnT[apex] @ v_moved < -vscale)
+        if not hit.any():
+            break
+        ac[hit] = True
+    return ac
+
+
+def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
+    """Solve the friction LCP for one normal assignment; None if inconsistent.
+
+    ``local`` (shape of apex) marks the apex contacts decided here from the
+    rates (:func:`_decide_local`); ``apex_closed`` holds a provisional value
+    for them.
+    """
     a, s = _variables(model, fric, branch, apex, apex_closed, rs.effective)
     q, M, _, _ = rs.lcp_data(a, s, direction)
     start = (status[a] == Status.SLIP) & (sgn[a] == s)
@@ -194,6 +239,10 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     if np.unique(a[slide]).size < a[slide].size:
         return None, res, None  # both branches of one apex contact: degenerate, reject
     v = rs.velocities(a[slide], s[slide], res.z[slide], direction)
+    vscale = tol.rate * max(np.abs(model.cnT @ v).mean(), 1e-300)
+    if local is not None and local.any():
+        apex_closed = _decide_local(model, rs, v, status, apex, apex_closed, local, vscale)
+        rs.set_closed(apex[local], apex_closed[local])  # no change of H_e (module doc)
     # rattlers move with the contacts that carry them; a carried contact itself is
     # judged with its rattler held still (it needs a closing tendency)
     closed_after = status != Status.OPEN
@@ -201,7 +250,6 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     carried = closed_after & ~rs.effective
     v_moved = rs.carry(v, carried) if carried.any() else v
     vn = np.where(carried[apex], model.cnT[apex] @ v, model.cnT[apex] @ v_moved)
-    vscale = tol.rate * max(np.abs(model.cnT @ v).mean(), 1e-300)
     ok = np.where(apex_closed, vn <= vscale, vn >= -vscale)
     if not ok.all():
         return None, res, ~ok
@@ -227,29 +275,34 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     for k, a in enumerate(apex):
         natural[k] = {"open": False, "close": True}.get(trig.get(int(a), ""), bool(closed_now[k]))
     critical = np.union1d(fric, apex)
+    local = _local(model, status, apex)
     pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
     feedback = {}
-    for apex_closed in itertools.islice(_search(apex, natural, feedback), MAX_ASSIGNMENTS):
-        key = apex_closed.tobytes()
+    for coupled in itertools.islice(_search(apex[~local], natural[~local], feedback), MAX_ASSIGNMENTS):
+        key = coupled.tobytes()
         if key in bad_of:  # tried already (and inconsistent)
             feedback["bad"] = bad_of[key]
             continue
         tried += 1
+        apex_closed = natural.copy()
+        apex_closed[~local] = coupled
         rs.set_closed(apex, apex_closed)
         found, res, why, bad = _try_assignment(model, rs, status, sgn, fric, branch, apex,
-                                               apex_closed, direction, tol)
-        feedback["bad"] = bad_of[key] = bad
+                                               apex_closed, direction, tol, local)
+        feedback["bad"] = bad_of[key] = None if bad is None else bad[~local]
         pivots += res.pivots if res is not None else 0
         reason = why or reason
         if found is not None:
             method = res.method if (fric.size or apex.size) else "trivial"
-            flips = int((apex_closed != natural).sum())
-            return Resolution(found[0], found[1], True, method, pivots, critical, "", tried, apex, flips)
+            flips = int((coupled != natural[~local]).sum())
+            return Resolution(found[0], found[1], True, method, pivots, critical, "", tried, apex, flips,
+                              int(local.sum()))
     rs.set_closed(apex, closed_now)
-    return Resolution(status.copy(), sgn.copy(), False, "none", pivots, critical, reason, tried, apex)
+    return Resolution(status.copy(), sgn.copy(), False, "none", pivots, critical, reason, tried, apex,
+                      0, int(local.sum()))
 
 
-def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol):
+def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
     """One normal assignment: decouple dynamic rattlers, then the friction LCP."""
     lost = (status != Status.OPEN) & ~rs.effective
     lost[apex] = False
@@ -258,7 +311,8 @@ def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, dir
     keep = rs.effective[fric]
     fric, branch = fric[keep], branch[keep]
     try:
-        found, res, bad = _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol)
+        found, res, bad = _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol,
+                               local)
     except np.linalg.LinAlgError as exc:
         return None, None, f"singular stiffness for this assignment ({exc})", None
     return found, res, "" if found is not None else (res.reason or "inconsistent normal rates"), bad

@@ -230,8 +230,10 @@ def _tresca(m: Model, dn0, dt_base, f_ext):
     rattlers need no pins here: a rattler is pushed out of overlap and its
     position is otherwise left alone.
 
-    Returns ``(du, status, sgn)`` or ``None`` (no settled minimum: the load
-    is beyond what the packing can hold, or the fixed point does not settle).
+    Returns ``(du, status, sgn)`` of the settled iterate, or of the one
+    closest to settling when the fixed point repels (the polish then decides),
+    or ``None`` when not even the first minimum exists (the load is beyond
+    what the packing can hold).
     """
     free = np.ones(m.dofs.n_dof, dtype=bool)
     du = np.zeros(m.dofs.n_dof)
@@ -240,20 +242,28 @@ def _tresca(m: Model, dn0, dt_base, f_ext):
         free[m.dofs.top] = False
         du[m.dofs.top], f[m.dofs.top] = f_ext[m.dofs.top], 0.0
     g = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn0, 0.0), 0.0)
+    best = (np.inf, None)
     for it in range(MAX_ITERATIONS):
         du = _minimise(m, dn0, dt_base, f, g, du, free)
         if du is None:
-            return None
+            break
         dn = dn0 + m.cnT @ du
         g_new = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn, 0.0), 0.0)
-        settled = np.abs(g_new - g).max() <= SETTLE * m.force_scale
+        change = np.abs(g_new - g).max()
+        if change < best[0]:
+            best = (change, du)
+        if change <= SETTLE * m.force_scale:
+            break
         g = g + _damping(it) * (g_new - g)
-        if settled:
-            dt_trial = dt_base + m.ctT @ du
-            status = np.where(dn < 0, Status.STICK, Status.OPEN).astype(np.int8)
-            st, sg = _update_statuses(m, status, np.ones(m.n_contacts), dn, dt_trial)
-            return du, st.astype(np.int8), sg
-    return None
+    if best[1] is None:
+        return None
+    # settled, or (a repelling fixed point: wedging makes friction feed the normal
+    # forces) the closest iterate: the active-set polish is Newton's method on it
+    du = best[1]
+    dn, dt_trial = dn0 + m.cnT @ du, dt_base + m.ctT @ du
+    status = np.where(dn < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    st, sg = _update_statuses(m, status, np.ones(m.n_contacts), dn, dt_trial)
+    return du, st.astype(np.int8), sg
 
 
 def _damping(iteration: int) -> float:

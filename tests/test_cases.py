@@ -165,8 +165,9 @@ def test_case4_joint_normal_change_or_instability(seed100_3):
     joint = [r for r in resolutions if r.solved and r.flips >= 2]
     assert joint, "expected an event solved only by changing several apex contacts together"
     for r in joint:
-        # the natural guess and every single flip were tried first and failed
-        assert r.assignments > 1 + r.apex.size
+        # the natural guess and every single flip of the enumerated apex contacts
+        # (those not on a disk that stays a rattler) were tried first and failed
+        assert r.assignments > 1 + r.apex.size - r.n_local
     # ... and an event where no joint set exists either: a genuine instability
     assert any(not r.solved for r in resolutions)
     s = result.summary
