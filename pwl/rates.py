@@ -22,9 +22,9 @@ carry no force; the rattler is carried along by them (:meth:`RateSolver.carry`).
 
 A singular capacitance ``M_BB`` (a disk whose closed contacts all slide has a
 free rotation: H is singular although the forces are determined, case 3 of
-issue 3) is solved in the least-squares sense: the minimum-norm slip rates
-are taken, which fixes the free rotation; the forces do not depend on the
-choice.
+issue 3) is solved for non-negative slip rates (:func:`scipy.optimize.nnls`;
+the minimum-norm point can slide a contact backwards), which fixes the free
+rotation; the forces do not depend on the choice.
 """
 from __future__ import annotations
 
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.optimize import nnls
 
 import warnings
 
@@ -138,7 +139,9 @@ class RateSolver:
         """
         keys = [k for k in self._z if k in self._used]  # carry only what was used since
         self._used = set()
-        if self.mode == "refactor" or (not keys and self._ve is None):
+        if self.mode == "refactor" or (not keys and self._ve is None) or self.lu.singular:
+            # (a singular H_e, left by an assignment the consistency step rejected,
+            # has no solves to carry: the next update may well undo it)
             self._ve, self._z = None, {}
             return
         Zu = self.lu.solve(U)
@@ -197,7 +200,8 @@ class RateSolver:
     def slip_rates(self, a: np.ndarray, s: np.ndarray, direction: float) -> np.ndarray:
         """Slip rates when every variable (a, s) slides: ``M xi = -q``.
 
-        A singular M (free rotation, case 3) gets the minimum-norm solution.
+        A singular M (free rotation, case 3) gets a non-negative solution
+        (:func:`scipy.optimize.nnls`), the minimum-norm one where none exists.
         """
         if a.size == 0:
             return np.zeros(0)
@@ -209,8 +213,14 @@ class RateSolver:
         if cond * self.pivot < 1.0:
             return np.linalg.solve(M, -q)
         warnings.warn(DegeneracyWarning("singular slip-rate capacitance (a free rotation): "
-                                        "minimum-norm slip rates taken", *self.where, 1.0 / cond),
+                                        "non-negative slip rates taken", *self.where, 1.0 / cond),
                       stacklevel=2)
+        # the slip rates of a free rotation are not unique; the forces are.  The
+        # minimum-norm point can slide a contact backwards (xi < 0, Vs < 0), so a
+        # non-negative solution is taken (the LCP that chose these sliders has one)
+        xi, residual = nnls(M, -q)
+        if residual <= self.pivot * max(1.0, float(np.abs(q).max())):
+            return xi
         return np.linalg.lstsq(M, -q, rcond=1e-12)[0]
 
     def carry(self, v: np.ndarray, carried: np.ndarray) -> np.ndarray:

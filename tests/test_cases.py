@@ -128,8 +128,8 @@ def test_case3_all_sliding_disk_has_a_free_rotation(packing50):
     With every closed contact of a disk sliding, the rotation of that disk
     changes no force (Ft is slaved to Fn), so the rotation column of
     H = cKSc^T vanishes.  The slip-rate formulation on the all-stick H_e
-    sees this as a singular capacitance and takes the minimum-norm slip
-    rates.  A load in the range of H (here built as H w) must give force
+    sees this as a singular capacitance and takes non-negative slip rates
+    (NNLS).  A load in the range of H (here built as H w) must give force
     rates equal to those of w, whatever rotation is chosen.
     """
     p = packing50
