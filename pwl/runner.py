@@ -249,6 +249,7 @@ def _finish(model, protocol, options, sink, state, progress, outdir, previous) -
     ctx.max_residual = float(previous.get("max_residual", 0.0))
     ctx.failure = previous.get("failure", "")
     ctx.seconds_before = float(previous.get("seconds", 0.0))
+    ctx.costs.update({k: v for k, v in previous.get("costs", {}).items() if k in ctx.costs})
     e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status)
     try:
         final = state if state.finished else _solve(ctx, state, progress)
@@ -289,6 +290,8 @@ def _summary(ctx, s: State, e0: float, seconds: float, protocol, options, kinds)
         "max_residual": ctx.max_residual,
         "energy_balance_error": (s.work - (e1 - e0) - s.dissipated) / e0,
         "work": s.work, "dissipated": s.dissipated, "elastic_energy0": e0, "elastic_energy1": e1,
-        "seconds": seconds, "protocol": protocol.to_dict(), "options": _options_dict(options),
+        "seconds": seconds,
+        "costs": {**ctx.costs, "seconds_per_event": seconds / max(s.n_events, 1)},
+        "protocol": protocol.to_dict(), "options": _options_dict(options),
         "n_disks": m.packing.n_disks, "n_contacts": m.n_contacts,
     }

@@ -51,6 +51,11 @@ __all__ = ["State", "initial_state", "RunOptions", "MAX_STALL"]
 
 MAX_STALL = 200
 
+#: Per-run costs in summary.json (docs/formats.md): seconds in each step of
+#: the loop, and counts of the work the status update did.
+COST_KEYS = ("seconds_step", "seconds_linear_update", "seconds_status_update", "seconds_logging",
+             "assignments", "lcp_pivots", "relaxations")
+
 
 @dataclass(frozen=True)
 class State:
@@ -144,6 +149,7 @@ class _Context:
         self.failure = ""
         self.seconds_before = 0.0
         self.t0 = time.perf_counter()
+        self.costs = dict.fromkeys(COST_KEYS, 0.0)
 
     def stress(self, s: State) -> float:
         """dsig of a state (its load under stress control, the top reaction under strain control)."""
@@ -157,7 +163,16 @@ class _Context:
     def totals(self) -> dict:
         """Run totals a checkpoint carries so a resumed run's summary is complete."""
         return {"max_residual": self.max_residual, "failure": self.failure,
-                "seconds": self.seconds_before + time.perf_counter() - self.t0}
+                "seconds": self.seconds_before + time.perf_counter() - self.t0,
+                "costs": dict(self.costs)}
+
+    def timed(self, key: str, fn, *args):
+        """``fn(*args)``, its wall time added to ``costs[key]``."""
+        t = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self.costs[key] += time.perf_counter() - t
 
     def refresh(self, state: State) -> None:
         """Factor H_e afresh for the state's closed set (start, checkpoints)."""
@@ -331,6 +346,8 @@ def _event(ctx: _Context, s: State, pre: Rates, ev):
         return replace(s, finished=True), pre, []  # the end of the protocol
     res = resolve(m, ctx.rs, forces(m, s.u, s.dt, s.status, pre), s.status, s.sgn,
                   ev.triggers, direction, ctx.tol)
+    ctx.costs["assignments"] += res.assignments
+    ctx.costs["lcp_pivots"] += res.pivots
     jump_rows = []
     if not res.solved:
         s, res, jump_rows = _jump(ctx, s, pre, res, direction)
@@ -354,6 +371,7 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
     """No consistent set: relax to a new equilibrium (pwl.relax), until one is consistent."""
     m, rows = ctx.model, []
     for _ in range(MAX_JUMPS):
+        ctx.costs["relaxations"] += 1
         jump = relax(m, s.u, s.dt, s.status, s.sgn, s.dsig, direction, ctx.tol.jump_step * m.pressure)
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
@@ -414,13 +432,14 @@ def _solve(ctx: _Context, s: State, progress=None) -> State:
         return _fail(ctx, s, Rates(np.zeros(ctx.model.dofs.n_dof), zero, zero, zero, 1.0), exc)
     stall, last_ck = 0, s.n_events
     while not s.finished:
-        ev, target = _next(ctx, s, rates)
-        s = _advance(ctx, s, rates, ev.step, target if ev.turning else None)
+        ev, target = ctx.timed("seconds_step", _next, ctx, s, rates)
+        s = ctx.timed("seconds_linear_update", _advance, ctx, s, rates, ev.step,
+                      target if ev.turning else None)
         try:
-            s, rates, rows = _event(ctx, s, rates, ev)
+            s, rates, rows = ctx.timed("seconds_status_update", _event, ctx, s, rates, ev)
         except (np.linalg.LinAlgError, _NoEquilibrium) as exc:
             return _fail(ctx, s, rates, exc)
-        ctx.sink.events(rows)
+        ctx.timed("seconds_logging", ctx.sink.events, rows)
         stall = 0 if ev.step > 0 else stall + 1
         if stall > MAX_STALL:
             raise SolverError(f"event {s.n_events}: {stall} consecutive events at dsig={s.dsig!r} "

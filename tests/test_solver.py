@@ -9,6 +9,8 @@
   Coulomb (dense all-stick check);
 * below the first slip the response is the direct elastic solve.
 """
+import json
+
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
@@ -134,6 +136,21 @@ def test_resume_is_bit_identical(packing50, tmp_path):
     resume(tmp_path / "b")
     for name in ("events.csv", "pieces.csv"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    # the work counts of summary.json's costs are carried over the resume exactly
+    a, b = (json.loads((tmp_path / d / "summary.json").read_text())["costs"] for d in "ab")
+    for key in ("assignments", "lcp_pivots", "relaxations"):
+        assert a[key] == b[key], key
+
+
+def test_summary_costs_add_up(run50):
+    s = run50[0].summary
+    c = s["costs"]
+    parts = sum(c[k] for k in c if k.startswith("seconds_") and k != "seconds_per_event")
+    assert 0.0 < parts <= s["seconds"]
+    assert c["seconds_per_event"] == pytest.approx(s["seconds"] / s["events"])
+    # every event but the last (the end of the protocol) resolves at least one assignment
+    assert c["assignments"] >= s["events"] - 1
+    assert c["relaxations"] >= s["instabilities"]
 
 
 def test_tiny_amplitude_is_the_direct_elastic_solve(packing50):
