@@ -260,13 +260,21 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray)
     carried : ndarray of bool, shape (M,)
         Closed contacts on rattlers.
     """
+    cols = np.flatnonzero(carried)
+    if cols.size == 0:
+        return v
     m, v = model, v.copy()
-    for disk in np.flatnonzero(rattler):
+    i, j = m.packing.contacts_i[cols], m.packing.contacts_j[cols]
+    jj = np.maximum(j, 0)
+    on_i, on_j = rattler[i], (j >= 0) & rattler[jj]
+    T = m.cnT  # CSR: row a holds contact a's normal column of c
+    for disk in np.unique(np.concatenate([i[on_i], jj[on_j]])):
         d = int(m.dofs.disk_dof[disk])
-        cols = np.flatnonzero(carried & ((m.packing.contacts_i == disk) | (m.packing.contacts_j == disk)))
-        if cols.size == 0:
-            continue
-        B = m.cn[d:d + 2, cols].toarray().T
-        vn0 = m.cnT[cols] @ v
+        group = cols[(on_i & (i == disk)) | (on_j & (j == disk))]
+        B, vn0 = np.zeros((group.size, 2)), np.zeros(group.size)
+        for r, a in enumerate(group):  # rows of T by their CSR slices, no sparse indexing
+            idx, val = T.indices[T.indptr[a]:T.indptr[a + 1]], T.data[T.indptr[a]:T.indptr[a + 1]]
+            vn0[r] = val @ v[idx]
+            B[r] = [val[idx == d].sum(), val[idx == d + 1].sum()]
         v[d:d + 2] += np.linalg.lstsq(B, -vn0, rcond=None)[0]
     return v
