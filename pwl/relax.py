@@ -313,7 +313,8 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free):
             return du
         H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
         step = -spla.splu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg))).solve(grad)
-        t = _line_search(lambda t: float(gradient(du + t * step)[0] @ step),
+        t = _line_search(_slope_along(m, dn0 + m.cnT @ du, m.cnT @ step, dt_base + m.ctT @ du,
+                                      m.ctT @ step, g, float(f @ step)),
                          DIVERGED * m.length_scale / max(np.abs(step).max(), 1e-300))
         if t is None:
             return None  # unbounded below: a mechanism under the dead load
@@ -323,6 +324,17 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free):
             break  # no progress in float64: the polish takes it from here
         du, grad = new, grad_new
     return du if np.abs(grad).max() <= POLISHABLE * m.force_scale else None
+
+
+def _slope_along(m: Model, dn, dn_step, dt, dt_step, g, f_step):
+    """``t -> dPi(du + t step)/dt``: per-contact arithmetic, no sparse products."""
+    kn, kt, fr = m.kn, m.kt, m.frictional
+
+    def slope(t: float) -> float:
+        normal = np.dot(kn * np.minimum(dn + t * dn_step, 0.0), dn_step)
+        tangential = np.dot(np.where(fr, np.clip(kt * (dt + t * dt_step), -g, g), 0.0), dt_step)
+        return float(normal + tangential - f_step)
+    return slope
 
 
 def _line_search(slope, t_max: float):
@@ -336,8 +348,10 @@ def _line_search(slope, t_max: float):
         if hi > t_max:
             return None
         s_hi = slope(hi)
-    for _ in range(100):
-        mid = lo - s_lo * (hi - lo) / (s_hi - s_lo)  # the secant is exact on a linear piece
+    side = 0
+    for _ in range(100):  # regula falsi, Illinois variant: exact on a linear piece, and a
+        # retained end whose slope is halved keeps a kink from stalling it
+        mid = lo - s_lo * (hi - lo) / (s_hi - s_lo)
         if not lo < mid < hi:
             mid = 0.5 * (lo + hi)
         s_mid = slope(mid)
@@ -345,8 +359,10 @@ def _line_search(slope, t_max: float):
             return mid
         if s_mid < 0.0:
             lo, s_lo = mid, s_mid
+            s_hi, side = (0.5 * s_hi if side == -1 else s_hi), -1
         else:
             hi, s_hi = mid, s_mid
+            s_lo, side = (0.5 * s_lo if side == 1 else s_lo), 1
         if hi - lo <= 1e-15 * hi:
             break
     return hi if abs(s_hi) <= abs(s_lo) else lo

@@ -59,36 +59,25 @@ def _user_error(capsys, argv):
 # material extremes
 # ----------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def packing30_seed1():
-    return pwl.prepare(30, seed=1)
-
-
+@pytest.mark.parametrize("seed", [1, 3])
 @pytest.mark.parametrize("mat", [dict(mu=0.0), dict(kt=0.0)], ids=["mu0", "kt0"])
-def test_frictionless_is_a_valid_run_without_slip(packing30_seed1, tmp_path, mat):
-    """A packing prepared with friction and then run frictionless has a low
-    coordination: where a contact opens it may leave a mechanism, and the run
-    then ends in a logged failure (next test).  The seed-1 packing at 30 disks
-    keeps enough contacts for the whole cycle."""
-    p = packing30_seed1
+def test_frictionless_is_a_valid_run_without_slip(tmp_path, mat, seed):
+    """Frictionless runs of packings prepared with friction.  On seed 3 a
+    two-disk cluster unloads at once and the run passes it by a relaxation
+    (whose active-set iteration alone cycles there)."""
+    p = pwl.prepare(30, seed=seed)
     result = _verified(with_material(p, **mat), sine(0.2 * p.pressure, 1), tmp_path / "r")
     s = result.summary
     assert s["failure"] == ""
     assert not {"stick_to_slip", "slip_to_stick", "slip_reversal"} & set(s["counts"])
-    assert s["dissipated"] == 0.0
+    # nothing slides, so all dissipation is the energy released by jumps (a
+    # frictionless snap-through releases elastic energy too)
+    released = [r["released"] for r in result.events if r["kind"] == "instability"]
+    assert all(x >= 0 for x in released)
+    assert s["dissipated"] == pytest.approx(sum(released), rel=1e-12, abs=0.0)
+    assert (s["instabilities"] > 0) == (seed == 3)
     assert all(r["n_sliding"] == 0 for r in result.pieces)
     assert s["counts"].get("open", 0) > 0  # the run did something
-
-
-@pytest.mark.parametrize("mat", [dict(mu=0.0), dict(kt=0.0)], ids=["mu0", "kt0"])
-def test_frictionless_mechanism_ends_in_a_logged_failure(packing30, tmp_path, mat):
-    """Seed 3: a cluster of two disks unloads at once and no consistent status
-    set or relaxed equilibrium exists past it: a logged failure, verified, no slip."""
-    result = _verified(with_material(packing30, **mat), sine(0.2 * packing30.pressure, 1), tmp_path / "r")
-    s = result.summary
-    assert s["failure"] and result.events[-1]["kind"] == "failure"
-    assert not {"stick_to_slip", "slip_to_stick", "slip_reversal"} & set(s["counts"])
-    assert s["dissipated"] == 0.0
 
 
 @pytest.mark.parametrize("mat", [dict(mu=0.0), dict(kt=0.0)], ids=["mu0", "kt0"])
