@@ -23,7 +23,12 @@ with ``sgn Dt`` from its rate: case 2 of issue 3).  Its normal status
 contacts are searched jointly with the friction LCP, by increasing Hamming
 distance from the natural guess (a closing contact closed, an opening one
 open), so a disk inconsistent both open and closed when flipped alone
-(case 4) is resolved when a joint consistent set exists.
+(case 4) is resolved when a joint consistent set exists.  Beyond
+``MAX_APEX_ENUMERATION`` apex contacts the search first flips the
+inconsistent ones (an active-set iteration on the normal statuses), and it
+tries at most ``MAX_ASSIGNMENTS`` assignments.  Apex contacts of disks that
+stay rattlers whatever the assignment (:func:`_local`) change no rate and no
+``H_e``: they are not enumerated but set from the rates of each try.
 
 When no consistent set exists, :class:`Resolution` has ``solved = False``:
 the quasi-static path does not continue (a genuine instability).
@@ -242,7 +247,7 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     vscale = tol.rate * max(np.abs(model.cnT @ v).mean(), 1e-300)
     if local is not None and local.any():
         apex_closed = _decide_local(model, rs, v, status, apex, apex_closed, local, vscale)
-        rs.set_closed(apex[local], apex_closed[local])  # no change of H_e (module doc)
+        rs.set_closed(apex[local], apex_closed[local])  # no change of H_e (see _local)
     # rattlers move with the contacts that carry them; a carried contact itself is
     # judged with its rattler held still (it needs a closing tendency)
     closed_after = status != Status.OPEN

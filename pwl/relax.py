@@ -18,9 +18,13 @@ jumps to, within the linearised model (``c`` fixed):
    mapping: a sliding contact carries ``Ft = -sgn mu Fn``); the statuses are
    then updated from the trial forces, until they repeat.  If the full
    updates cycle, the iteration goes on with one status change at a time
-   (the least index first).  Newly closed
-   contacts start their tangential spring at the end of the jump
-   (``Dt = 0``), the usual convention of an implicit step.
+   (the least index first).  If it still cycles, or meets a singular
+   system, the statuses come from a convex route instead (:func:`_tresca`:
+   Tresca friction at fixed bounds, iterated to ``mu Fn``), and the same
+   iteration polishes them to the exact Coulomb equilibrium.  A contact
+   that closes in the jump starts its tangential spring at the start of the
+   jump (``Dt = 0`` there), so it takes the jump's tangential motion (the
+   usual convention of an implicit step).
 3. the energy released is ``W - dE``: the work of the dead load over the
    jump minus the change of elastic energy.  (Under strain control the top
    wall is held at the pushed position: its row of the system is the
@@ -224,9 +228,10 @@ def _tresca(m: Model, dn0, dt_base, f_ext):
 
     ``h_g`` the Huber function of the elastic-plastic tangential spring
     (``1/2 Kt Dt^2`` inside the cone, ``g |Dt| - g^2/(2 Kt)`` outside).  It
-    is minimised by a regularised semi-smooth Newton method with Armijo
-    backtracking (globally convergent), and ``g`` is updated from the new
-    normal forces until it settles (the Coulomb fixed point).  Dynamic
+    is minimised by a regularised semi-smooth Newton method with an exact
+    line search (globally convergent on a convex function), and ``g`` is
+    updated from the new normal forces until it settles (the Coulomb fixed
+    point; damped steps, :func:`_damping`).  Dynamic
     rattlers need no pins here: a rattler is pushed out of overlap and its
     position is otherwise left alone.
 
