@@ -7,8 +7,9 @@ Contract
   directory that is not a run raises :class:`pwl.errors.PwlInputError`.
 * :func:`write_report(rundir, eps=None)` writes ``RUNDIR/report.json`` (the
   dict of :func:`measure`) and ``RUNDIR/report.md`` (a table and one sentence
-  per claim) and returns the path of ``report.md``.  ``summary.json`` is not
-  touched.
+  per claim) and returns the path of ``report.md``.  The same dict becomes
+  the ``report`` field of ``summary.json`` (issue 5: the claims as summary
+  fields); no other field of it changes.
 * Pure helpers, tested on synthetic data: :func:`shoelace_area`,
   :func:`loop_asymmetry`, :func:`weighted_line`, :func:`sign_split`.
 
@@ -551,10 +552,16 @@ def _markdown(r: dict) -> str:
 
 
 def write_report(rundir, eps=None) -> Path:
-    """Write ``RUNDIR/report.json`` and ``RUNDIR/report.md``; return the path of ``report.md``."""
+    """Write ``RUNDIR/report.json`` and ``RUNDIR/report.md``, and the same
+    numbers as the ``report`` field of ``summary.json``; return the path of
+    ``report.md``."""
+    from .runlog import write_json
+
     r = measure(rundir, eps)
     rundir = Path(rundir)
     (rundir / "report.json").write_text(json.dumps(r, indent=1) + "\n", encoding="utf-8")
+    summary = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
+    write_json(rundir / "summary.json", {**summary, "report": r})
     md = rundir / "report.md"
     md.write_text(_markdown(r), encoding="utf-8")
     return md

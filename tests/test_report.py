@@ -161,7 +161,9 @@ def test_write_report_and_cli(rundir, tmp_path):
     md = write_report(rundir)
     assert md == rundir / "report.md" and "## 1." in md.read_text()
     assert json.loads((rundir / "report.json").read_text())["energy"]["loop_area"] > 0
-    assert (rundir / "summary.json").read_text() == summary
+    after = json.loads((rundir / "summary.json").read_text())
+    assert after.pop("report") == json.loads((rundir / "report.json").read_text())
+    assert after == json.loads(summary)  # nothing else of the solver's record changed
     (rundir / "report.md").unlink()
     assert main(["report", str(rundir), "--eps", "0.01"]) == 0
     assert "(user)" in (rundir / "report.md").read_text()
