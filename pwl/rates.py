@@ -246,12 +246,16 @@ class RateSolver:
         return Rates(v=v, vn=vn, vt=vt, ddt=ddt, direction=direction)
 
 
-def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray) -> np.ndarray:
+def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
+          offset: np.ndarray | None = None) -> np.ndarray:
     """Translate dynamic rattlers with the contacts that push them (zero force).
 
     A rattler touched by closed contacts that cannot hold it is carried:
     its translation keeps those gaps at zero (least squares if several),
-    its rotation stays zero, and it exerts no force on anyone.
+    its rotation stays zero, and it exerts no force on anyone.  Each
+    rattler in turn (by index) is translated so that ``offset + cn^T v``
+    vanishes on its carried contacts: rates with no offset, positions
+    (:func:`pwl.relax`'s seating, ``v = u``) with ``offset = dn0``.
 
     Parameters
     ----------
@@ -259,6 +263,7 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray)
     v : ndarray, shape (n_dof,)
     carried : ndarray of bool, shape (M,)
         Closed contacts on rattlers.
+    offset : ndarray, shape (M,), optional
     """
     cols = np.flatnonzero(carried)
     if cols.size == 0:
@@ -274,7 +279,7 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray)
         B, vn0 = np.zeros((group.size, 2)), np.zeros(group.size)
         for r, a in enumerate(group):  # rows of T by their CSR slices, no sparse indexing
             idx, val = T.indices[T.indptr[a]:T.indptr[a + 1]], T.data[T.indptr[a]:T.indptr[a + 1]]
-            vn0[r] = val @ v[idx]
+            vn0[r] = val @ v[idx] + (offset[a] if offset is not None else 0.0)
             B[r] = [val[idx == d].sum(), val[idx == d + 1].sum()]
         v[d:d + 2] += np.linalg.lstsq(B, -vn0, rcond=None)[0]
     return v

@@ -46,6 +46,7 @@ import scipy.sparse.linalg as spla
 from .contacts import Status
 from .model import Model
 from .observables import elastic_energy
+from .rates import carry
 
 __all__ = ["Jump", "relax", "MAX_ITERATIONS"]
 
@@ -164,22 +165,15 @@ def _seat_rattlers(m: Model, jump: Jump) -> Jump:
 
     The Tresca minimisation leaves a rattler's gaps at zero only to its
     tolerance (``POLISHABLE`` in force); a rattler carries no load, so it is
-    translated (least squares, as :meth:`pwl.rates.RateSolver.carry` does)
+    translated (least squares, :func:`pwl.rates.carry` on positions)
     until those gaps are zero to rounding, and its contacts' tangential
     springs are reset, so that no contact on it exerts a force.
     """
     closed = jump.status != Status.OPEN
     effective, _, rattler = m.structure(closed)
-    u, dt = jump.u.copy(), np.where(closed & ~effective, 0.0, jump.dt)
-    dn = m.dn0 + m.cnT @ u
-    near = np.abs(m.kn * dn) <= POLISHABLE * m.force_scale
-    i, j = m.packing.contacts_i, m.packing.contacts_j
-    for disk in np.flatnonzero(rattler):
-        cols = np.flatnonzero(near & ((i == disk) | (j == disk)))
-        if cols.size:
-            d = int(m.dofs.disk_dof[disk])
-            u[d:d + 2] += np.linalg.lstsq(m.cn[d:d + 2, cols].toarray().T, -dn[cols], rcond=None)[0]
-    return replace(jump, u=u, dt=dt)
+    near = np.abs(m.kn * (m.dn0 + m.cnT @ jump.u)) <= POLISHABLE * m.force_scale
+    u = carry(m, rattler, jump.u, near, offset=m.dn0)
+    return replace(jump, u=u, dt=np.where(closed & ~effective, 0.0, jump.dt))
 
 
 def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
@@ -284,12 +278,9 @@ def _damping(iteration: int) -> float:
 SETTLE = 1e-13  # force change, relative to the mean contact force, at which g has settled
 
 
-def _huber(m: Model, x, g):
-    """``h_g(x)`` and its derivative ``Kt x`` clipped to ``[-g, g]``, per contact."""
-    kt = np.where(m.kt > 0, m.kt, 1.0)
-    inside = np.abs(m.kt * x) <= g
-    h = np.where(inside, 0.5 * m.kt * x * x, g * np.abs(x) - g * g / (2 * kt))
-    return np.where(m.frictional, h, 0.0), np.where(m.frictional, np.clip(m.kt * x, -g, g), 0.0), inside
+def _friction_force(m: Model, x, g):
+    """``h_g'(x)``: the elastic-plastic tangential spring force ``Kt x`` clipped to ``[-g, g]``."""
+    return np.where(m.frictional, np.clip(m.kt * x, -g, g), 0.0)
 
 
 def _minimise(m: Model, dn0, dt_base, f, g, du, free):
@@ -297,13 +288,12 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free):
 
     Each Newton direction is followed by an exact line search: along it
     ``dPi/dt`` is piecewise linear and increasing (Pi is convex), so its
-    root is bracketed by doubling and found by bisection, without comparing
+    root is bracketed by doubling and found by regula falsi (:func:`_line_search`), without comparing
     values of Pi (their differences sink below rounding near the minimum).
     """
     def gradient(x):
         dn, dt = dn0 + m.cnT @ x, dt_base + m.ctT @ x
-        _, ft, _ = _huber(m, dt, g)
-        grad = m.cn @ (m.kn * np.minimum(dn, 0.0)) + m.ct @ ft - f
+        grad = m.cn @ (m.kn * np.minimum(dn, 0.0)) + m.ct @ _friction_force(m, dt, g) - f
         # the generalised Hessian takes the stiff side of contacts at a kink
         # (within POLISHABLE), so a kink does not look like a flat direction
         comp = m.kn * dn <= POLISHABLE * m.force_scale
@@ -333,11 +323,9 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free):
 
 def _slope_along(m: Model, dn, dn_step, dt, dt_step, g, f_step):
     """``t -> dPi(du + t step)/dt``: per-contact arithmetic, no sparse products."""
-    kn, kt, fr = m.kn, m.kt, m.frictional
-
     def slope(t: float) -> float:
-        normal = np.dot(kn * np.minimum(dn + t * dn_step, 0.0), dn_step)
-        tangential = np.dot(np.where(fr, np.clip(kt * (dt + t * dt_step), -g, g), 0.0), dt_step)
+        normal = np.dot(m.kn * np.minimum(dn + t * dn_step, 0.0), dn_step)
+        tangential = np.dot(_friction_force(m, dt + t * dt_step, g), dt_step)
         return float(normal + tangential - f_step)
     return slope
 
