@@ -18,26 +18,57 @@ state (backward Euler with a Coulomb return mapping):
 It is solved by a primal-dual active-set (semi-smooth Newton) iteration:
 for guessed statuses the equilibrium is linear in ``du`` (assembled and
 solved with ``scipy.sparse.linalg.splu``), the statuses are then re-read
-from the trial quantities, until they repeat.  Free dofs (rotations with no
-closed frictional contact, dynamic rattlers) are pinned exactly as
-:meth:`pwl.model.Model.structure` says, with
-:attr:`~pwl.model.Model.pin_stiffness` on their diagonal.
+from the trial quantities, until they repeat.  Once a set of statuses
+repeats, one contact changes at a time (round robin); where one contact
+alone flips back and forth, a neighbour flips with it (two contacts must
+swap: one slides as the other sticks).  A gap within round-off of zero
+counts as closed at zero force.
 
-The reference shares only :mod:`pwl.model` (the contact matrix and the
-constants) with the event-driven solver, never its rate, event or
-consistency logic.
+Zero-force disks.  Every disk dof has a tether, :data:`TETHER` times the
+mean Kn, on its increment: a disk the closed set cannot hold moves with
+what pushes it at a force of relative order TETHER, and a rotation whose
+contacts all slide stays put.  The motion of a rattler at zero force is
+not fixed by the springs; the reference takes the event solver's
+documented convention (:func:`pwl.rates.carry`): no friction on the
+contacts of rattlers (:meth:`pwl.model.Model.structure` of the trial
+closed set), so the tether gives the least translation that keeps their
+gaps shut, and no rotation.  The tether leaves an equilibrium residual of
+relative order ``TETHER * |du| / overlap``, about 1e-11 here.
+
+Several solutions.  With friction the finite-step problem can have more
+than one solution: a disk wedged at zero force between two neighbours can
+stay squeezed (its contacts sliding, or one opening) or lock as a strut
+(both sticking, in compression), and at zero force any slip pattern of a
+rattler is admissible.  The reference takes the *most-sticking* one: from
+the first fixed point, further fixed points are sought from starts in
+which its loose zero-force contacts stick (:func:`_sticking_starts`), and
+the one with fewest sliding plus open contacts is kept.  On 25-disk seeds
+2 and 10 this decides between a 4 % (seed 2) or 16 % (seed 10) difference
+in gamma, and the event solver's LCP takes the same branch.
+
+Closures.  A contact that closes inside a step charges its tangential
+spring only with the motion after its closing fraction (the gap taken
+linear over the step, :func:`_closing_fraction`); a rattler's contact that
+starts to grip because its disk joins the structure takes the fraction of
+that closure (:func:`_engaging_fraction`).
+
+The reference shares only :mod:`pwl.model` (the contact matrix, the
+constants and the rattler rule) with the event-driven solver, never its
+rate, event or consistency logic.
 
 Accuracy
 --------
 Within a step that contains no status change the incremental equations are
-exactly those of the piecewise-linear path, so the step is exact.  A
-stick->slip change or an opening inside a step is exact at the step's end
-too (the end state of the exact path satisfies the same finite equations).
-A slip->stick change strictly inside a step, or a gap closing inside it,
-is not: the tangential spring is charged with the part of ``ct^T du``
+exactly those of the piecewise-linear path, so the step is exact (to the
+tether's residual).  A stick->slip change or an opening inside a step is
+exact at the step's end too (the end state of the exact path satisfies the
+same finite equations).  A slip->stick change strictly inside a step is
+not: the tangential spring is charged with the part of ``ct^T du``
 accumulated before the change, an ``O(step)`` error that then persists in
-``Dt``.  Between grid points the reference is linear, so near any kink of
-the exact path its interpolant is off by ``O(step)`` as well.
+``Dt``; so is a closure where the closing changes the gap's own rate (the
+closing fraction assumes one rate).  Between grid points the reference is
+linear, so near any kink of the exact path its interpolant is off by
+``O(step)`` as well.
 """
 from __future__ import annotations
 
@@ -51,6 +82,15 @@ from .contacts import Status
 from .errors import SolverError
 from .model import Model, build_model
 from .packing import Packing
+
+TETHER = 1e-10
+"""Tether stiffness of every disk dof's increment, relative to the mean Kn (module docstring)."""
+MAX_STICKING_STARTS = 6
+"""Loose zero-force contacts of a step tried one at a time as sticking starts."""
+ALT_MAX_ITER = 40
+"""Active-set iterations allowed from a sticking start before it is dropped."""
+FRACTION_TOL = 1e-12
+"""Change of a closing fraction below which it counts as settled (it lies in [0, 1])."""
 
 __all__ = ["RefState", "incremental_path", "protocol_loads", "incremental_step"]
 
@@ -132,30 +172,29 @@ def _make_state(model: Model, load, u, dt, status, sgn, iterations, residual) ->
                     iterations=int(iterations), residual=float(residual))
 
 
-def _solve_linear(model: Model, status, sgn, dn, dt, f_ext):
-    """du for fixed statuses (open / stick / slip with sign sgn)."""
+def _solve_linear(model: Model, status, sgn, dn, dt, f_ext, frac):
+    """du for fixed statuses (open / stick / slip with sign sgn).
+
+    A sticking contact's spring takes ``frac`` of the step's tangential
+    motion (:func:`_closing_fraction`).
+
+    Every closed contact carries its springs; every disk dof has a tether
+    of stiffness :data:`TETHER` times the mean Kn, so that a disk the closed
+    set cannot hold (a rattler, a rotation whose contacts all slide) moves
+    with whatever pushes it at a force of relative order TETHER, instead of
+    being fixed in place.
+    """
     closed = status != Status.OPEN
-    effective, pinned, _ = model.structure(closed)
-    stick = effective & (status == Status.STICK)
-    slip = effective & (status == Status.SLIP)
-    kn_c = np.where(effective, model.kn, 0.0)
+    grip = _gripping(model, closed)
+    stick = grip & (status == Status.STICK)
+    slip = grip & (status == Status.SLIP)
+    kn_c = np.where(closed, model.kn, 0.0)
     kt_s = np.where(stick, model.kt, 0.0)
     # sliding: kt Dt' = s mu Fn' = -s mu kn (Dn + cn^T du)
     a_sl = np.where(slip, sgn * model.mu * model.kn, 0.0)
-    A = (model.cn @ sp.diags(kn_c) @ model.cnT + model.ct @ sp.diags(kt_s) @ model.ctT
+    A = (model.cn @ sp.diags(kn_c) @ model.cnT + model.ct @ sp.diags(kt_s * frac) @ model.ctT
          - model.ct @ sp.diags(a_sl) @ model.cnT)
-    d = np.zeros(model.dofs.n_dof)
-    d[pinned] = model.pin_stiffness
-    # a rotation whose frictional contacts all slide has no stiffness (the
-    # forces do not depend on it): pin it too (du = 0 there), like a free
-    # rotation of Model.structure.
-    rot = model.rotation_dof[stick & model.frictional].ravel()
-    held = np.zeros(model.dofs.n_dof, dtype=bool)
-    held[rot[rot >= 0]] = True
-    all_rot = model.dofs.disk_dof[model.dofs.disk_dof >= 0] + 2
-    free = all_rot[~held[all_rot]]
-    d[free] = model.pin_stiffness
-    A = sp.csc_matrix(A + sp.diags(d))
+    A = sp.csc_matrix(A + sp.diags(_tether(model)))
     rhs = (f_ext - model.cn @ (kn_c * dn) - model.ct @ (kt_s * dt) + model.ct @ (a_sl * dn))
     try:
         lu = spla.splu(A)
@@ -164,27 +203,147 @@ def _solve_linear(model: Model, status, sgn, dn, dt, f_ext):
     du = lu.solve(rhs)
     if not np.all(np.isfinite(du)):
         raise SolverError("incremental reference: non-finite increment (singular step matrix)")
-    return du, effective
+    return du, closed
 
 
-def _trial_status(model: Model, dn, dt, du, tie):
+def _tether(model: Model) -> np.ndarray:
+    """Diagonal tether stiffness: TETHER * mean Kn on every disk dof, 0 on the walls."""
+    d = np.full(model.dofs.n_dof, TETHER * float(model.kn.mean()))
+    d[[model.dofs.right, model.dofs.top]] = 0.0
+    return d
+
+
+def _gripping(model: Model, closed: np.ndarray) -> np.ndarray:
+    """Closed frictional contacts whose friction acts: not touching a rattler of the closed set.
+
+    A rattler (:meth:`pwl.model.Model.structure`) is held by nothing, so
+    its motion at zero force is not determined by the springs.  The
+    reference takes the event solver's documented convention
+    (:func:`pwl.rates.carry`): no friction on its contacts, so the tether
+    moves it by the least translation that keeps the closed gaps shut, and
+    its rotation stays zero.  (With friction at the tether's tiny normal
+    forces the rattler would be dragged sideways instead: another, equally
+    admissible motion at zero force, which is not the solver's.)
+    """
+    _, _, rattler = model.structure(closed)
+    i, j = model.packing.contacts_i, model.packing.contacts_j
+    touches = rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+    return closed & model.frictional & ~touches
+
+
+def _trial_status(model: Model, dn, dt, du, tie, frac):
     """Statuses, signs and end values read from the trial quantities of ``du``."""
     dn1 = dn + model.cnT @ du
-    dt_tr = dt + model.ctT @ du
-    closed = dn1 < 0
-    fn1 = np.where(closed, -model.kn * dn1, 0.0)
+    dt_tr = dt + frac * (model.ctT @ du)
+    # a gap within round-off of zero stays closed (at zero force): a disk
+    # squeezed between sliding contacts sits at gap ~0 of either sign
+    closed = dn1 < tie / float(model.kn.mean())
+    grip = _gripping(model, closed)
+    fn1 = np.where(closed, np.maximum(-model.kn * dn1, 0.0), 0.0)
     ft_tr = model.kt * np.abs(dt_tr)
-    slide = closed & model.frictional & (ft_tr > model.mu * fn1 + tie)
+    slide = grip & (ft_tr > model.mu * fn1 + tie)
     status = np.where(closed, np.where(slide, Status.SLIP, Status.STICK), Status.OPEN).astype(np.int8)
     sgn = np.where(slide, np.where(dt_tr < 0, -1.0, 1.0), 1.0)
     kt_safe = np.where(model.kt > 0, model.kt, 1.0)
     dt1 = np.where(slide, sgn * model.mu * fn1 / kt_safe, np.where(closed, dt_tr, 0.0))
-    dt1 = np.where(closed & ~model.frictional, 0.0, dt1)  # frictionless: no tangential spring
+    dt1 = np.where(closed & ~grip, 0.0, dt1)  # frictionless or on a rattler: no tangential spring
     return status, sgn, dn1, dt1
+
+
+def _closing_fraction(dn, dn1, was_open):
+    """Fraction of a step's motion after a contact closes: ``1 - theta``.
+
+    A contact open at the step's start (gap ``dn > 0``) and closed at its
+    end (``dn1 < 0``) closes, with the gap linear in the step, at
+    ``theta = dn / (dn - dn1)``; only the tangential motion after that
+    loads its spring.  (Charging the whole step's motion is the O(step)
+    error of a fixed-step scheme at closures.)  1 for every other contact.
+    """
+    closing = was_open & (dn1 < 0)
+    return np.where(closing, -dn1 / np.where(closing, dn - dn1, 1.0), 1.0)
+
+
+def _try(step, guess, gsgn, frac):
+    """Solve for fixed statuses and re-read them: ``(du, new, nsgn, dn1, dt1, changed, frac)``.
+
+    ``step`` is ``(model, dn, dt, f_ext, tie, gripped)``, ``gripped`` the
+    contacts whose friction acts at the step's start; ``frac`` the tangential
+    fractions used, the returned one those of the new ``du``.
+    """
+    model, dn, dt, f_ext, tie, gripped = step
+    du, _ = _solve_linear(model, guess, gsgn, dn, dt, f_ext, frac)
+    new, nsgn, dn1, dt1 = _trial_status(model, dn, dt, du, tie, frac)
+    changed = (new != guess) | ((new == Status.SLIP) & (nsgn != gsgn))
+    nfrac = _closing_fraction(dn, dn1, dn > 0)
+    return du, new, nsgn, dn1, dt1, changed, _engaging_fraction(model, nfrac, gripped, new)
+
+
+def _engaging_fraction(model, frac, gripped, status):
+    """Closing fractions extended to contacts that start to grip within the step.
+
+    A contact on a rattler at the step's start (closed, no friction:
+    ``gripped`` false) grips once a contact closing on the same disk makes
+    the disk part of the structure; its spring takes the motion after that
+    closure only: the smallest closing fraction among the contacts of its
+    disks (1 if none of them closes in the step).
+    """
+    p = model.packing
+    closed = status != Status.OPEN
+    starting = _gripping(model, closed) & ~gripped & model.frictional
+    if not starting.any() or np.all(frac == 1.0):
+        return frac
+    i, j = p.contacts_i, np.where(p.contacts_j >= 0, p.contacts_j, p.n_disks)  # walls -> spare slot
+    per_disk = np.ones(p.n_disks + 1)
+    np.minimum.at(per_disk, i, frac)
+    np.minimum.at(per_disk, j, frac)
+    per_disk[p.n_disks] = 1.0
+    out = frac.copy()
+    out[starting] = np.minimum(per_disk[i[starting]], per_disk[j[starting]])
+    return out
+
+
+def _joint_flip(step, guess, gsgn, frac, k):
+    """Statuses consistent after flipping contact ``k`` together with a neighbour, or None.
+
+    Used when the single flips settle into contact ``k`` alone flipping back
+    and forth: neither of its statuses is consistent with the others, the
+    consistent set changes a second contact with it (one slides as the
+    other sticks).  Tried: each closed frictional contact sharing a disk
+    with ``k``, to the other of stick / slip (both slip signs), with ``k``
+    in either of its two statuses.
+    """
+    model = step[0]
+    p = model.packing
+    ends = [d for d in (p.contacts_i[k], p.contacts_j[k]) if d >= 0]
+    near = np.isin(p.contacts_i, ends) | np.isin(p.contacts_j, ends)
+    near &= (guess != Status.OPEN) & model.frictional
+    near[k] = False
+    kst, ksg = _try(step, guess, gsgn, frac)[1:3]
+    for k_status, k_sign in ((guess[k], gsgn[k]), (kst[k], ksg[k])):
+        for c in np.flatnonzero(near):
+            alts = ([(Status.SLIP, 1.0), (Status.SLIP, -1.0)] if guess[c] == Status.STICK
+                    else [(Status.STICK, 1.0)])
+            for c_status, c_sign in alts:
+                g, s = guess.copy(), gsgn.copy()
+                g[k], s[k], g[c], s[c] = k_status, k_sign, c_status, c_sign
+                if not _try(step, g, s, frac)[5].any():
+                    return g, s
+    return None
 
 
 def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_iter=100):
     """One finite-increment step to ``load`` from a converged state.
+
+    The statuses are iterated to a fixed point from the step's start
+    statuses (:func:`_settle`).  Where that fixed point has contacts that
+    were at zero force at the step's start and now slide or have opened,
+    other fixed points are sought from starts in which they stick
+    (:func:`_sticking_starts`); the one with the fewest sliding plus open
+    contacts is taken.  The finite-step problem with friction can have
+    several solutions: a disk wedged between two neighbours at zero force
+    can stay squeezed (both contacts sliding, or one opening) or lock as a
+    strut (both sticking, in compression), and each is consistent.  The
+    reference takes the most-sticking one; see the module docstring.
 
     Returns ``(u, dt, status, sgn, iterations, residual)``.
 
@@ -199,31 +358,84 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
     dt = np.where(status != Status.OPEN, dt, 0.0)
     f_ext = model.external_force(load)
     tie = tol * model.force_scale
-    guess, gsgn = status.copy(), sgn.copy()
-    seen = {}
-    single = False  # after a cycle: change one contact at a time (least index)
+    step = (model, dn, dt, f_ext, tie, _gripping(model, status != Status.OPEN))
+    best = _settle(step, status.copy(), sgn.copy(), load, max_iter)
+    it = best[-1]
+    for guess in _sticking_starts(best[1], status, dn >= -tie / float(model.kn.mean())):
+        try:  # a start that does not settle soon is dropped: the first fixed point stands
+            alt = _settle(step, guess, best[2].copy(), load, min(max_iter, ALT_MAX_ITER))
+        except SolverError:
+            continue
+        it += alt[-1]
+        if _looseness(alt[1]) < _looseness(best[1]):
+            best = alt
+    du, new, nsgn, dn1, dt1, _ = best
+    r = model.contact_force(dn1, dt1, new != Status.OPEN) - f_ext
+    return u + du, dt1, new, nsgn, it, float(np.linalg.norm(r) / np.linalg.norm(f_ext))
+
+
+def _sticking_starts(new, status, zero_force):
+    """Status guesses that stick the loose zero-force contacts of a fixed point ``new``.
+
+    Loose: sliding, or opened in the step; zero force: open or at zero
+    force at the step's start (``zero_force``), where the finite-step
+    problem can have several solutions.  One start sticks them all, and
+    (up to :data:`MAX_STICKING_STARTS` of them) one sticks each alone.
+    """
+    loose = ((new == Status.SLIP) | ((new == Status.OPEN) & (status != Status.OPEN))) & zero_force
+    idx = np.flatnonzero(loose)
+    if idx.size == 0:
+        return []
+    starts = [np.where(loose, Status.STICK, new).astype(np.int8)]
+    if 1 < idx.size <= MAX_STICKING_STARTS:
+        for k in idx:
+            g = new.copy()
+            g[k] = Status.STICK
+            starts.append(g)
+    return starts
+
+
+def _looseness(status) -> int:
+    """Sliding plus open contacts: the measure the most-sticking solution minimises."""
+    return int(np.count_nonzero((status == Status.SLIP) | (status == Status.OPEN)))
+
+
+def _settle(step, guess, gsgn, load, max_iter):
+    """Iterate statuses from ``guess`` to a fixed point: ``(du, status, sgn, dn1, dt1, iterations)``.
+
+    All that the trial quantities call for at once; once a set of statuses
+    repeats, one contact at a time (round robin); where one contact alone
+    flips back and forth, jointly with a neighbour (:func:`_joint_flip`).
+    The closing fractions are iterated with the statuses.
+    """
+    seen = set()
+    single, cursor, flips = False, -1, []
+    frac = np.ones(guess.size)
     for it in range(1, max_iter + 1):
-        du, _ = _solve_linear(model, guess, gsgn, dn, dt, f_ext)
-        new, nsgn, dn1, dt1 = _trial_status(model, dn, dt, du, tie)
-        changed = (new != guess) | ((new == Status.SLIP) & (nsgn != gsgn))
+        du, new, nsgn, dn1, dt1, changed, nfrac = _try(step, guess, gsgn, frac)
+        moved = np.max(np.abs(nfrac - frac)) > FRACTION_TOL
+        frac = nfrac
         if not changed.any():
-            u1 = u + du
-            closed = new != Status.OPEN
-            effective, _, _ = model.structure(closed)
-            r = model.contact_force(dn1, dt1, effective) - f_ext
-            scale = np.linalg.norm(f_ext)
-            return u1, dt1, new, nsgn, it, float(np.linalg.norm(r) / scale)
+            if not moved:
+                return du, new, nsgn, dn1, dt1, it
+            continue
         key = (new.tobytes(), np.where(new == Status.SLIP, nsgn, 0.0).tobytes())
-        if key in seen:
-            single = True
-        seen[key] = it
-        if single:
-            k = int(np.flatnonzero(changed)[0])
-            guess = guess.copy()
-            gsgn = gsgn.copy()
-            guess[k], gsgn[k] = new[k], nsgn[k]
-        else:
+        single = single or key in seen
+        seen.add(key)
+        if not single:
             guess, gsgn = new, nsgn
+            continue
+        idx = np.flatnonzero(changed)  # next changed contact after the last flipped, cyclically
+        after = idx[idx > cursor]
+        k = cursor = int(after[0] if after.size else idx[0])
+        flips.append(k)
+        if flips[-3:] == [k, k, k]:
+            joint = _joint_flip(step, guess, gsgn, frac, k)
+            if joint is not None:
+                guess, gsgn = joint
+                continue
+        guess, gsgn = guess.copy(), gsgn.copy()
+        guess[k], gsgn[k] = new[k], nsgn[k]
     raise SolverError(f"incremental reference: active-set iteration did not settle in {max_iter} "
                       f"iterations at dsig={load:.17g} (statuses keep changing; try a smaller step)")
 

@@ -26,9 +26,16 @@ step's start to the change, an error proportional to that distance (<= h)
 that persists in Dt.  Measured (slow test, seed 5, a closure at 0.18952 P0 on
 unloading): grid error 4.3e-9, 8.2e-10, 8.2e-10 at 50/100/200 steps -- the
 closure lies 0.00248, 0.00048, 0.00048 P0 below the start of its step, and
-the errors are in that ratio.  Known limitation: for seeds 7 and 8 the
-active set cycles at a frictional closure even after 10 bisections (the
-pre-closure tangential motion charged to the spring exceeds mu Fn' ~ 0).
+the errors are in that ratio (measured before the closing fraction of
+:func:`pwl.reference._closing_fraction`; with it: 5.9e-7, 2.6e-7, 1.6e-7).
+
+Seeds 1-20 of 25 disks (0 -> 0.2 P0 -> 0), measured: every reference run
+settles, the sliding counts match at every grid point off the event steps,
+and the largest grid error is below 2e-4 of the gamma scale except seed 11
+(1.9e-3, 6e-4, 6e-4: closures where the closing changes the gap's own
+rate, see the reference's docstring).  Seed 7 needs the joint flip (contact
+0 slides as contact 42 sticks); seeds 2 and 10 the most-sticking choice
+(a wedged disk locks as a strut, as in the event solver).
 """
 import numpy as np
 import pytest
@@ -165,8 +172,34 @@ def test_fixed_step_errors_clearly(case):
         incremental_path(m, [0.1, 0.2])
 
 
+def test_wedged_disk_takes_the_most_sticking_branch(monkeypatch):
+    """25 disks, seed 10: a disk wedged at zero force between disks 0 and 17.
+
+    On loading it is squeezed (its contacts slide at zero force); on
+    unloading it can either come loose or lock as a strut.  Both are
+    solutions of the reference's finite steps.  The event solver's LCP locks
+    it (hysteresis with no sliding on unloading); the reference's
+    most-sticking rule does the same, and then the two agree at every grid
+    point to the tether's residual.  With only the first fixed point of each
+    step the reference takes the other branch, 16 % off in gamma: the check
+    can fail, and the choice is what decides it.
+    """
+    import pwl.reference as ref_mod
+    packing = pwl.prepare(25, seed=10)
+    protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
+    result = run(packing, protocol)
+    c = _compare(packing, protocol, result, 50)
+    assert c["grid_err"] <= 1e-8 * c["scale"], c["grid_err"]
+    assert not c["mismatches"], c["mismatches"][:5]
+    # the end state is not the start: a locked strut keeps gamma > 0 at dsig = 0
+    assert result.pieces[-1]["gamma1"] > 0.1 * c["scale"]
+    monkeypatch.setattr(ref_mod, "_sticking_starts", lambda *a: [])
+    loose = _compare(packing, protocol, result, 50)
+    assert loose["grid_err"] > 1e-2 * loose["scale"]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [2, 4, 5])
+@pytest.mark.parametrize("seed", [2, 4, 5, 7, 10])
 def test_reference_other_packings(seed):
     """Packings with openings/closures: grid error bounded by C h, counts match off events."""
     packing = pwl.prepare(25, seed=seed)
