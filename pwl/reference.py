@@ -46,11 +46,13 @@ the one with fewest sliding plus open contacts is kept.  On 25-disk seeds
 2 and 10 this decides between a 4 % (seed 2) or 16 % (seed 10) difference
 in gamma, and the event solver's LCP takes the same branch.
 
-Closures.  A contact that closes inside a step charges its tangential
-spring only with the motion after its closing fraction (the gap taken
-linear over the step, :func:`_closing_fraction`); a rattler's contact that
-starts to grip because its disk joins the structure takes the fraction of
-that closure (:func:`_engaging_fraction`).
+Closures.  A contact that closes inside a step loads its tangential
+spring only with the motion after it closes: before that, the step moves
+as it would with its start statuses, so ``theta ct^T du_open`` is taken off
+its trial elongation, ``theta`` being where the gap of that motion reaches
+zero (:func:`_pre_closure_shift`).  A rattler's contact that starts to grip
+because its disk joins the structure takes the same, with the ``theta`` of
+that closure.
 
 The reference shares only :mod:`pwl.model` (the contact matrix, the
 constants and the rattler rule) with the event-driven solver, never its
@@ -62,13 +64,15 @@ Within a step that contains no status change the incremental equations are
 exactly those of the piecewise-linear path, so the step is exact (to the
 tether's residual).  A stick->slip change or an opening inside a step is
 exact at the step's end too (the end state of the exact path satisfies the
-same finite equations).  A slip->stick change strictly inside a step is
-not: the tangential spring is charged with the part of ``ct^T du``
-accumulated before the change, an ``O(step)`` error that then persists in
-``Dt``; so is a closure where the closing changes the gap's own rate (the
-closing fraction assumes one rate).  Between grid points the reference is
-linear, so near any kink of the exact path its interpolant is off by
-``O(step)`` as well.
+same finite equations), and so is a closure that is its step's only change
+(the pre-closure motion is linear).  A slip->stick change strictly inside
+a step is not: the tangential spring is charged with the part of
+``ct^T du`` accumulated before the change, an ``O(step)`` error that then
+persists in ``Dt``.  Measured on the 25-disk packings of seeds 1-20
+(0 -> 0.2 P0 -> 0): the grid points agree to 1e-8 of the gamma scale except
+on seeds 7 and 11, whose slip->stick changes inside steps give errors that
+halve with the step.  Between grid points the reference is linear, so near
+any kink of the exact path its interpolant is off by ``O(step)`` as well.
 """
 from __future__ import annotations
 
@@ -90,7 +94,8 @@ MAX_STICKING_STARTS = 6
 ALT_MAX_ITER = 40
 """Active-set iterations allowed from a sticking start before it is dropped."""
 FRACTION_TOL = 1e-12
-"""Change of a closing fraction below which it counts as settled (it lies in [0, 1])."""
+"""Change of a pre-closure shift below which it counts as settled, relative to the
+largest tangential motion of the step."""
 
 __all__ = ["RefState", "incremental_path", "protocol_loads", "incremental_step"]
 
@@ -172,11 +177,8 @@ def _make_state(model: Model, load, u, dt, status, sgn, iterations, residual) ->
                     iterations=int(iterations), residual=float(residual))
 
 
-def _solve_linear(model: Model, status, sgn, dn, dt, f_ext, frac):
+def _solve_linear(model: Model, status, sgn, dn, dt, f_ext):
     """du for fixed statuses (open / stick / slip with sign sgn).
-
-    A sticking contact's spring takes ``frac`` of the step's tangential
-    motion (:func:`_closing_fraction`).
 
     Every closed contact carries its springs; every disk dof has a tether
     of stiffness :data:`TETHER` times the mean Kn, so that a disk the closed
@@ -192,7 +194,7 @@ def _solve_linear(model: Model, status, sgn, dn, dt, f_ext, frac):
     kt_s = np.where(stick, model.kt, 0.0)
     # sliding: kt Dt' = s mu Fn' = -s mu kn (Dn + cn^T du)
     a_sl = np.where(slip, sgn * model.mu * model.kn, 0.0)
-    A = (model.cn @ sp.diags(kn_c) @ model.cnT + model.ct @ sp.diags(kt_s * frac) @ model.ctT
+    A = (model.cn @ sp.diags(kn_c) @ model.cnT + model.ct @ sp.diags(kt_s) @ model.ctT
          - model.ct @ sp.diags(a_sl) @ model.cnT)
     A = sp.csc_matrix(A + sp.diags(_tether(model)))
     rhs = (f_ext - model.cn @ (kn_c * dn) - model.ct @ (kt_s * dt) + model.ct @ (a_sl * dn))
@@ -231,10 +233,10 @@ def _gripping(model: Model, closed: np.ndarray) -> np.ndarray:
     return closed & model.frictional & ~touches
 
 
-def _trial_status(model: Model, dn, dt, du, tie, frac):
+def _trial_status(model: Model, dn, dt, du, tie):
     """Statuses, signs and end values read from the trial quantities of ``du``."""
     dn1 = dn + model.cnT @ du
-    dt_tr = dt + frac * (model.ctT @ du)
+    dt_tr = dt + model.ctT @ du
     # a gap within round-off of zero stays closed (at zero force): a disk
     # squeezed between sliding contacts sits at gap ~0 of either sign
     closed = dn1 < tie / float(model.kn.mean())
@@ -251,64 +253,69 @@ def _trial_status(model: Model, dn, dt, du, tie, frac):
 
 
 def _closing_fraction(dn, dn1, was_open):
-    """Fraction of a step's motion after a contact closes: ``1 - theta``.
+    """``theta = dn / (dn - dn1)``: where in the step a gap ``dn > 0`` reaches 0, if it ends at ``dn1``.
 
-    A contact open at the step's start (gap ``dn > 0``) and closed at its
-    end (``dn1 < 0``) closes, with the gap linear in the step, at
-    ``theta = dn / (dn - dn1)``; only the tangential motion after that
-    loads its spring.  (Charging the whole step's motion is the O(step)
-    error of a fixed-step scheme at closures.)  1 for every other contact.
+    NaN where the contact does not close: closed at the start (``was_open``
+    false: a gap within round-off of zero counts as closed) or open at the end.
     """
-    closing = was_open & (dn1 < 0)
-    return np.where(closing, -dn1 / np.where(closing, dn - dn1, 1.0), 1.0)
+    closing = was_open & (dn > 0) & (dn1 < 0)
+    return np.where(closing, dn / np.where(closing, dn - dn1, 1.0), np.nan)
 
 
-def _try(step, guess, gsgn, frac):
-    """Solve for fixed statuses and re-read them: ``(du, new, nsgn, dn1, dt1, changed, frac)``.
+def _try(step, guess, gsgn, shift):
+    """Solve for fixed statuses and re-read them: ``(du, new, nsgn, dn1, dt1, changed, shift)``.
 
-    ``step`` is ``(model, dn, dt, f_ext, tie, gripped)``, ``gripped`` the
-    contacts whose friction acts at the step's start; ``frac`` the tangential
-    fractions used, the returned one those of the new ``du``.
+    ``step`` is ``(model, dn, dt, f_ext, tie, gripped, theta_open, pre_t, was_closed)``
+    (see :func:`incremental_step`); ``shift`` is the pre-closure tangential
+    motion taken off each spring's trial (:func:`_pre_closure_shift`), the
+    returned one that of the new statuses.
     """
-    model, dn, dt, f_ext, tie, gripped = step
-    du, _ = _solve_linear(model, guess, gsgn, dn, dt, f_ext, frac)
-    new, nsgn, dn1, dt1 = _trial_status(model, dn, dt, du, tie, frac)
+    model, dn, dt, f_ext, tie = step[:5]
+    du, _ = _solve_linear(model, guess, gsgn, dn, dt - shift, f_ext)
+    new, nsgn, dn1, dt1 = _trial_status(model, dn, dt - shift, du, tie)
     changed = (new != guess) | ((new == Status.SLIP) & (nsgn != gsgn))
-    nfrac = _closing_fraction(dn, dn1, dn > 0)
-    return du, new, nsgn, dn1, dt1, changed, _engaging_fraction(model, nfrac, gripped, new)
+    return du, new, nsgn, dn1, dt1, changed, _pre_closure_shift(step, new, dn1)
 
 
-def _engaging_fraction(model, frac, gripped, status):
-    """Closing fractions extended to contacts that start to grip within the step.
+def _pre_closure_shift(step, status, dn1):
+    """Tangential motion of a step that comes before a contact closes (or starts to grip).
 
-    A contact on a rattler at the step's start (closed, no friction:
-    ``gripped`` false) grips once a contact closing on the same disk makes
-    the disk part of the structure; its spring takes the motion after that
-    closure only: the smallest closing fraction among the contacts of its
-    disks (1 if none of them closes in the step).
+    A contact open at the step's start and closed at its end closes at
+    ``theta`` of the step; its spring is loaded by the motion after that
+    only.  Before it closes, the step moves as it would with the start
+    statuses (``du_open``, linear), so the motion to take off is
+    ``theta ct^T du_open``, with ``theta`` where the gap of ``du_open``
+    reaches zero (where ``du_open`` does not close it, from the end gap
+    ``dn1``).  A rattler's contact that starts to grip because a closure
+    makes its disk part of the structure takes the earliest such closure on
+    its disks.  Exact when the closure is the step's only change.
     """
-    p = model.packing
+    model, dn, _, _, _, gripped, theta_open, pre_t, was_closed = step
     closed = status != Status.OPEN
-    starting = _gripping(model, closed) & ~gripped & model.frictional
-    if not starting.any() or np.all(frac == 1.0):
-        return frac
-    i, j = p.contacts_i, np.where(p.contacts_j >= 0, p.contacts_j, p.n_disks)  # walls -> spare slot
-    per_disk = np.ones(p.n_disks + 1)
-    np.minimum.at(per_disk, i, frac)
-    np.minimum.at(per_disk, j, frac)
-    per_disk[p.n_disks] = 1.0
-    out = frac.copy()
-    out[starting] = np.minimum(per_disk[i[starting]], per_disk[j[starting]])
-    return out
+    theta = np.where(np.isnan(theta_open), _closing_fraction(dn, dn1, ~gripped & ~was_closed), theta_open)
+    theta = np.where(closed, theta, np.nan)
+    starting = _gripping(model, closed) & ~gripped & model.frictional & np.isnan(theta)
+    if starting.any() and not np.all(np.isnan(theta)):
+        p = model.packing
+        i, j = p.contacts_i, np.where(p.contacts_j >= 0, p.contacts_j, p.n_disks)  # walls: spare slot
+        first = np.full(p.n_disks + 1, np.inf)
+        t = np.where(np.isnan(theta), np.inf, theta)
+        np.minimum.at(first, i, t)
+        np.minimum.at(first, j, t)
+        first[p.n_disks] = np.inf
+        th = np.minimum(first[i], first[j])
+        theta = np.where(starting & np.isfinite(th), th, theta)
+    return np.where(np.isnan(theta), 0.0, theta * pre_t)
 
 
-def _joint_flip(step, guess, gsgn, frac, k):
+def _joint_flip(step, guess, gsgn, shift, k):
     """Statuses consistent after flipping contact ``k`` together with a neighbour, or None.
 
     Used when the single flips settle into contact ``k`` alone flipping back
     and forth: neither of its statuses is consistent with the others, the
     consistent set changes a second contact with it (one slides as the
-    other sticks).  Tried: each closed frictional contact sharing a disk
+    other sticks).  A contact whose slip sign flips back and forth is first
+    tried alone, stuck.  Then tried: each closed frictional contact sharing a disk
     with ``k``, to the other of stick / slip (both slip signs), with ``k``
     in either of its two statuses.
     """
@@ -318,7 +325,12 @@ def _joint_flip(step, guess, gsgn, frac, k):
     near = np.isin(p.contacts_i, ends) | np.isin(p.contacts_j, ends)
     near &= (guess != Status.OPEN) & model.frictional
     near[k] = False
-    kst, ksg = _try(step, guess, gsgn, frac)[1:3]
+    kst, ksg = _try(step, guess, gsgn, shift)[1:3]
+    if guess[k] == Status.SLIP and kst[k] == Status.SLIP:  # slides back and forth: try it stuck
+        g = guess.copy()
+        g[k] = Status.STICK
+        if not _try(step, g, gsgn, shift)[5].any():
+            return g, gsgn.copy()
     for k_status, k_sign in ((guess[k], gsgn[k]), (kst[k], ksg[k])):
         for c in np.flatnonzero(near):
             alts = ([(Status.SLIP, 1.0), (Status.SLIP, -1.0)] if guess[c] == Status.STICK
@@ -326,7 +338,7 @@ def _joint_flip(step, guess, gsgn, frac, k):
             for c_status, c_sign in alts:
                 g, s = guess.copy(), gsgn.copy()
                 g[k], s[k], g[c], s[c] = k_status, k_sign, c_status, c_sign
-                if not _try(step, g, s, frac)[5].any():
+                if not _try(step, g, s, shift)[5].any():
                     return g, s
     return None
 
@@ -358,7 +370,12 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
     dt = np.where(status != Status.OPEN, dt, 0.0)
     f_ext = model.external_force(load)
     tie = tol * model.force_scale
-    step = (model, dn, dt, f_ext, tie, _gripping(model, status != Status.OPEN))
+    gripped = _gripping(model, status != Status.OPEN)
+    # the step's motion with the start statuses: what happens before a closure
+    du_open, _ = _solve_linear(model, status, sgn, dn, dt, f_ext)
+    was_closed = status != Status.OPEN
+    theta_open = _closing_fraction(dn, dn + model.cnT @ du_open, ~was_closed)
+    step = (model, dn, dt, f_ext, tie, gripped, theta_open, model.ctT @ du_open, was_closed)
     best = _settle(step, status.copy(), sgn.copy(), load, max_iter)
     it = best[-1]
     for guess in _sticking_starts(best[1], status, dn >= -tie / float(model.kn.mean())):
@@ -406,15 +423,16 @@ def _settle(step, guess, gsgn, load, max_iter):
     All that the trial quantities call for at once; once a set of statuses
     repeats, one contact at a time (round robin); where one contact alone
     flips back and forth, jointly with a neighbour (:func:`_joint_flip`).
-    The closing fractions are iterated with the statuses.
+    The pre-closure shifts (:func:`_pre_closure_shift`) are iterated with the statuses.
     """
     seen = set()
     single, cursor, flips = False, -1, []
-    frac = np.ones(guess.size)
+    shift = np.zeros(guess.size)
+    scale = FRACTION_TOL * max(float(np.max(np.abs(step[7]))), np.finfo(float).tiny)
     for it in range(1, max_iter + 1):
-        du, new, nsgn, dn1, dt1, changed, nfrac = _try(step, guess, gsgn, frac)
-        moved = np.max(np.abs(nfrac - frac)) > FRACTION_TOL
-        frac = nfrac
+        du, new, nsgn, dn1, dt1, changed, nshift = _try(step, guess, gsgn, shift)
+        moved = np.max(np.abs(nshift - shift)) > scale
+        shift = nshift
         if not changed.any():
             if not moved:
                 return du, new, nsgn, dn1, dt1, it
@@ -430,7 +448,7 @@ def _settle(step, guess, gsgn, load, max_iter):
         k = cursor = int(after[0] if after.size else idx[0])
         flips.append(k)
         if flips[-3:] == [k, k, k]:
-            joint = _joint_flip(step, guess, gsgn, frac, k)
+            joint = _joint_flip(step, guess, gsgn, shift, k)
             if joint is not None:
                 guess, gsgn = joint
                 continue

@@ -20,22 +20,21 @@ interpolant* between its grid points:
 * at the midpoints of steps that contain no event the interpolant is exact
   (relative 1e-9): the error is concentrated in the event steps.
 
-A frictional contact that *closes* (or a slip->stick change not at a grid
-point) inside a step charges its tangential spring with the motion from the
-step's start to the change, an error proportional to that distance (<= h)
-that persists in Dt.  Measured (slow test, seed 5, a closure at 0.18952 P0 on
-unloading): grid error 4.3e-9, 8.2e-10, 8.2e-10 at 50/100/200 steps -- the
-closure lies 0.00248, 0.00048, 0.00048 P0 below the start of its step, and
-the errors are in that ratio (measured before the closing fraction of
-:func:`pwl.reference._closing_fraction`; with it: 5.9e-7, 2.6e-7, 1.6e-7).
+A slip->stick change inside a step charges the tangential spring with the
+motion before the change, an error proportional to the step that persists
+in Dt: on 25-disk seed 7 (contact 42 sticks as contact 0 slides, at
+0.02003 P0 on unloading) the grid error is 1.9e-4, 9.5e-5, 4.7e-5 of the
+gamma scale at 50/100/200 steps, first order.  A closure is exact at the
+grid points (the pre-closure motion is taken off the spring).
 
 Seeds 1-20 of 25 disks (0 -> 0.2 P0 -> 0), measured: every reference run
 settles, the sliding counts match at every grid point off the event steps,
-and the largest grid error is below 2e-4 of the gamma scale except seed 11
-(1.9e-3, 6e-4, 6e-4: closures where the closing changes the gap's own
-rate, see the reference's docstring).  Seed 7 needs the joint flip (contact
-0 slides as contact 42 sticks); seeds 2 and 10 the most-sticking choice
-(a wedged disk locks as a strut, as in the event solver).
+and the grid error is below 1e-8 of the gamma scale except seeds 7 and 11
+(slip->stick inside steps; seed 11: 1.9e-3, 6e-4, 6e-4, below h / P0 of the
+scale).  Seed 7 needs the joint flip (contact 0 slides as contact 42
+sticks); seeds 2 and 10 the most-sticking choice (a wedged disk locks as a
+strut, as in the event solver); seed 9 a contact whose slip sign flips back
+and forth to be tried stuck.
 """
 import numpy as np
 import pytest
@@ -198,14 +197,29 @@ def test_wedged_disk_takes_the_most_sticking_branch(monkeypatch):
     assert loose["grid_err"] > 1e-2 * loose["scale"]
 
 
+def test_slip_to_stick_inside_a_step_is_first_order():
+    """25 disks, seed 7: the grid error of a slip->stick change inside a step halves with the step."""
+    packing = pwl.prepare(25, seed=7)
+    protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
+    result = run(packing, protocol)
+    assert any(e["kind"] == "slip_to_stick" and e["cause"] != "reversal" for e in result.events)
+    cs = [_compare(packing, protocol, result, n) for n in STEPS]
+    errs = np.array([c["grid_err"] / c["scale"] for c in cs])
+    assert errs[0] > 1e-6  # a real O(h) error, not round-off
+    order = np.log2(errs[:-1] / errs[1:])  # STEPS double
+    assert np.all((order > 0.8) & (order < 1.2)), (errs, order)
+    for c in cs:
+        assert not c["mismatches"], c["mismatches"][:5]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [2, 4, 5, 7, 10])
+@pytest.mark.parametrize("seed", [2, 4, 5, 8, 9, 11])
 def test_reference_other_packings(seed):
-    """Packings with openings/closures: grid error bounded by C h, counts match off events."""
+    """Packings with openings, closures, wedged disks: grid error <= (h / P0) x scale, counts match."""
     packing = pwl.prepare(25, seed=seed)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     result = run(packing, protocol)
     cs = [_compare(packing, protocol, result, n) for n in STEPS]
     for c in cs:
-        assert c["grid_err"] <= 1e-3 * c["scale"]
+        assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"]
         assert not c["mismatches"], c["mismatches"][:5]
