@@ -13,8 +13,10 @@ segment, no event detection) and compares:
   reference's grid loads, the event-driven gamma interpolated linearly
   within its piece (pieces.csv);
 * **sliding-count mismatches**: the grid loads, at the end of steps that
-  contain no event load, where the reference's number of sliding contacts
-  differs from the piece's ``n_sliding``.
+  neither contain an event load nor lie next to one, where the reference's
+  number of sliding contacts differs from the piece's ``n_sliding``.  (An
+  ``O(h)`` error in a tangential spring, from a slip->stick change inside
+  a step, moves the reference's later events by up to about a step.)
 
 The bound: the reference is exact at its grid points for steps without a
 status change, and for steps whose only changes are stick->slip, openings
@@ -170,7 +172,8 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
         if k == 0:
             continue
         a, b = loads[k - 1], loads[k]
-        if np.any((ev_loads >= min(a, b) - tol) & (ev_loads <= max(a, b) + tol)):
+        near = abs(b - a) + tol  # the step of an event and the steps next to it
+        if np.any((ev_loads >= min(a, b) - near) & (ev_loads <= max(a, b) + near)):
             continue
         checked += 1
         if ref[k].n_sliding != got[1]:

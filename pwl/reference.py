@@ -237,8 +237,9 @@ def _trial_status(model: Model, dn, dt, du, tie):
     """Statuses, signs and end values read from the trial quantities of ``du``."""
     dn1 = dn + model.cnT @ du
     dt_tr = dt + model.ctT @ du
-    # a gap within round-off of zero stays closed (at zero force): a disk
-    # squeezed between sliding contacts sits at gap ~0 of either sign
+    # a gap within the slip tie of zero stays closed (at zero force): a disk
+    # squeezed between sliding contacts sits at a gap of either sign, of the
+    # tether's size
     closed = dn1 < tie / float(model.kn.mean())
     grip = _gripping(model, closed)
     fn1 = np.where(closed, np.maximum(-model.kn * dn1, 0.0), 0.0)
@@ -315,16 +316,19 @@ def _joint_flip(step, guess, gsgn, shift, k):
     and forth: neither of its statuses is consistent with the others, the
     consistent set changes a second contact with it (one slides as the
     other sticks).  A contact whose slip sign flips back and forth is first
-    tried alone, stuck.  Then tried: each closed frictional contact sharing a disk
-    with ``k``, to the other of stick / slip (both slip signs), with ``k``
-    in either of its two statuses.
+    tried alone, stuck.  Then tried: each closed frictional contact (those
+    sharing a disk with ``k`` first; the pair can be far apart), to the
+    other of stick / slip (both slip signs), with ``k`` in either of its
+    two statuses.
     """
     model = step[0]
     p = model.packing
     ends = [d for d in (p.contacts_i[k], p.contacts_j[k]) if d >= 0]
     near = np.isin(p.contacts_i, ends) | np.isin(p.contacts_j, ends)
-    near &= (guess != Status.OPEN) & model.frictional
-    near[k] = False
+    other = (guess != Status.OPEN) & model.frictional
+    other[k] = False
+    # neighbours first, then the rest: a swap can pair contacts far apart
+    partners = np.concatenate([np.flatnonzero(other & near), np.flatnonzero(other & ~near)])
     kst, ksg = _try(step, guess, gsgn, shift)[1:3]
     if guess[k] == Status.SLIP and kst[k] == Status.SLIP:  # slides back and forth: try it stuck
         g = guess.copy()
@@ -332,7 +336,7 @@ def _joint_flip(step, guess, gsgn, shift, k):
         if not _try(step, g, gsgn, shift)[5].any():
             return g, gsgn.copy()
     for k_status, k_sign in ((guess[k], gsgn[k]), (kst[k], ksg[k])):
-        for c in np.flatnonzero(near):
+        for c in partners:
             alts = ([(Status.SLIP, 1.0), (Status.SLIP, -1.0)] if guess[c] == Status.STICK
                     else [(Status.STICK, 1.0)])
             for c_status, c_sign in alts:
@@ -376,9 +380,18 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
     was_closed = status != Status.OPEN
     theta_open = _closing_fraction(dn, dn + model.cnT @ du_open, ~was_closed)
     step = (model, dn, dt, f_ext, tie, gripped, theta_open, model.ctT @ du_open, was_closed)
-    best = _settle(step, status.copy(), sgn.copy(), load, max_iter)
+    zero_force = dn >= -tie / float(model.kn.mean())
+    try:
+        best = _settle(step, status.copy(), sgn.copy(), load, max_iter)
+    except SolverError:
+        # no fixed point from the start statuses: start again with the
+        # zero-force frictional contacts (closed, or closing in the step)
+        # stuck; a wedged disk can have no squeezed solution at all
+        near = zero_force & model.frictional & ((status != Status.OPEN) | ~np.isnan(theta_open))
+        guess = np.where(near, Status.STICK, status).astype(np.int8)
+        best = _settle(step, guess, sgn.copy(), load, max_iter)
     it = best[-1]
-    for guess in _sticking_starts(best[1], status, dn >= -tie / float(model.kn.mean())):
+    for guess in _sticking_starts(best[1], status, zero_force):
         try:  # a start that does not settle soon is dropped: the first fixed point stands
             alt = _settle(step, guess, best[2].copy(), load, min(max_iter, ALT_MAX_ITER))
         except SolverError:
@@ -421,8 +434,9 @@ def _settle(step, guess, gsgn, load, max_iter):
     """Iterate statuses from ``guess`` to a fixed point: ``(du, status, sgn, dn1, dt1, iterations)``.
 
     All that the trial quantities call for at once; once a set of statuses
-    repeats, one contact at a time (round robin); where one contact alone
-    flips back and forth, jointly with a neighbour (:func:`_joint_flip`).
+    repeats, one contact at a time (round robin; a sliding contact whose
+    sign alone changes is tried stuck); where one contact alone flips back
+    and forth, jointly with a neighbour (:func:`_joint_flip`).
     The pre-closure shifts (:func:`_pre_closure_shift`) are iterated with the statuses.
     """
     seen = set()
@@ -453,7 +467,10 @@ def _settle(step, guess, gsgn, load, max_iter):
                 guess, gsgn = joint
                 continue
         guess, gsgn = guess.copy(), gsgn.copy()
-        guess[k], gsgn[k] = new[k], nsgn[k]
+        if guess[k] == Status.SLIP and new[k] == Status.SLIP:  # only its slip sign changes:
+            guess[k] = Status.STICK  # the slip direction is undecided, so try it stuck
+        else:
+            guess[k], gsgn[k] = new[k], nsgn[k]
     raise SolverError(f"incremental reference: active-set iteration did not settle in {max_iter} "
                       f"iterations at dsig={load:.17g} (statuses keep changing; try a smaller step)")
 

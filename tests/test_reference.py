@@ -82,7 +82,7 @@ def _compare(packing, protocol, result, n):
     ev_loads = np.array([e["dsig"] for e in result.events])
     tol = 1e-12 * packing.pressure
     out = {"loads": loads, "seg": seg, "ref": ref, "grid_err": grid_err, "scale": scale,
-           "h": abs(protocol.points[1] - protocol.points[0]) / n}
+           "h": float(np.max(np.abs(np.diff(protocol.points)))) / n}  # the longest step
     # interpolant of the reference at the event loads (inside their steps)
     kink_err = []
     for e in result.events:
@@ -104,6 +104,12 @@ def _compare(packing, protocol, result, n):
         m = 0.5 * (a + b)
         ge, _, _ = _event_gamma(result.pieces, seg[k], m)
         mid_err = max(mid_err, abs(0.5 * (g_ref[k - 1] + g_ref[k]) - ge))
+        # sliding counts: away from events means also not in the steps next
+        # to one; an O(h) error in Dt (a slip->stick inside an earlier step)
+        # moves the reference's later events by up to about a step
+        h = abs(b - a)
+        if np.any((ev_loads >= min(a, b) - h - tol) & (ev_loads <= max(a, b) + h + tol)):
+            continue
         _, n_sl, ms = _event_gamma(result.pieces, seg[k], b)
         checked += 1
         if ref[k].n_sliding != n_sl or abs(ref[k].ms - ms) > 1e-12:
@@ -150,7 +156,8 @@ def test_gamma_agrees_with_error_of_order_step(case, comparisons):
 
 def test_sliding_count_matches_away_from_events(comparisons):
     for c in comparisons:
-        assert c["checked"] > 0.8 * (c["loads"].size - 1)
+        # most grid points are checked: all but the steps at and next to the events
+        assert c["checked"] > 0.7 * (c["loads"].size - 1)
         assert not c["mismatches"], c["mismatches"][:5]
 
 
@@ -222,4 +229,19 @@ def test_reference_other_packings(seed):
     cs = [_compare(packing, protocol, result, n) for n in STEPS]
     for c in cs:
         assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"]
+        assert not c["mismatches"], c["mismatches"][:5]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 19])
+def test_reference_full_cycle(seed):
+    """A full cycle (0, A, -A, 0): seed 11 needs a swap of two contacts far apart
+    (10 sticks as 44 slides), seed 19 a contact whose slip sign alone flips, tried stuck."""
+    from pwl.protocol import sine
+    packing = pwl.prepare(25, seed=seed)
+    protocol = sine(0.2 * packing.pressure, 1)
+    result = run(packing, protocol)
+    for n in STEPS:
+        c = _compare(packing, protocol, result, n)
+        assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
         assert not c["mismatches"], c["mismatches"][:5]
