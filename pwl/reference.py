@@ -33,7 +33,11 @@ documented convention (:func:`pwl.rates.carry`): no friction on the
 contacts of rattlers (:meth:`pwl.model.Model.structure` of the trial
 closed set), so the tether gives the least translation that keeps their
 gaps shut, and no rotation.  The tether leaves an equilibrium residual of
-relative order ``TETHER * |du| / overlap``, about 1e-11 here.
+relative order ``TETHER * |du| / overlap``, about 1e-11 here.  A gap within
+the slip tie of zero counts as closed at zero force (a squeezed disk sits
+at a gap of the tether's size, of either sign), except on a rattler, whose
+contact opens at any positive gap (its pusher recedes; the tether must not
+drag it back).
 
 Several solutions.  With friction the finite-step problem can have more
 than one solution: a disk wedged at zero force between two neighbours can
@@ -73,6 +77,18 @@ persists in ``Dt``.  Measured on the 25-disk packings of seeds 1-20
 on seeds 7 and 11, whose slip->stick changes inside steps give errors that
 halve with the step.  Between grid points the reference is linear, so near
 any kink of the exact path its interpolant is off by ``O(step)`` as well.
+
+Known limits (full cycles 0 -> A -> -A -> 0, A = 0.2 P0, same seeds, 50
+steps per segment): 16 of 20 agree (sliding counts and gamma to h / P0 of
+its scale; seed 8 has an instability and a failure, which the event
+solver logs and the reference cannot follow).  Seed 7 does not settle at
+-0.1965 P0, where three contacts change at once, two of them at zero
+force.  Seeds 6 and 13: when a disk loses its load its contact forces
+vanish together, and which of its contacts stay shut at zero force (it is
+then a rattler) is a convention; the reference and the solver can keep
+different ones, and where the disk re-engages the paths differ (seed 6:
+1.2e-2 of the gamma scale after the second reversal; seed 13: sliding
+counts differ by one on the zero-force contacts of such a disk).
 """
 from __future__ import annotations
 
@@ -239,9 +255,12 @@ def _trial_status(model: Model, dn, dt, du, tie):
     dt_tr = dt + model.ctT @ du
     # a gap within the slip tie of zero stays closed (at zero force): a disk
     # squeezed between sliding contacts sits at a gap of either sign, of the
-    # tether's size
+    # tether's size.  Not on a rattler: a positive gap there is the tether
+    # holding it back as its pusher recedes, and the contact opens.
     closed = dn1 < tie / float(model.kn.mean())
     grip = _gripping(model, closed)
+    closed &= grip | ~model.frictional | (dn1 < 0)
+    grip &= closed
     fn1 = np.where(closed, np.maximum(-model.kn * dn1, 0.0), 0.0)
     ft_tr = model.kt * np.abs(dt_tr)
     slide = grip & (ft_tr > model.mu * fn1 + tie)

@@ -34,7 +34,8 @@ and the grid error is below 1e-8 of the gamma scale except seeds 7 and 11
 scale).  Seed 7 needs the joint flip (contact 0 slides as contact 42
 sticks); seeds 2 and 10 the most-sticking choice (a wedged disk locks as a
 strut, as in the event solver); seed 9 a contact whose slip sign flips back
-and forth to be tried stuck.
+and forth to be tried stuck.  Full cycles: see the known limits in the
+docstring of :mod:`pwl.reference` (16 of the 20 agree).
 """
 import numpy as np
 import pytest
@@ -233,10 +234,12 @@ def test_reference_other_packings(seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [11, 19])
+@pytest.mark.parametrize("seed", [3, 11, 19])
 def test_reference_full_cycle(seed):
-    """A full cycle (0, A, -A, 0): seed 11 needs a swap of two contacts far apart
-    (10 sticks as 44 slides), seed 19 a contact whose slip sign alone flips, tried stuck."""
+    """A full cycle (0, A, -A, 0): seed 3 a rattler whose pusher recedes (its
+    contact must open, not drag it back); seed 11 a swap of two contacts far
+    apart (10 sticks as 44 slides); seed 19 a contact whose slip sign alone
+    flips, tried stuck."""
     from pwl.protocol import sine
     packing = pwl.prepare(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
