@@ -19,10 +19,10 @@ It is solved by a primal-dual active-set (semi-smooth Newton) iteration:
 for guessed statuses the equilibrium is linear in ``du`` (assembled and
 solved with ``scipy.sparse.linalg.splu``), the statuses are then re-read
 from the trial quantities, until they repeat.  Once a set of statuses
-repeats, one contact changes at a time (round robin); where one contact
-alone flips back and forth, a neighbour flips with it (two contacts must
-swap: one slides as the other sticks).  A gap within round-off of zero
-counts as closed at zero force.
+repeats, one contact changes at a time (round robin; a sliding contact
+whose sign alone changes is tried stuck); where one contact alone flips
+back and forth, a second contact flips with it (two contacts must swap:
+one slides as the other sticks; neighbours are tried first).
 
 Zero-force disks.  Every disk dof has a tether, :data:`TETHER` times the
 mean Kn, on its increment: a disk the closed set cannot hold moves with
@@ -47,8 +47,8 @@ rattler is admissible.  The reference takes the *most-sticking* one: from
 the first fixed point, further fixed points are sought from starts in
 which its loose zero-force contacts stick (:func:`_sticking_starts`), and
 the one with fewest sliding plus open contacts is kept.  On 25-disk seeds
-2 and 10 this decides between a 4 % (seed 2) or 16 % (seed 10) difference
-in gamma, and the event solver's LCP takes the same branch.
+2 and 10 the other branch is 3.7 % (seed 2) or 16 % (seed 10) off in
+gamma, and the event solver's LCP takes the same branch as the reference.
 
 Closures.  A contact that closes inside a step loads its tangential
 spring only with the motion after it closes: before that, the step moves
@@ -109,7 +109,7 @@ MAX_STICKING_STARTS = 6
 """Loose zero-force contacts of a step tried one at a time as sticking starts."""
 ALT_MAX_ITER = 40
 """Active-set iterations allowed from a sticking start before it is dropped."""
-FRACTION_TOL = 1e-12
+SHIFT_TOL = 1e-12
 """Change of a pre-closure shift below which it counts as settled, relative to the
 largest tangential motion of the step."""
 
@@ -276,7 +276,7 @@ def _closing_fraction(dn, dn1, was_open):
     """``theta = dn / (dn - dn1)``: where in the step a gap ``dn > 0`` reaches 0, if it ends at ``dn1``.
 
     NaN where the contact does not close: closed at the start (``was_open``
-    false: a gap within round-off of zero counts as closed) or open at the end.
+    false: a gap within the slip tie of zero counts as closed) or open at the end.
     """
     closing = was_open & (dn > 0) & (dn1 < 0)
     return np.where(closing, dn / np.where(closing, dn - dn1, 1.0), np.nan)
@@ -312,7 +312,7 @@ def _pre_closure_shift(step, status, dn1):
     """
     model, dn, _, _, _, gripped, theta_open, pre_t, was_closed = step
     closed = status != Status.OPEN
-    theta = np.where(np.isnan(theta_open), _closing_fraction(dn, dn1, ~gripped & ~was_closed), theta_open)
+    theta = np.where(np.isnan(theta_open), _closing_fraction(dn, dn1, ~was_closed), theta_open)
     theta = np.where(closed, theta, np.nan)
     starting = _gripping(model, closed) & ~gripped & model.frictional & np.isnan(theta)
     if starting.any() and not np.all(np.isnan(theta)):
@@ -329,7 +329,7 @@ def _pre_closure_shift(step, status, dn1):
 
 
 def _joint_flip(step, guess, gsgn, shift, k):
-    """Statuses consistent after flipping contact ``k`` together with a neighbour, or None.
+    """Statuses consistent after flipping contact ``k`` together with a second contact, or None.
 
     Used when the single flips settle into contact ``k`` alone flipping back
     and forth: neither of its statuses is consistent with the others, the
@@ -455,13 +455,13 @@ def _settle(step, guess, gsgn, load, max_iter):
     All that the trial quantities call for at once; once a set of statuses
     repeats, one contact at a time (round robin; a sliding contact whose
     sign alone changes is tried stuck); where one contact alone flips back
-    and forth, jointly with a neighbour (:func:`_joint_flip`).
+    and forth, jointly with a second contact (:func:`_joint_flip`).
     The pre-closure shifts (:func:`_pre_closure_shift`) are iterated with the statuses.
     """
     seen = set()
     single, cursor, flips = False, -1, []
     shift = np.zeros(guess.size)
-    scale = FRACTION_TOL * max(float(np.max(np.abs(step[7]))), np.finfo(float).tiny)
+    scale = SHIFT_TOL * max(float(np.max(np.abs(step[7]))), np.finfo(float).tiny)
     for it in range(1, max_iter + 1):
         du, new, nsgn, dn1, dt1, changed, nshift = _try(step, guess, gsgn, shift)
         moved = np.max(np.abs(nshift - shift)) > scale

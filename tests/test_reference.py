@@ -223,7 +223,12 @@ def test_slip_to_stick_inside_a_step_is_first_order():
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [2, 4, 5, 8, 9, 11])
 def test_reference_other_packings(seed):
-    """Packings with openings, closures, wedged disks: grid error <= (h / P0) x scale, counts match."""
+    """Packings with openings, closures, wedged disks: counts match, and the grid error is first order.
+
+    The bound is C h with C = gamma scale / P0 (the O(h) of a slip->stick
+    change inside a step; seed 11 at 50 steps: 1.9e-3 of the scale against
+    4e-3); the other seeds are exact at the grid points to 1e-8.
+    """
     packing = pwl.prepare(25, seed=seed)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     result = run(packing, protocol)
