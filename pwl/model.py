@@ -127,6 +127,10 @@ class Model:
     def structure(self, closed: np.ndarray):
         """Effective closed contacts and pinned dofs of a closed set.
 
+        The result of the last call is kept and returned again (read-only
+        arrays) when the same closed set is asked for once more, which is
+        most calls: an event asks for one closed set several times.
+
         Disks that the closed set leaves without load (fewer than two closed
         contacts with the wall-anchored network, :func:`~pwl.contacts.find_rattlers_fast`)
         become *dynamic rattlers*: all three of their dofs are pinned and
@@ -141,6 +145,17 @@ class Model:
         rattler : ndarray of bool, shape (N,)
             Dynamic rattlers, the prepared packing's rattlers among them.
         """
+        key = np.asarray(closed, dtype=bool).tobytes()
+        last = self.__dict__.get("_structure_last")
+        if last is not None and last[0] == key:
+            return last[1]
+        out = self._structure(closed)
+        for a in out:
+            a.setflags(write=False)
+        object.__setattr__(self, "_structure_last", (key, out))  # a cache, not state: frozen stays true
+        return out
+
+    def _structure(self, closed: np.ndarray):
         p = self.packing
         rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed)
         i, j = p.contacts_i, p.contacts_j
