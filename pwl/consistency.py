@@ -214,12 +214,12 @@ def _decide_local(model, rs, v, status, apex, apex_closed, local, vscale):
     into closes too (a few rounds, for chains of rattlers).
     """
     ac = apex_closed.copy()
-    ac[local] = model.cnT[apex[local]] @ v <= vscale
+    ac[local] = (model.cnT @ v)[apex[local]] <= vscale  # full product: no sparse row slicing
     closed_after = status != Status.OPEN
     for _ in range(MAX_CARRY_ROUNDS):
         closed_after[apex] = ac
         v_moved = rs.carry(v, closed_after & ~rs.effective)
-        hit = local & ~ac & (model.cnT[apex] @ v_moved < -vscale)
+        hit = local & ~ac & ((model.cnT @ v_moved)[apex] < -vscale)
         if not hit.any():
             break
         ac[hit] = True
@@ -244,7 +244,8 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     if np.unique(a[slide]).size < a[slide].size:
         return None, res, None  # both branches of one apex contact: degenerate, reject
     v = rs.velocities(a[slide], s[slide], res.z[slide], direction)
-    vscale = tol.rate * max(np.abs(model.cnT @ v).mean(), 1e-300)
+    vn_all = model.cnT @ v
+    vscale = tol.rate * max(np.abs(vn_all).mean(), 1e-300)
     if local is not None and local.any():
         apex_closed = _decide_local(model, rs, v, status, apex, apex_closed, local, vscale)
         rs.set_closed(apex[local], apex_closed[local])  # no change of H_e (see _local)
@@ -254,7 +255,8 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     closed_after[apex] = apex_closed
     carried = closed_after & ~rs.effective
     v_moved = rs.carry(v, carried) if carried.any() else v
-    vn = np.where(carried[apex], model.cnT[apex] @ v, model.cnT[apex] @ v_moved)
+    vn_moved = model.cnT @ v_moved if carried.any() else vn_all
+    vn = np.where(carried[apex], vn_all[apex], vn_moved[apex])
     ok = np.where(apex_closed, vn <= vscale, vn >= -vscale)
     if not ok.all():
         return None, res, ~ok
