@@ -221,7 +221,7 @@ def _solve_linear(model: Model, status, sgn, dn, dt, f_ext):
     du = lu.solve(rhs)
     if not np.all(np.isfinite(du)):
         raise SolverError("incremental reference: non-finite increment (singular step matrix)")
-    return du, closed
+    return du
 
 
 def _tether(model: Model) -> np.ndarray:
@@ -291,7 +291,7 @@ def _try(step, guess, gsgn, shift):
     returned one that of the new statuses.
     """
     model, dn, dt, f_ext, tie = step[:5]
-    du, _ = _solve_linear(model, guess, gsgn, dn, dt - shift, f_ext)
+    du = _solve_linear(model, guess, gsgn, dn, dt - shift, f_ext)
     new, nsgn, dn1, dt1 = _trial_status(model, dn, dt - shift, du, tie)
     changed = (new != guess) | ((new == Status.SLIP) & (nsgn != gsgn))
     return du, new, nsgn, dn1, dt1, changed, _pre_closure_shift(step, new, dn1)
@@ -393,10 +393,10 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
     dt = np.where(status != Status.OPEN, dt, 0.0)
     f_ext = model.external_force(load)
     tie = tol * model.force_scale
-    gripped = _gripping(model, status != Status.OPEN)
-    # the step's motion with the start statuses: what happens before a closure
-    du_open, _ = _solve_linear(model, status, sgn, dn, dt, f_ext)
     was_closed = status != Status.OPEN
+    gripped = _gripping(model, was_closed)
+    # the step's motion with the start statuses: what happens before a closure
+    du_open = _solve_linear(model, status, sgn, dn, dt, f_ext)
     theta_open = _closing_fraction(dn, dn + model.cnT @ du_open, ~was_closed)
     step = (model, dn, dt, f_ext, tie, gripped, theta_open, model.ctT @ du_open, was_closed)
     zero_force = dn >= -tie / float(model.kn.mean())

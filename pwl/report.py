@@ -555,12 +555,12 @@ def write_report(rundir, eps=None) -> Path:
     """Write ``RUNDIR/report.json`` and ``RUNDIR/report.md``, and the same
     numbers as the ``report`` field of ``summary.json``; return the path of
     ``report.md``."""
-    from .runlog import write_json
+    from .runlog import read_json, write_json
 
     r = measure(rundir, eps)
     rundir = Path(rundir)
     (rundir / "report.json").write_text(json.dumps(r, indent=1) + "\n", encoding="utf-8")
-    summary = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
+    summary = read_json(rundir / "summary.json")
     write_json(rundir / "summary.json", {**summary, "report": r})
     md = rundir / "report.md"
     md.write_text(_markdown(r), encoding="utf-8")
