@@ -26,8 +26,8 @@ from pwl.tolerances import DEFAULT
 from _dense import dense_c, dense_rates, violations
 
 
-def _checked_run(packing, protocol, **kw):
-    """Run with a dense consistency check after every event."""
+def _checked_run(packing, protocol, every_event=True, **kw):
+    """Run with a dense consistency check after every event (or only at reversals)."""
     model = build_model(packing)
     C = dense_c(model)
     found, reversals = [], []
@@ -35,11 +35,12 @@ def _checked_run(packing, protocol, **kw):
     def check(state):
         if state.finished:
             return
-        d = protocol.direction(state.segment)
-        v = violations(model, state, d, C)
-        if v:
-            found.append((state.n_events, state.dsig, v))
-        if any(abs(state.dsig - x) == 0 for x in protocol.points[1:-1]):
+        at_reversal = any(abs(state.dsig - x) == 0 for x in protocol.points[1:-1])
+        if every_event or at_reversal:
+            v = violations(model, state, protocol.direction(state.segment), C)
+            if v:
+                found.append((state.n_events, state.dsig, v))
+        if at_reversal:
             reversals.append(state)
 
     result = run(packing, protocol, progress=check, **kw)
@@ -49,6 +50,13 @@ def _checked_run(packing, protocol, **kw):
 @pytest.fixture(scope="module")
 def run50(packing50):
     return _checked_run(packing50, sine(0.2 * packing50.pressure, 2))
+
+
+@pytest.fixture(scope="module")
+def run100():
+    """100 disks, seed 1: its first reversal keeps one contact sliding."""
+    p = pwl.prepare(100, 1)
+    return _checked_run(p, sine(0.2 * p.pressure, 1))
 
 
 @pytest.mark.parametrize("n,seed", [(50, 3), (100, 2)])
@@ -79,12 +87,22 @@ def test_run50_consistent_balanced_and_energy_conserving(run50):
             assert secant == pytest.approx(row["k"], rel=1e-6)
 
 
-def test_reversal_keeps_only_necessary_sliders(run50):
-    """After a reversal a contact may slide only if sticking it violates Fs >= 0."""
-    result, model, _, reversals = run50
-    assert reversals
+def _sliders_after_reversals(model, reversals):
+    """Contacts sliding right after each reversal, each checked to be necessary.
+
+    The paper (after Eq. 17) predicts that every sliding contact sticks when the
+    load reverses, since all rates change sign under the old S, and names two
+    reasons why Ms may still not vanish: zero-force contacts, and contacts that
+    slide again because the others stuck.  A contact sliding after a reversal
+    is necessary when the all-stick statuses would drive it out of the Coulomb
+    cone (dFs < 0, dense solve of Eq. 17): then no consistent status set with
+    zero sliders exists at that reversal, and a solver that reported zero would
+    be wrong.
+    """
+    counts = []
     for state in reversals:
         slip = np.flatnonzero(state.status == Status.SLIP)
+        counts.append(slip.size)
         if slip.size == 0:
             continue
         d = -1.0 if state.dsig > 0 else 1.0
@@ -93,6 +111,29 @@ def test_reversal_keeps_only_necessary_sliders(run50):
         for a in slip:
             dfs = model.mu[a] * (-model.kn[a] * vn[a]) + state.sgn[a] * (-model.kt[a] * ddt[a])
             assert dfs < 0, f"contact {a} slides after the reversal although sticking is consistent"
+    return counts
+
+
+def test_reversal_keeps_only_necessary_sliders(run50, run100):
+    """After a reversal a contact may slide only if sticking it violates Fs >= 0."""
+    kept = []
+    for result, model, found, reversals in (run50, run100):
+        assert found == []
+        assert len(reversals) >= 2
+        kept += _sliders_after_reversals(model, reversals)
+    # 100/seed 1 keeps a slider at its first reversal, so the check above ran
+    assert max(kept) > 0
+
+
+@pytest.mark.slow
+def test_reversals_of_the_400_disk_demo():
+    """The issue-3 case (400 disks, seed 1, A = 0.2 P0, two cycles): every slider
+    left after a reversal is one that the LCP cannot stick."""
+    p = pwl.prepare(400, 1)
+    result, model, found, reversals = _checked_run(p, sine(0.2 * p.pressure, 2), every_event=False)
+    assert result.summary["finished"] and found == []
+    counts = _sliders_after_reversals(model, reversals)
+    assert len(counts) == 4 and max(counts) > 0
 
 
 @pytest.mark.parametrize("n,seed", [(50, 1), (100, 2)])
