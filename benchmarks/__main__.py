@@ -1,77 +1,197 @@
-"""Solver benchmark: wall time of the exact path on prepared packings.
+"""Solver benchmark: one cycle of the exact path after the first loading quarter.
 
 Usage::
 
-    python -m benchmarks [--sizes 100 400] [--cycles 2] [--repeat 3] [-o bench.json]
+    python -m benchmarks [--sizes 100 400] [--modes woodbury refactor]
+                         [--repeat 3] [--timeout 1800] [--cache DIR] [-o bench.json]
 
-For each size it prepares ``pwl.prepare(N, seed=1)`` (not timed), then times
-``pwl.runner.run`` over ``--cycles`` cycles of ``dsig = 0.2 P0 sin(2 pi t)``
-in both linear-algebra modes, best of ``--repeat``, and prints a table:
-events, wall time, time per event, and the Woodbury/refactor time ratio.
-Also the time of one sparse solve with the all-stick factor (the floor a
-per-event cost is compared with).
+What is measured (issue 7)
+--------------------------
+For each size ``N`` the packing ``pwl.prepare(N, seed=1)`` is read from
+``--cache`` (prepared and written there on first use; preparation is never
+timed).  Each (size, mode) runs in a fresh subprocess, so that its peak
+memory is its own:
+
+* the protocol is ``dsig = 0.2 P0 sin(2 pi t)`` for ``t`` in ``[0, 1.25]``;
+  the clock starts at the last event before the first extremum
+  (``t = 0.25``) and stops at the end, so the time and the event count are
+  those of one cycle, the reversal at its start included (best of
+  ``--repeat`` runs);
+* ``seconds_per_event`` is that time over the cycle's events;
+* ``solve_floor_seconds`` is one pair of sparse triangular solves
+  (``splu(...).solve``, the factor's forward and back substitution) with the
+  all-stick stiffness of the prepared packing, the cost floor of an event;
+  ``per_event_over_floor`` is their ratio;
+* ``peak_rss_mib`` is the subprocess's peak resident memory (packing,
+  model, factor and run together);
+* ``refactor_over_woodbury`` is the refactor time over the Woodbury time
+  (how many times faster the low-rank updates are).
+
+A run that exceeds ``--timeout`` seconds is recorded as ``"timeout"`` with
+the time limit, not waited for.  Benchmarks are not tests: the test suite
+runs this module once at a tiny size (tests/test_benchmarks.py) to check its
+output, never its speed.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import platform
+import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse.linalg as spla
 
 import pwl
-from pwl.contacts import Status
+from pwl.io.packing_json import load_packing, save_packing
 from pwl.model import build_model
 from pwl.protocol import sine
 from pwl.runner import run
 from pwl.solver import RunOptions
 
-
-def _best(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+MODES = ("woodbury", "refactor")
+AMPLITUDE = 0.2
+CYCLES = 1.25  # the first loading quarter, then one timed cycle
 
 
-def bench(n: int, cycles: float, repeat: int) -> dict:
+def cached_packing(n: int, cache: Path):
+    """``pwl.prepare(n, seed=1)``, kept as JSON in ``cache`` after the first call."""
+    path = cache / f"packing_{n}_seed1.json"
+    if path.exists():
+        return load_packing(path)
+    cache.mkdir(parents=True, exist_ok=True)
     packing = pwl.prepare(n, seed=1)
-    proto = sine(0.2 * packing.pressure, cycles)
-    row = {"n_disks": n, "cycles": cycles}
-    for mode in ("woodbury", "refactor"):
-        t, result = _best(lambda: run(packing, proto, options=RunOptions(linear_algebra=mode)), repeat)
-        row[f"{mode}_seconds"] = t
-        row["events"] = result.summary["events"]
+    save_packing(packing, path)
+    return packing
+
+
+def time_cycle(packing, mode: str) -> tuple[float, int]:
+    """Seconds and events of one cycle after the first quarter, one run.
+
+    The clock starts at the last event before the first extremum, so the
+    window holds the reversal there and the whole cycle up to ``t = 1.25``
+    (whose end closes the protocol and is no event).
+    """
+    proto = sine(AMPLITUDE * packing.pressure, CYCLES)
+    mark = {"t": time.perf_counter(), "events": 0}
+
+    def clock(state):
+        if state.segment == 0:
+            mark["t"], mark["events"] = time.perf_counter(), state.n_events
+
+    result = run(packing, proto, options=RunOptions(linear_algebra=mode), progress=clock)
+    seconds = time.perf_counter() - mark["t"]
+    return seconds, result.summary["events"] - mark["events"]
+
+
+def solve_floor(packing, repeat: int) -> float:
+    """Seconds of one forward/back substitution with the all-stick factor."""
     model = build_model(packing)
     lu = spla.splu(model.elastic_stiffness(packing.dn < 0).tocsc(), permc_spec="COLAMD")
-    t_solve, _ = _best(lambda: [lu.solve(model.gdot) for _ in range(100)], repeat)
-    row["solve_floor_seconds"] = t_solve / 100
-    row["seconds_per_event"] = row["woodbury_seconds"] / max(row["events"], 1)
-    row["woodbury_over_refactor"] = row["woodbury_seconds"] / row["refactor_seconds"]
-    return row
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            lu.solve(model.gdot)
+        best = min(best, (time.perf_counter() - t0) / 20)
+    return best
+
+
+def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
+    """The row of one (size, mode), measured in this process."""
+    packing = cached_packing(n, cache)
+    runs = [time_cycle(packing, mode) for _ in range(repeat)]
+    seconds = min(t for t, _ in runs)
+    return {"n_disks": n, "mode": mode, "seconds": seconds, "events": runs[0][1],
+            "solve_floor_seconds": solve_floor(packing, repeat),
+            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+
+
+def _subprocess_row(n: int, mode: str, repeat: int, cache: Path, timeout: float) -> dict:
+    cmd = [sys.executable, "-m", "benchmarks", "--one", str(n), mode,
+           "--repeat", str(repeat), "--cache", str(cache.resolve())]
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=True,
+                             cwd=Path(__file__).resolve().parents[1])
+    except subprocess.TimeoutExpired:
+        return {"n_disks": n, "mode": mode, "timeout": timeout}
+    except subprocess.CalledProcessError as exc:
+        raise SystemExit(f"benchmark N={n} {mode} failed:\n{exc.stderr}") from None
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def combine(rows: list[dict]) -> dict:
+    """One table row per size from its per-mode rows."""
+    by = {r["mode"]: r for r in rows}
+    w = by.get("woodbury", {})
+    out = {"n_disks": rows[0]["n_disks"]}
+    for mode, r in by.items():
+        out[f"{mode}_seconds"] = r.get("seconds", None)
+        out[f"{mode}_timeout"] = r.get("timeout", None)
+        out[f"{mode}_peak_rss_mib"] = r.get("peak_rss_mib", None)
+    if "seconds" in w:
+        out.update(events=w["events"], seconds_per_event=w["seconds"] / max(w["events"], 1),
+                   solve_floor_seconds=w["solve_floor_seconds"])
+        out["per_event_over_floor"] = out["seconds_per_event"] / w["solve_floor_seconds"]
+        if by.get("refactor", {}).get("seconds"):
+            out["refactor_over_woodbury"] = by["refactor"]["seconds"] / w["seconds"]
+    return out
+
+
+def _cell(value, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def table(rows: list[dict]) -> str:
+    head = (f"{'N':>6} {'events':>7} {'woodbury s':>11} {'refactor s':>11} {'ms/event':>9} "
+            f"{'floor ms':>9} {'/floor':>7} {'R/W':>5} {'MiB':>7}")
+    lines = [head]
+    for r in rows:
+        spe = r.get("seconds_per_event")
+        lines.append(
+            f"{r['n_disks']:>6} {_cell(r.get('events'), 'd'):>7} "
+            f"{_cell(r.get('woodbury_seconds'), '.3f'):>11} {_cell(r.get('refactor_seconds'), '.3f'):>11} "
+            f"{_cell(None if spe is None else 1e3 * spe, '.2f'):>9} "
+            f"{_cell(None if spe is None else 1e3 * r['solve_floor_seconds'], '.3f'):>9} "
+            f"{_cell(r.get('per_event_over_floor'), '.0f'):>7} {_cell(r.get('refactor_over_woodbury'), '.2f'):>5} "
+            f"{_cell(r.get('woodbury_peak_rss_mib'), '.0f'):>7}")
+        for mode in MODES:
+            if r.get(f"{mode}_timeout"):
+                lines.append(f"{'':>6} {mode} stopped after its {r[f'{mode}_timeout']:.0f} s time limit")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks")
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 400])
-    ap.add_argument("--cycles", type=float, default=2.0)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
+    ap.add_argument("--repeat", type=int, default=3, help="runs per (size, mode); the best is kept")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="seconds allowed per (size, mode)")
+    ap.add_argument("--cache", type=Path, default=Path("benchmarks/.packings"),
+                    help="directory of prepared packings (created; reused across calls)")
     ap.add_argument("-o", "--output", default=None, help="write the rows as JSON here")
+    ap.add_argument("--one", nargs=2, metavar=("N", "MODE"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    rows = [bench(n, args.cycles, args.repeat) for n in args.sizes]
-    print(f"{'N':>6} {'events':>7} {'woodbury s':>11} {'refactor s':>11} {'ms/event':>9} "
-          f"{'W/R':>5} {'solve ms':>9}")
-    for r in rows:
-        print(f"{r['n_disks']:>6} {r['events']:>7} {r['woodbury_seconds']:>11.3f} "
-              f"{r['refactor_seconds']:>11.3f} {1e3 * r['seconds_per_event']:>9.2f} "
-              f"{r['woodbury_over_refactor']:>5.2f} {1e3 * r['solve_floor_seconds']:>9.3f}")
+    if args.one:
+        print(json.dumps(measure_one(int(args.one[0]), args.one[1], args.repeat, args.cache)))
+        return 0
+    rows = []
+    for n in args.sizes:
+        cached_packing(n, args.cache)  # prepare outside the timed subprocesses
+        per_mode = []
+        for mode in args.modes:
+            print(f"N={n} {mode} ...", file=sys.stderr, flush=True)
+            per_mode.append(_subprocess_row(n, mode, args.repeat, args.cache, args.timeout))
+        rows.append(combine(per_mode))
+    print(table(rows))
     if args.output:
         with open(args.output, "w") as fh:
-            json.dump({"rows": rows, "python": platform.python_version(), "pwl": pwl.__version__}, fh, indent=1)
+            json.dump({"rows": rows, "amplitude": AMPLITUDE, "cycles_run": CYCLES,
+                       "python": platform.python_version(), "pwl": pwl.__version__}, fh, indent=1)
     return 0
 
 

@@ -1,0 +1,37 @@
+"""The benchmark runner's output (never its speed): run once at a tiny size.
+
+The per-cycle window is checked against an independent count: the events
+of a plain run of the same protocol from its first reversal row on.
+"""
+import json
+
+import pytest
+
+import pwl
+from pwl.protocol import sine
+from pwl.runner import run
+
+bench = pytest.importorskip("benchmarks.__main__")
+
+
+def test_one_cycle_row_and_cache(tmp_path):
+    out = tmp_path / "bench.json"
+    assert bench.main(["--sizes", "20", "--repeat", "1", "--cache", str(tmp_path / "c"), "-o", str(out)]) == 0
+    row = json.loads(out.read_text())["rows"][0]
+    p = pwl.prepare(20, seed=1)
+    # the cached packing is the prepared one
+    assert bench.load_packing(tmp_path / "c" / "packing_20_seed1.json").positions.tolist() == p.positions.tolist()
+    result = run(p, sine(0.2 * p.pressure, 1.25))
+    first = next(e["event"] for e in result.events if e["kind"] == "reversal")
+    assert row["events"] == result.summary["events"] - first > 0
+    assert row["woodbury_seconds"] > 0 and row["refactor_seconds"] > 0
+    assert row["seconds_per_event"] == pytest.approx(row["woodbury_seconds"] / row["events"])
+    assert row["per_event_over_floor"] == pytest.approx(row["seconds_per_event"] / row["solve_floor_seconds"])
+    assert row["refactor_over_woodbury"] == pytest.approx(row["refactor_seconds"] / row["woodbury_seconds"])
+    assert row["woodbury_peak_rss_mib"] > 10
+
+
+def test_a_run_over_its_time_limit_is_recorded_not_awaited(tmp_path, capsys):
+    assert bench.main(["--sizes", "20", "--modes", "woodbury", "--repeat", "1", "--timeout", "0.01",
+                       "--cache", str(tmp_path)]) == 0
+    assert "stopped after its 0 s time limit" in capsys.readouterr().out
