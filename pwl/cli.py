@@ -160,7 +160,7 @@ def _cmd_run(args) -> int:
         from pathlib import Path
         from .runner import run_setup
         packing, proto, _ = run_setup(Path(args.resume))
-        result = resume(args.resume, progress=_run_progress(bar, proto, packing.pressure))
+        result = resume(args.resume, progress=_run_progress(bar, proto, packing.pressure), keep_rows=False)
         outdir = args.resume
     else:
         if args.packing is None:
@@ -172,7 +172,7 @@ def _cmd_run(args) -> int:
             raise PwlInputError("--output", "missing", "give a run directory with -o RUNDIR")
         options = RunOptions(linear_algebra=args.linear_algebra, control=args.control)
         result = run(packing, proto, outdir=args.output, options=options,
-                     progress=_run_progress(bar, proto, packing.pressure))
+                     progress=_run_progress(bar, proto, packing.pressure), keep_rows=False)
         outdir = args.output
     bar.close()
     _print_run_summary(outdir, result.summary)

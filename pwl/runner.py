@@ -36,7 +36,10 @@ class RunResult:
     Attributes
     ----------
     events, pieces : list of dict
-        The log rows (as written to events.csv / pieces.csv).
+        The log rows (as written to events.csv / pieces.csv) of this call:
+        after :func:`resume`, only the rows it added; empty when the run
+        was asked not to keep them (``keep_rows=False``, the logs are then
+        on disk only and memory does not grow with the number of events).
     summary : dict
         As written to summary.json.
     state : State
@@ -70,25 +73,26 @@ class _MemorySink:
 
 
 class _DirSink(_MemorySink):
-    """Streams rows to CSV (and keeps them), writes checkpoints."""
+    """Streams rows to CSV (and keeps them if ``keep``), writes checkpoints."""
 
-    def __init__(self, outdir: Path, rows=None):
+    def __init__(self, outdir: Path, rows=None, keep=True):
         super().__init__()
-        self.outdir = outdir
+        self.outdir, self.keep = outdir, keep
         ev_rows, pc_rows = rows if rows else (None, None)
         self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows)
         self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows)
-        self.offset = (ev_rows or 0, pc_rows or 0)
 
     def piece(self, row):
-        row["index"] = self.offset[1] + len(self.piece_rows)
-        self.piece_rows.append(row)
+        row["index"] = self.pc.rows
+        if self.keep:
+            self.piece_rows.append(row)
         self.pc.write(row)
 
     def events(self, rows):
         for r in rows:
-            r["index"] = self.offset[0] + len(self.events_rows)
-            self.events_rows.append(r)
+            r["index"] = self.ev.rows
+            if self.keep:
+                self.events_rows.append(r)
             self.ev.write(r)
 
     def checkpoint(self, state: State, extra=None):
@@ -116,7 +120,7 @@ def _validate(packing, protocol, options):
 
 
 def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOptions | None = None,
-        progress=None) -> RunResult:
+        progress=None, keep_rows: bool = True) -> RunResult:
     """Follow the exact quasi-static path of a packing along a protocol.
 
     Parameters
@@ -130,6 +134,9 @@ def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOption
     options : RunOptions, optional
     progress : callable, optional
         Called as ``progress(state)`` after every event.
+    keep_rows : bool, default True
+        With ``outdir``, False keeps the log rows on disk only (the CLI's
+        choice), so that memory stays proportional to the packing.
 
     Returns
     -------
@@ -151,7 +158,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOption
                                          "protocol": protocol.to_dict(),
                                          "options": _options_dict(options),
                                          "packing": packing_to_dict(packing)})
-        sink = _DirSink(outdir)
+        sink = _DirSink(outdir, keep=keep_rows)
     state = initial_state(model, protocol)
     sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": ""})
     return _finish(model, protocol, options, sink, state, progress, outdir, {})
@@ -197,8 +204,11 @@ def run_setup(outdir: Path):
         raise _damaged(outdir, exc) from None
 
 
-def resume(outdir, progress=None) -> RunResult:
-    """Continue a run from its last checkpoint (logs truncated to it)."""
+def resume(outdir, progress=None, keep_rows: bool = True) -> RunResult:
+    """Continue a run from its last checkpoint (logs truncated to it).
+
+    ``keep_rows`` as in :func:`run`; kept rows are those this call adds.
+    """
     outdir = Path(outdir)
     packing, protocol, options = run_setup(outdir)
     try:
@@ -212,7 +222,7 @@ def resume(outdir, progress=None) -> RunResult:
     except (KeyError, TypeError, ValueError, OSError) as exc:
         raise _damaged(outdir, exc) from None
     model = build_model(packing, options.control)
-    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]))
+    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]), keep=keep_rows)
     return _finish(model, protocol, options, sink, state, progress, outdir, sc)
 
 

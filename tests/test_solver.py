@@ -183,6 +183,17 @@ def test_resume_is_bit_identical(packing50, tmp_path):
         assert a[key] == b[key], key
 
 
+def test_rows_on_disk_only_write_the_same_logs(packing50, tmp_path):
+    """keep_rows=False (the CLI's choice) keeps no rows in memory and writes the same bytes."""
+    proto = sine(0.2 * packing50.pressure, 1)
+    kept = run(packing50, proto, outdir=tmp_path / "a")
+    lean = run(packing50, proto, outdir=tmp_path / "b", keep_rows=False)
+    assert kept.events and lean.events == [] and lean.pieces == []
+    for name in ("events.csv", "pieces.csv"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert lean.summary["counts"] == kept.summary["counts"]
+
+
 def test_summary_costs_add_up(run50):
     s = run50[0].summary
     c = s["costs"]
