@@ -16,7 +16,8 @@ segment, no event detection) and compares:
   neither contain an event load nor lie next to one, where the reference's
   number of sliding contacts differs from the piece's ``n_sliding``.  (An
   ``O(h)`` error in a tangential spring, from a slip->stick change inside
-  a step, moves the reference's later events by up to about a step.)
+  a step, moves the reference's later events by up to about a step; the
+  rule is :func:`pwl.reference.counts_compared`.)
 
 The bound: the reference is exact at its grid points for steps without a
 status change, and for steps whose only changes are stick->slip, openings
@@ -143,7 +144,7 @@ def _event_value(P, segment, x):
 
 def check_reference(rundir, steps: int = 100) -> CheckResult:
     """Compare a finished run with the small-step reference (see the module docstring)."""
-    from .reference import incremental_path, protocol_loads
+    from .reference import counts_compared, incremental_path, protocol_loads
     if int(steps) < 1:
         raise PwlInputError("--steps", f"must be >= 1, got {steps}", "e.g. --steps 100")
     packing, protocol, pieces, events = _load_run(Path(rundir))
@@ -160,6 +161,7 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
     h = float(np.max(np.abs(np.diff(pts)))) / int(steps)
     ev_loads = np.array([float(x) for x in events.get("dsig", [])])
     tol = 1e-12 * packing.pressure
+    compared = counts_compared(loads, ev_loads, tol)
     dev, dev_load, mismatches, checked = 0.0, float(loads[0]), [], 0
     for k, (x, s) in enumerate(zip(loads, seg)):
         got = _event_value(P, max(int(s), 0), float(x))
@@ -169,11 +171,7 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
         d = abs(ref[k].gamma - got[0])
         if d > dev:
             dev, dev_load = d, float(x)
-        if k == 0:
-            continue
-        a, b = loads[k - 1], loads[k]
-        near = abs(b - a) + tol  # the step of an event and the steps next to it
-        if np.any((ev_loads >= min(a, b) - near) & (ev_loads <= max(a, b) + near)):
+        if not compared[k]:  # away from events only (pwl.reference.counts_compared)
             continue
         checked += 1
         if ref[k].n_sliding != got[1]:

@@ -113,7 +113,7 @@ SHIFT_TOL = 1e-12
 """Change of a pre-closure shift below which it counts as settled, relative to the
 largest tangential motion of the step."""
 
-__all__ = ["RefState", "incremental_path", "protocol_loads", "incremental_step"]
+__all__ = ["RefState", "incremental_path", "protocol_loads", "incremental_step", "counts_compared"]
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,43 @@ def protocol_loads(protocol, steps_per_segment: int) -> tuple[np.ndarray, np.nda
         loads.extend(np.linspace(a, b, int(steps_per_segment) + 1)[1:].tolist())
         seg.extend([k] * int(steps_per_segment))
     return np.asarray(loads), np.asarray(seg, dtype=np.int64)
+
+
+def counts_compared(loads, event_loads, tol: float) -> np.ndarray:
+    """Grid loads at which a sliding count is compared with the event-driven path.
+
+    The count at ``loads[k]`` (the end of the step ``loads[k-1] -> loads[k]``)
+    is compared only *away from events*: not in the step that contains an
+    event load, nor in the steps next to it, i.e. no event load lies within
+    one step length ``h = |loads[k] - loads[k-1]|`` (plus ``tol``) of the
+    step.  An ``O(h)`` error in a tangential spring (a slip->stick change
+    inside an earlier step, module docstring) moves the reference's later
+    events by up to about a step, so a count next to an event is not a
+    test of the path.  Used by ``tests/test_reference.py`` and
+    :func:`pwl.check_cli.check_reference`.
+
+    Parameters
+    ----------
+    loads : sequence of float
+        The reference's grid loads (e.g. :func:`protocol_loads`).
+    event_loads : sequence of float
+        dsig of every event of the event-driven run.
+    tol : float
+        Absolute slack on the load comparisons.
+
+    Returns
+    -------
+    ndarray of bool, shape (len(loads),)
+        True where the count is compared (never at ``k = 0``, the start).
+    """
+    loads = np.asarray(loads, dtype=float)
+    ev = np.asarray(event_loads, dtype=float).ravel()
+    out = np.zeros(loads.size, dtype=bool)
+    for k in range(1, loads.size):
+        a, b = loads[k - 1], loads[k]
+        near = abs(b - a) + tol
+        out[k] = not np.any((ev >= min(a, b) - near) & (ev <= max(a, b) + near))
+    return out
 
 
 def _gamma(model: Model, u: np.ndarray) -> float:

@@ -42,7 +42,7 @@ import pytest
 
 import pwl
 from pwl.protocol import turning_points
-from pwl.reference import incremental_path, protocol_loads
+from pwl.reference import counts_compared, incremental_path, protocol_loads
 from pwl.runner import run
 
 STEPS = (50, 100, 200)
@@ -97,6 +97,7 @@ def _compare(packing, protocol, result, n):
                 break
     out["kink_err"] = float(max(kink_err))
     # midpoints of steps without an event, and the sliding counts there
+    compared = counts_compared(loads, ev_loads, tol)
     mid_err, mismatches, checked = 0.0, [], 0
     for k in range(1, loads.size):
         a, b = loads[k - 1], loads[k]
@@ -105,11 +106,8 @@ def _compare(packing, protocol, result, n):
         m = 0.5 * (a + b)
         ge, _, _ = _event_gamma(result.pieces, seg[k], m)
         mid_err = max(mid_err, abs(0.5 * (g_ref[k - 1] + g_ref[k]) - ge))
-        # sliding counts: away from events means also not in the steps next
-        # to one; an O(h) error in Dt (a slip->stick inside an earlier step)
-        # moves the reference's later events by up to about a step
-        h = abs(b - a)
-        if np.any((ev_loads >= min(a, b) - h - tol) & (ev_loads <= max(a, b) + h + tol)):
+        # sliding counts: away from events, also not in the steps next to one
+        if not compared[k]:
             continue
         _, n_sl, ms = _event_gamma(result.pieces, seg[k], b)
         checked += 1
@@ -160,6 +158,15 @@ def test_sliding_count_matches_away_from_events(comparisons):
         # most grid points are checked: all but the steps at and next to the events
         assert c["checked"] > 0.7 * (c["loads"].size - 1)
         assert not c["mismatches"], c["mismatches"][:5]
+
+
+def test_counts_compared_skips_the_event_steps_and_their_neighbours():
+    loads = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 5.0, 4.0])
+    # event inside step 3 (2 -> 3): steps 2, 3, 4 skipped; event on the grid
+    # point 6 (end of step 6, start of 7): steps 5 to 8 skipped (8 ends one step away)
+    got = counts_compared(loads, [2.5, 6.0], 1e-12)
+    assert got.tolist() == [False, True, False, False, False, False, False, False, False]
+    assert counts_compared(loads, [], 1e-12).tolist() == [False] + [True] * 8
 
 
 def test_fixed_step_errors_clearly(case):
