@@ -22,7 +22,12 @@ from the trial quantities, until they repeat.  Once a set of statuses
 repeats, one contact changes at a time (round robin; a sliding contact
 whose sign alone changes is tried stuck); where one contact alone flips
 back and forth, a second contact flips with it (two contacts must swap:
-one slides as the other sticks; neighbours are tried first).
+one slides as the other sticks; neighbours are tried first).  Where
+several contacts change at once, some at zero force, the full updates can
+put the structure near a mechanism and then change most contacts at every
+iterate, so that no status set ever repeats; on the shortest step of a
+bisection the step's few critical contacts are then enumerated instead
+(:func:`_enumerate`), most-sticking first.
 
 Zero-force disks.  Every disk dof has a tether, :data:`TETHER` times the
 mean Kn, on its increment: a disk the closed set cannot hold moves with
@@ -80,15 +85,55 @@ any kink of the exact path its interpolant is off by ``O(step)`` as well.
 
 Known limits (full cycles 0 -> A -> -A -> 0, A = 0.2 P0, same seeds, 50
 steps per segment): 16 of 20 agree (sliding counts and gamma to h / P0 of
-its scale; seed 8 has an instability and a failure, which the event
-solver logs and the reference cannot follow).  Seed 7 does not settle at
--0.1965 P0, where three contacts change at once, two of them at zero
-force.  Seeds 6 and 13: when a disk loses its load its contact forces
-vanish together, and which of its contacts stay shut at zero force (it is
-then a rattler) is a convention; the reference and the solver can keep
-different ones, and where the disk re-engages the paths differ (seed 6:
-1.2e-2 of the gamma scale after the second reversal; seed 13: sliding
-counts differ by one on the zero-force contacts of such a disk).
+its scale).  Seed 8 has an instability and a failure, which the event
+solver logs and the reference cannot follow.  Seeds 6, 7 and 13 part on
+*zero-force disks*, which neither solver treats as rattlers (two of their
+contacts stay shut, so they stay in the wall-anchored 2-core and
+:func:`pwl.rates.carry` is not involved).  When such a disk loses its
+load, the forces of its contacts vanish together (at one load, to
+round-off in the solver, to about 1e-9 of the step in the reference,
+the tether's order), and which contacts open, which stay shut at zero
+force, and whether those stick or slide, is not fixed by the springs.
+Each solver breaks the tie its own way:
+
+* the event solver opens the contacts its crossing test triggers (all
+  whose crossing is within ``event_tie`` of the first), keeps the others
+  shut (its natural guess), and takes the first consistent assignment by
+  Hamming distance from that guess, in index order
+  (:mod:`pwl.consistency`);
+* the reference takes the fixed point its iteration reaches from the
+  step's start statuses: a contact opens where the end-of-step gap is
+  positive with the disk held by its tether (least motion), and a shut
+  zero-force contact whose tangential trial exceeds ``mu Fn' + tie`` (Fn'
+  of the tether's order) slides.
+
+Neither is more right (both are consistent at zero force), and adopting
+the solver's choice would mean copying its index order, so the
+reference keeps its own.  Measured:
+
+* seed 6: disk 11 (contact 12 to disk 3, 38 to disk 15, 39 to the left
+  wall, frictionless) loses its load at -0.191 P0 on the way to -A.  The
+  three crossings are tied in the solver, which keeps 12 (stuck) and 38
+  (sliding) shut and opens 39; the reference opens 38 and keeps 12 and
+  39.  On reloading, 38 closes again in the reference at -0.176 P0 and
+  the disk takes load,
+  while in the solver it stays unloaded until 39 closes at -0.089 P0:
+  gamma differs by 1.2e-2 of its scale in between, 6.9e-3 at the end;
+* seed 13: disk 1 (contact 4 to disk 3, 5 to disk 10, 6 to the top wall)
+  at -0.112 P0: the solver opens 4 (its trigger) and keeps 5 stuck and 6
+  shut; the reference opens 6 and keeps 4 stuck and 5 sliding at a force
+  of 1e-15.  The sliding count differs by one until the disk re-engages,
+  at -0.116 P0 on reloading in both; gamma agrees to 1e-6 of its scale;
+* seed 7: at -0.19651 P0 four contacts change at once (34 sticks as 46
+  slides, and 22 and 45, at zero force on disk 21, swap); the iteration
+  does not settle there and the enumeration (:func:`_enumerate`) does.
+  It keeps 22 sliding and 45 stuck (as few changes as possible; the
+  solver's LCP swaps them).  Gamma is within the bound (2.7e-3, 3.7e-4,
+  3.4e-4 of its scale at 50, 100, 200 steps), but from about -0.19 P0
+  on the counts differ at 8, 41, 121 grid loads, on the
+  zero-force disks 21 (contacts 22, 45, 55) and 11 (4, 27, 40; the tether
+  lets it wander at zero force, with 4 and 27 sliding, where the solver
+  keeps 27 stuck and 40 shut).
 """
 from __future__ import annotations
 
@@ -109,6 +154,8 @@ MAX_STICKING_STARTS = 6
 """Loose zero-force contacts of a step tried one at a time as sticking starts."""
 ALT_MAX_ITER = 40
 """Active-set iterations allowed from a sticking start before it is dropped."""
+MAX_ENUMERATION = 8192
+"""Status combinations of a step's critical contacts that :func:`_enumerate` tries at most."""
 SHIFT_TOL = 1e-12
 """Change of a pre-closure shift below which it counts as settled, relative to the
 largest tangential motion of the step."""
@@ -403,7 +450,8 @@ def _joint_flip(step, guess, gsgn, shift, k):
     return None
 
 
-def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_iter=100):
+def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_iter=100,
+                     exhaustive=False):
     """One finite-increment step to ``load`` from a converged state.
 
     The statuses are iterated to a fixed point from the step's start
@@ -417,14 +465,20 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
     strut (both sticking, in compression), and each is consistent.  The
     reference takes the most-sticking one; see the module docstring.
 
+    With ``exhaustive``, a step whose iteration settles from neither start
+    has its critical contacts enumerated instead (:func:`_enumerate`);
+    :func:`incremental_path` asks for it on the shortest step of a
+    bisection only.
+
     Returns ``(u, dt, status, sgn, iterations, residual)``.
 
     Raises
     ------
     SolverError
         If the active-set iteration does not settle in ``max_iter``
-        iterations (the statuses keep changing or cycle), or the step
-        matrix is singular.
+        iterations (the statuses keep changing or cycle) and, with
+        ``exhaustive``, no enumerated combination is consistent; or the
+        step matrix is singular.
     """
     dn = model.dn0 + model.cnT @ u
     dt = np.where(status != Status.OPEN, dt, 0.0)
@@ -445,7 +499,17 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
         # stuck; a wedged disk can have no squeezed solution at all
         near = zero_force & model.frictional & ((status != Status.OPEN) | ~np.isnan(theta_open))
         guess = np.where(near, Status.STICK, status).astype(np.int8)
-        best = _settle(step, guess, sgn.copy(), load, max_iter)
+        try:
+            best = _settle(step, guess, sgn.copy(), load, max_iter)
+        except SolverError as exc:
+            if not exhaustive:
+                raise
+            # the iteration wanders (a near-mechanism makes its full updates
+            # change most contacts at once): enumerate the critical contacts
+            try:
+                best = _enumerate(step, status, sgn, zero_force, load)
+            except SolverError as exc2:
+                raise SolverError(f"{exc}; {exc2}") from None
     it = best[-1]
     for guess in _sticking_starts(best[1], status, zero_force):
         try:  # a start that does not settle soon is dropped: the first fixed point stands
@@ -458,6 +522,91 @@ def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=1e-10, max_i
     du, new, nsgn, dn1, dt1, _ = best
     r = model.contact_force(dn1, dt1, new != Status.OPEN) - f_ext
     return u + du, dt1, new, nsgn, it, float(np.linalg.norm(r) / np.linalg.norm(f_ext))
+
+
+def _enumerate(step, status, sgn, zero_force, load):
+    """The most-sticking consistent statuses over a step's critical contacts, by enumeration.
+
+    For when the fixed-point iteration does not settle: at a point where
+    several contacts change at once (some at zero force), the full updates
+    can put the structure near a mechanism, and every iterate then changes
+    most contacts.  The step's *critical* contacts are those that can change
+    in a short step: sliding (may stick), closed at zero force (may open,
+    or slide either way), closing in the step (``theta_open``), and those
+    the first trial from the start statuses changes.  Every other contact
+    keeps its start status.  Each critical contact takes its start status
+    or one of its alternatives (sliding: stick; sticking at zero force or
+    changed by the first trial: slide either way; at zero force or
+    opening: open; open and closing: stick, slide either way), and the
+    combinations are tried in order of increasing looseness
+    (:func:`_looseness`), then of fewer changes from the start; the first
+    consistent one (the trial re-reads the same statuses and the
+    pre-closure shifts settle) is taken: the most-sticking solution over
+    these contacts, as in :func:`incremental_step`.
+
+    Raises SolverError if none of the first :data:`MAX_ENUMERATION`
+    combinations is consistent.
+    """
+    import itertools
+    model, theta_open = step[0], step[6]
+    zero_shift = np.zeros(status.size)
+    _, new0, nsgn0, _, _, changed0, _ = _try(step, status, sgn, zero_shift)
+    closed = status != Status.OPEN
+    fric = model.frictional
+    crit = (status == Status.SLIP) | (closed & zero_force) | changed0 | ~np.isnan(theta_open)
+    idx = np.flatnonzero(crit)
+    options = []
+    for c in idx:
+        opts = [(int(status[c]), float(sgn[c]))]
+        slides = [(int(Status.SLIP), 1.0), (int(Status.SLIP), -1.0)]
+        if status[c] == Status.SLIP:
+            opts.append((int(Status.STICK), 1.0))
+        elif status[c] == Status.STICK:
+            if fric[c] and (zero_force[c] or new0[c] == Status.SLIP):
+                opts.extend(slides)
+        else:  # open, and closing in the step or in the first trial
+            opts.append((int(Status.STICK), 1.0))
+            if fric[c]:
+                opts.extend(slides)
+        if closed[c] and (zero_force[c] or new0[c] == Status.OPEN):
+            opts.append((int(Status.OPEN), 1.0))
+        if (int(new0[c]), float(nsgn0[c])) not in opts and changed0[c]:
+            opts.append((int(new0[c]), float(nsgn0[c])))
+        options.append(opts)
+    n_comb = int(np.prod([len(o) for o in options], dtype=float))
+    if n_comb > 64 * MAX_ENUMERATION:  # not even worth sorting
+        raise SolverError(f"incremental reference: {idx.size} critical contacts ({n_comb} status "
+                          f"combinations) at dsig={load:.17g}: too many to enumerate")
+    base = _looseness(np.delete(status, idx))
+    loose = (Status.SLIP, Status.OPEN)
+
+    def key(combo):
+        return (base + sum(st in loose for st, _ in combo),
+                sum(o != opts[0] for o, opts in zip(combo, options)))
+
+    scale = SHIFT_TOL * max(float(np.max(np.abs(step[7]))), np.finfo(float).tiny)
+    tried = 0
+    for n, combo in enumerate(sorted(itertools.product(*options), key=key)):
+        if n >= MAX_ENUMERATION:
+            break
+        g, gs = status.copy(), sgn.copy()
+        for c, (st, sg) in zip(idx, combo):
+            g[c], gs[c] = st, sg
+        shift = zero_shift
+        for _ in range(4):  # the pre-closure shifts, iterated with the (fixed) statuses
+            tried += 1
+            try:
+                du, new, nsgn, dn1, dt1, changed, nshift = _try(step, g, gs, shift)
+            except SolverError:  # singular for these statuses
+                break
+            if changed.any():
+                break
+            if np.max(np.abs(nshift - shift)) <= scale:
+                return du, new, nsgn, dn1, dt1, tried
+            shift = nshift
+    raise SolverError(f"incremental reference: no consistent statuses among the first "
+                      f"{min(n_comb, MAX_ENUMERATION)} of {n_comb} combinations of {idx.size} "
+                      f"critical contacts at dsig={load:.17g}")
 
 
 def _sticking_starts(new, status, zero_force):
@@ -552,8 +701,10 @@ def incremental_path(packing: Packing | Model, loads, *, tol: float = 1e-10,
         contacts change within one step, or an iterate is singular), the
         step is split in two halves, recursively, at most this deep; past
         that a :class:`~pwl.errors.SolverError` is raised.  A bisected step
-        reports ``iterations > max_iter``.  ``max_bisect=0`` gives the
-        strictly fixed-step scheme.
+        reports ``iterations > max_iter``.  The shortest steps (depth
+        ``max_bisect``) whose iteration does not settle have their
+        critical contacts enumerated (:func:`_enumerate`) before the
+        error.  ``max_bisect=0`` gives the strictly fixed-step scheme.
 
     Returns
     -------
@@ -586,7 +737,8 @@ def _advance(model, u, dt, status, sgn, a, b, tol, max_iter, depth):
     ``iterations`` of a bisected step is ``max_iter`` plus those of its substeps.
     """
     try:
-        return incremental_step(model, u, dt, status, sgn, b, tol=tol, max_iter=max_iter)
+        return incremental_step(model, u, dt, status, sgn, b, tol=tol, max_iter=max_iter,
+                                exhaustive=depth <= 0)
     except SolverError:
         if depth <= 0:
             raise

@@ -35,7 +35,9 @@ scale).  Seed 7 needs the joint flip (contact 0 slides as contact 42
 sticks); seeds 2 and 10 the most-sticking choice (a wedged disk locks as a
 strut, as in the event solver); seed 9 a contact whose slip sign flips back
 and forth to be tried stuck.  Full cycles: see the known limits in the
-docstring of :mod:`pwl.reference` (16 of the 20 agree).
+docstring of :mod:`pwl.reference` (16 of the 20 agree; seed 7 settles only
+with the enumeration of its critical contacts, and its gamma agrees, but
+its sliding counts differ on zero-force disks, like seeds 6 and 13).
 """
 import numpy as np
 import pytest
@@ -260,3 +262,32 @@ def test_reference_full_cycle(seed):
         c = _compare(packing, protocol, result, n)
         assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
         assert not c["mismatches"], c["mismatches"][:5]
+
+
+@pytest.mark.slow
+def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeypatch):
+    """25 disks, seed 7, full cycle: at -0.19651 P0 four contacts change at once
+    (34 sticks as 46 slides; 22 and 45, at zero force on disk 21, swap too).
+    From the start statuses the full updates put the structure near a
+    mechanism and change most contacts at every iterate, so no status set
+    repeats; the step's critical contacts are enumerated instead
+    (:func:`pwl.reference._enumerate`).  Without it the path cannot follow;
+    with it gamma is within the O(h) bound at every step size (measured
+    2.7e-3, 3.7e-4, 3.4e-4 of the scale at 50/100/200 steps).  The sliding
+    counts are not checked: they differ on the zero-force disks 11 and 21
+    (known limits in the docstring of :mod:`pwl.reference`).
+    """
+    import pwl.reference as ref_mod
+    from pwl.errors import SolverError
+    from pwl.protocol import sine
+    packing = pwl.prepare(25, seed=7)
+    protocol = sine(0.2 * packing.pressure, 1)
+    result = run(packing, protocol)
+    for n in STEPS:
+        c = _compare(packing, protocol, result, n)
+        assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
+    def no_enumeration(*args):
+        raise SolverError("enumeration disabled")
+    monkeypatch.setattr(ref_mod, "_enumerate", no_enumeration)
+    with pytest.raises(SolverError, match="did not settle.*enumeration disabled"):
+        incremental_path(packing, protocol_loads(protocol, 50)[0])
