@@ -94,31 +94,48 @@ load, the forces of its contacts vanish together (at one load, to
 round-off in the solver, to about 1e-9 of the step in the reference,
 the tether's order), and which contacts open, which stay shut at zero
 force, and whether those stick or slide, is not fixed by the springs.
-Each solver breaks the tie its own way:
+The two solvers keep a shut contact at zero force by different rules:
 
-* the event solver opens the contacts its crossing test triggers (all
-  whose crossing is within ``event_tie`` of the first), keeps the others
-  shut (its natural guess), and takes the first consistent assignment by
-  Hamming distance from that guess, in index order
-  (:mod:`pwl.consistency`);
-* the reference takes the fixed point its iteration reaches from the
-  step's start statuses: a contact opens where the end-of-step gap is
-  positive with the disk held by its tether (least motion), and a shut
-  zero-force contact whose tangential trial exceeds ``mu Fn' + tie`` (Fn'
-  of the tether's order) slides.
+* the event solver keeps it shut while its normal force rate is >= 0 in
+  the rate problem: the disk is in ``H_e`` and follows its neighbours at
+  zero force.  At the load where the forces vanish together it opens the
+  contacts its crossing test triggers (all whose crossing is within
+  ``event_tie`` of the first) and keeps the others shut (its natural
+  guess), taking the first consistent assignment by Hamming distance
+  from that guess, in index order (:mod:`pwl.consistency`);
+* the reference keeps it shut if its end-of-step force is above
+  ``-tie`` (a tension within the tie counts as zero force).  On a disk
+  whose forces vanish in the step the end forces of its contacts are of
+  the order of the tether and of round-off (the step matrix has a
+  condition number of about 1 / TETHER), 1e-15 to 5e-13 on seed 13
+  against a tie of 2.5e-13, of either sign, so which of them stay shut is
+  decided at that level; a shut zero-force contact whose tangential trial exceeds
+  ``mu Fn' + tie`` slides.
 
-Neither is more right (both are consistent at zero force), and adopting
-the solver's choice would mean copying its index order, so the
-reference keeps its own.  Measured:
+Both are consistent at zero force, to that level.  The solver's choice
+is not always a solution of the reference's step: on seed 13 (below),
+started from it, the two contacts it keeps end the step at tensions of
+4.7e-13 and 4.9e-13 (the disk follows its neighbours, its springs
+relaxed to zero) and open, and the most-sticking search cannot reach
+it.  A closing tolerance wide enough to keep them would be a looser tie,
+not a rule; tried and dropped: a slack of the tether's whole pull,
+``TETHER * mean Kn * |du|`` (too small, 5e-14 on that disk), and
+sticking starts for the contacts of a disk that ends the step unloaded
+(no effect on seeds 6 and 13).  Adopting the solver's rule would need
+the finite step to hold such a contact at zero gap and zero force
+together, a bilateral zero-force constraint, which springs and a tether
+express only to the round-off level where the choice is made.
+:func:`pwl.rates.carry` concerns rattlers only, and these disks are not
+rattlers.  Measured:
 
 * seed 6: disk 11 (contact 12 to disk 3, 38 to disk 15, 39 to the left
   wall, frictionless) loses its load at -0.191 P0 on the way to -A.  The
   three crossings are tied in the solver, which keeps 12 (stuck) and 38
   (sliding) shut and opens 39; the reference opens 38 and keeps 12 and
   39.  On reloading, 38 closes again in the reference at -0.176 P0 and
-  the disk takes load,
-  while in the solver it stays unloaded until 39 closes at -0.089 P0:
-  gamma differs by 1.2e-2 of its scale in between, 6.9e-3 at the end;
+  the disk takes load, while in the solver it stays unloaded until 39
+  closes at -0.089 P0: gamma differs by 1.2e-2 of its scale in between,
+  6.9e-3 at the end;
 * seed 13: disk 1 (contact 4 to disk 3, 5 to disk 10, 6 to the top wall)
   at -0.112 P0: the solver opens 4 (its trigger) and keeps 5 stuck and 6
   shut; the reference opens 6 and keeps 4 stuck and 5 sliding at a force
@@ -130,10 +147,10 @@ reference keeps its own.  Measured:
   It keeps 22 sliding and 45 stuck (as few changes as possible; the
   solver's LCP swaps them).  Gamma is within the bound (2.7e-3, 3.7e-4,
   3.4e-4 of its scale at 50, 100, 200 steps), but from about -0.19 P0
-  on the counts differ at 8, 41, 121 grid loads, on the
-  zero-force disks 21 (contacts 22, 45, 55) and 11 (4, 27, 40; the tether
-  lets it wander at zero force, with 4 and 27 sliding, where the solver
-  keeps 27 stuck and 40 shut).
+  on the counts differ at 8, 41, 121 grid loads, on the zero-force disks
+  21 (contacts 22, 45, 55) and 11 (4, 27, 40; the tether lets it wander
+  at zero force, with 4 and 27 sliding, where the solver keeps 27 stuck
+  and 40 shut).
 """
 from __future__ import annotations
 
