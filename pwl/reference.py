@@ -562,7 +562,8 @@ def _enumerate(step, status, sgn, zero_force, load):
     these contacts, as in :func:`incremental_step`.
 
     Raises SolverError if none of the first :data:`MAX_ENUMERATION`
-    combinations is consistent.
+    combinations is consistent, or if there are more than 64 times as
+    many (too many even to sort; a step that long is bisected first).
     """
     import itertools
     model, theta_open = step[0], step[6]
