@@ -35,14 +35,16 @@ scale).  Seed 7 needs the joint flip (contact 0 slides as contact 42
 sticks); seeds 2 and 10 the most-sticking choice (a wedged disk locks as a
 strut, as in the event solver); seed 9 a contact whose slip sign flips back
 and forth to be tried stuck.  Full cycles: see the known limits in the
-docstring of :mod:`pwl.reference` (16 of the 20 agree).
+docstring of :mod:`pwl.reference` (16 of the 20 agree; seed 7 settles only
+with the enumeration of its critical contacts, and its gamma agrees, but
+its sliding counts differ on zero-force disks, like seeds 6 and 13).
 """
 import numpy as np
 import pytest
 
 import pwl
 from pwl.protocol import turning_points
-from pwl.reference import incremental_path, protocol_loads
+from pwl.reference import counts_compared, incremental_path, protocol_loads
 from pwl.runner import run
 
 STEPS = (50, 100, 200)
@@ -97,6 +99,7 @@ def _compare(packing, protocol, result, n):
                 break
     out["kink_err"] = float(max(kink_err))
     # midpoints of steps without an event, and the sliding counts there
+    compared = counts_compared(loads, ev_loads, tol)
     mid_err, mismatches, checked = 0.0, [], 0
     for k in range(1, loads.size):
         a, b = loads[k - 1], loads[k]
@@ -105,11 +108,8 @@ def _compare(packing, protocol, result, n):
         m = 0.5 * (a + b)
         ge, _, _ = _event_gamma(result.pieces, seg[k], m)
         mid_err = max(mid_err, abs(0.5 * (g_ref[k - 1] + g_ref[k]) - ge))
-        # sliding counts: away from events means also not in the steps next
-        # to one; an O(h) error in Dt (a slip->stick inside an earlier step)
-        # moves the reference's later events by up to about a step
-        h = abs(b - a)
-        if np.any((ev_loads >= min(a, b) - h - tol) & (ev_loads <= max(a, b) + h + tol)):
+        # sliding counts: away from events, also not in the steps next to one
+        if not compared[k]:
             continue
         _, n_sl, ms = _event_gamma(result.pieces, seg[k], b)
         checked += 1
@@ -160,6 +160,15 @@ def test_sliding_count_matches_away_from_events(comparisons):
         # most grid points are checked: all but the steps at and next to the events
         assert c["checked"] > 0.7 * (c["loads"].size - 1)
         assert not c["mismatches"], c["mismatches"][:5]
+
+
+def test_counts_compared_skips_the_event_steps_and_their_neighbours():
+    loads = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 5.0, 4.0])
+    # event inside step 3 (2 -> 3): steps 2, 3, 4 skipped; event on the grid
+    # point 6 (end of step 6, start of 7): steps 5 to 8 skipped (8 ends one step away)
+    got = counts_compared(loads, [2.5, 6.0], 1e-12)
+    assert got.tolist() == [False, True, False, False, False, False, False, False, False]
+    assert counts_compared(loads, [], 1e-12).tolist() == [False] + [True] * 8
 
 
 def test_fixed_step_errors_clearly(case):
@@ -253,3 +262,32 @@ def test_reference_full_cycle(seed):
         c = _compare(packing, protocol, result, n)
         assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
         assert not c["mismatches"], c["mismatches"][:5]
+
+
+@pytest.mark.slow
+def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeypatch):
+    """25 disks, seed 7, full cycle: at -0.19651 P0 four contacts change at once
+    (34 sticks as 46 slides; 22 and 45, at zero force on disk 21, swap too).
+    From the start statuses the full updates put the structure near a
+    mechanism and change most contacts at every iterate, so no status set
+    repeats; the step's critical contacts are enumerated instead
+    (:func:`pwl.reference._enumerate`).  Without it the path cannot follow;
+    with it gamma is within the O(h) bound at every step size (measured
+    2.7e-3, 3.7e-4, 3.4e-4 of the scale at 50/100/200 steps).  The sliding
+    counts are not checked: they differ on the zero-force disks 11 and 21
+    (known limits in the docstring of :mod:`pwl.reference`).
+    """
+    import pwl.reference as ref_mod
+    from pwl.errors import SolverError
+    from pwl.protocol import sine
+    packing = pwl.prepare(25, seed=7)
+    protocol = sine(0.2 * packing.pressure, 1)
+    result = run(packing, protocol)
+    for n in STEPS:
+        c = _compare(packing, protocol, result, n)
+        assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
+    def no_enumeration(*args):
+        raise SolverError("enumeration disabled")
+    monkeypatch.setattr(ref_mod, "_enumerate", no_enumeration)
+    with pytest.raises(SolverError, match="did not settle.*enumeration disabled"):
+        incremental_path(packing, protocol_loads(protocol, 50)[0])
