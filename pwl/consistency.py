@@ -234,7 +234,7 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     for them.
     """
     a, s = _variables(model, fric, branch, apex, apex_closed, rs.effective)
-    q, M, _, _ = rs.lcp_data(a, s, direction)
+    q, M = rs.lcp_data(a, s, direction)
     start = (status[a] == Status.SLIP) & (sgn[a] == s)
     res = solve_lcp(q, M, start, tol=tol.rate, max_pivots=tol.max_pivots,
                     enumerate_max=tol.enumerate_max)

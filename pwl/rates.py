@@ -75,6 +75,50 @@ def _column(A: sp.csc_matrix, a: int) -> np.ndarray:
     return out
 
 
+class _CsrRows:
+    """Rows of a CSR matrix, multiplied without forming the full product.
+
+    ``product(rows, X)`` is ``(T @ X)[rows]`` with the same numbers as
+    scipy's full product: each row's nonzeros are summed in CSR order,
+    starting from 0, as ``csr_matvec`` and ``csr_matvecs`` do.  Its cost is
+    that of the rows asked for (the LCP needs a few rows of ``cn^T Z``, the
+    full product has one per contact).
+    """
+
+    def __init__(self, T: sp.csr_matrix):
+        self.indptr, self.indices, self.data = T.indptr, T.indices, T.data
+
+    def dofs(self, rows: np.ndarray) -> np.ndarray:
+        """Sorted columns holding a nonzero of the given rows."""
+        lo, count = self.indptr[rows], self.indptr[rows + 1] - self.indptr[rows]
+        first = count.cumsum() - count  # where each row starts in the concatenation
+        pos = np.repeat(lo - first, count) + np.arange(int(count.sum()))
+        return np.unique(self.indices[pos])
+
+    def product(self, rows: np.ndarray, X: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+        """``(T @ X)[rows]``; X of shape (n,) or (n, k).
+
+        With ``where`` (sorted, containing :meth:`dofs` of the rows) X holds
+        only the rows ``where`` of the full operand.
+        """
+        lo = self.indptr[rows]
+        count = self.indptr[rows + 1] - lo
+        out = np.zeros((rows.size,) + X.shape[1:])
+        for p in range(int(count.max(initial=0))):
+            has = count > p
+            pos = lo[has] + p
+            cols = self.indices[pos]
+            if where is not None:
+                cols = np.searchsorted(where, cols)
+            data = self.data[pos]
+            term = (data if X.ndim == 1 else data[:, None]) * X[cols]
+            if has.all():
+                out += term
+            else:
+                out[has] += term
+        return out
+
+
 class RateSolver:
     """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
 
@@ -92,6 +136,7 @@ class RateSolver:
         self._ve = None
         self._z: dict[int, np.ndarray] = {}
         self._used: set[int] = set()
+        self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
 
     # -- H_e updates ---------------------------------------------------------
     @property
@@ -173,28 +218,41 @@ class RateSolver:
     def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
         """``P_a . x`` for variables (a, s), x shape (n_dof,) or (n_dof, k).
 
-        The products with all of ``cn^T``, ``ct^T`` are cheaper than sparse
-        row extraction for the few columns of x the LCP has.
+        Only the rows ``a`` of ``cn^T x`` and ``ct^T x`` are formed
+        (:class:`_CsrRows`), with the same numbers as the full products.
         """
         m = self.model
         ratio = m.mu[a] * m.kn[a] / m.kt[a]
-        n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
+        n, t = self._rows_n.product(a, x), self._rows_t.product(a, x)
         return n * (ratio if x.ndim == 1 else ratio[:, None]) + t * (s if x.ndim == 1 else s[:, None])
 
     def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
-        """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s)."""
+        """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s).
+
+        ``M`` needs the solves ``z_b`` only at the dofs of the contacts a: they
+        are gathered there (an array of about 6k x k) instead of stacked whole.
+        """
         ve = direction * self.v_elastic()
-        Z = np.column_stack([self.z(int(b)) for b in a]) if a.size else np.zeros((ve.size, 0))
         q = -self.p_dot(a, s, ve)
-        M = np.eye(a.size) - self.p_dot(a, s, Z) * (s * self.model.kt[a])[None, :]
-        return q, M, ve, Z
+        if a.size == 0:
+            return q, np.eye(0)
+        dofs = np.union1d(self._rows_n.dofs(a), self._rows_t.dofs(a))
+        Zd = np.empty((dofs.size, a.size))
+        for col, b in enumerate(a):
+            Zd[:, col] = self.z(int(b))[dofs]
+        m = self.model
+        ratio = m.mu[a] * m.kn[a] / m.kt[a]
+        n = self._rows_n.product(a, Zd, dofs)
+        t = self._rows_t.product(a, Zd, dofs)
+        M = np.eye(a.size) - (n * ratio[:, None] + t * s[:, None]) * (s * m.kt[a])[None, :]
+        return q, M
 
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
         """``v`` for slip rates ``xi`` of variables (a, s)."""
-        _, _, ve, Z = self.lcp_data(a[:0], s[:0], direction)
-        v = ve.copy()
-        for b, sb, x in zip(a, s, xi):
-            v += self.z(int(b)) * (sb * self.model.kt[b] * x)
+        v = direction * self.v_elastic()  # a new array
+        kt = self.model.kt
+        for b, sb, x in zip(a.tolist(), s.tolist(), xi.tolist()):
+            v += self.z(b) * (sb * kt[b] * x)
         return v
 
     def slip_rates(self, a: np.ndarray, s: np.ndarray, direction: float) -> np.ndarray:
@@ -205,7 +263,7 @@ class RateSolver:
         """
         if a.size == 0:
             return np.zeros(0)
-        q, M, _, _ = self.lcp_data(a, s, direction)
+        q, M = self.lcp_data(a, s, direction)
         try:
             cond = np.linalg.cond(M)
         except np.linalg.LinAlgError:

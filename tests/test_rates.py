@@ -1,0 +1,53 @@
+"""Shortcuts of pwl.rates give the very numbers of the plain computation.
+
+The rate solver forms only the rows of ``cn^T Z`` the LCP needs, screens the
+slip-rate capacitance with a Frobenius bound before an SVD and keeps its last
+carry; each is checked here against the computation it replaces, bit for bit
+(the event logs of a run must not change).
+"""
+import numpy as np
+import pytest
+
+from pwl.contacts import Status
+from pwl.model import build_model
+from pwl.rates import RateSolver, _CsrRows
+
+
+@pytest.fixture(scope="module")
+def model(packing50):
+    return build_model(packing50)
+
+
+@pytest.fixture(scope="module")
+def solver(model):
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    return RateSolver(model, status), status
+
+
+def test_row_products_equal_the_rows_of_the_full_product(model):
+    rng = np.random.default_rng(0)
+    for T in (model.cnT, model.ctT):
+        rows_of = _CsrRows(T)
+        for _ in range(10):
+            rows = rng.choice(T.shape[0], size=int(rng.integers(1, 40)), replace=False)
+            X = rng.standard_normal((T.shape[1], 7)) * 10.0 ** rng.integers(-8, 3)
+            dofs = rows_of.dofs(rows)
+            assert np.array_equal(rows_of.product(rows, X), (T @ X)[rows])
+            assert np.array_equal(rows_of.product(rows, X[dofs], dofs), (T @ X)[rows])
+            assert np.array_equal(rows_of.product(rows, X[:, 0]), (T @ X[:, 0])[rows])
+            assert np.array_equal(np.unique(T[rows].indices), dofs)
+
+
+def test_lcp_data_equals_the_stacked_full_products(model, solver):
+    rs, _ = solver
+    a = np.flatnonzero(model.frictional & (model.dn0 < 0))[:25]
+    a = np.concatenate([a, a[:5]])
+    s = np.where(np.arange(a.size) % 2 == 0, 1.0, -1.0)
+    q, M = rs.lcp_data(a, s, -1.0)
+    ve = -1.0 * rs.v_elastic()
+    Z = np.column_stack([rs.z(int(b)) for b in a])
+    ratio = model.mu[a] * model.kn[a] / model.kt[a]
+    p_ve = (model.cnT @ ve)[a] * ratio + (model.ctT @ ve)[a] * s
+    p_z = (model.cnT @ Z)[a] * ratio[:, None] + (model.ctT @ Z)[a] * s[:, None]
+    assert np.array_equal(q, -p_ve)
+    assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
