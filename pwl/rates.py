@@ -75,6 +75,29 @@ def _column(A: sp.csc_matrix, a: int) -> np.ndarray:
     return out
 
 
+def _surely_regular(M: np.ndarray, pivot: float) -> bool:
+    """True when ``1 / cond(M) >= pivot`` certainly holds, without an SVD.
+
+    ``cond_2(M) <= ||M||_F ||M^-1||_F``, so a Frobenius bound below
+    ``_BOUND_MARGIN / pivot`` decides the 2-norm test of
+    :meth:`RateSolver.slip_rates` the same way (an inverse costs a fraction
+    of the SVD behind ``np.linalg.cond``).  False means "not decided here":
+    the caller computes ``cond`` as before.
+    """
+    try:
+        inv = np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return False
+    bound = np.linalg.norm(M) * np.linalg.norm(inv)
+    return bool(np.isfinite(bound) and bound * pivot < _BOUND_MARGIN)
+
+
+#: A Frobenius condition bound decides the slip-rate capacitance regular only
+#: below this fraction of ``1 / pivot``: the margin covers the rounding of the
+#: bound and of the SVD it replaces (both relative errors about cond * eps).
+_BOUND_MARGIN = 0.5
+
+
 class _CsrRows:
     """Rows of a CSR matrix, multiplied without forming the full product.
 
@@ -264,6 +287,8 @@ class RateSolver:
         if a.size == 0:
             return np.zeros(0)
         q, M = self.lcp_data(a, s, direction)
+        if _surely_regular(M, self.pivot):
+            return np.linalg.solve(M, -q)  # what the test below decides too, without its SVD
         try:
             cond = np.linalg.cond(M)
         except np.linalg.LinAlgError:

@@ -10,7 +10,7 @@ import pytest
 
 from pwl.contacts import Status
 from pwl.model import build_model
-from pwl.rates import RateSolver, _CsrRows
+from pwl.rates import RateSolver, _CsrRows, _surely_regular
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +51,19 @@ def test_lcp_data_equals_the_stacked_full_products(model, solver):
     p_z = (model.cnT @ Z)[a] * ratio[:, None] + (model.ctT @ Z)[a] * s[:, None]
     assert np.array_equal(q, -p_ve)
     assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
+
+
+def test_the_frobenius_screen_never_contradicts_the_condition_number():
+    rng = np.random.default_rng(1)
+    pivot = 1e-10
+    decided = []
+    for scale in (1e-14, 1e-11, 1e-9, 1e-6, 1e-3, 1.0):
+        M = np.eye(30) + rng.standard_normal((30, 30)) / 30
+        M[:, 0] = M[:, 1] + scale * rng.standard_normal(30)  # nearly dependent columns
+        decided.append(_surely_regular(M, pivot))
+        if decided[-1]:
+            assert np.linalg.cond(M) * pivot < 1.0
+    assert decided[0] is False and decided[-1] is True
+    assert _surely_regular(np.eye(4), pivot)
+    assert not _surely_regular(np.zeros((3, 3)), pivot)
+    assert not _surely_regular(np.diag([1.0, 1e-12]), pivot)
