@@ -206,15 +206,15 @@ def _local(model: Model, status: np.ndarray, apex: np.ndarray) -> np.ndarray:
     return rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
 
 
-def _decide_local(model, rs, v, status, apex, apex_closed, local, vscale):
-    """Statuses of the local apex contacts for the rates v of the other contacts.
+def _decide_local(model, rs, v, vn, status, apex, apex_closed, local, vscale):
+    """Statuses of the local apex contacts for the rates v (normal rates vn) of the others.
 
     A local contact is closed (it carries its rattler) iff its gap closes
     with the rattler held still; an open one that its carried rattler runs
     into closes too (a few rounds, for chains of rattlers).
     """
     ac = apex_closed.copy()
-    ac[local] = (model.cnT @ v)[apex[local]] <= vscale  # full product: no sparse row slicing
+    ac[local] = vn[apex[local]] <= vscale
     closed_after = status != Status.OPEN
     for _ in range(MAX_CARRY_ROUNDS):
         closed_after[apex] = ac
@@ -247,7 +247,7 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     vn_all = model.cnT @ v
     vscale = tol.rate * max(np.abs(vn_all).mean(), 1e-300)
     if local is not None and local.any():
-        apex_closed = _decide_local(model, rs, v, status, apex, apex_closed, local, vscale)
+        apex_closed = _decide_local(model, rs, v, vn_all, status, apex, apex_closed, local, vscale)
         rs.set_closed(apex[local], apex_closed[local])  # no change of H_e (see _local)
     # rattlers move with the contacts that carry them; a carried contact itself is
     # judged with its rattler held still (it needs a closing tendency)

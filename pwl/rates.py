@@ -160,6 +160,7 @@ class RateSolver:
         self._z: dict[int, np.ndarray] = {}
         self._used: set[int] = set()
         self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
+        self._carried = None  # (key, result) of the last carry
 
     # -- H_e updates ---------------------------------------------------------
     @property
@@ -273,9 +274,10 @@ class RateSolver:
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
         """``v`` for slip rates ``xi`` of variables (a, s)."""
         v = direction * self.v_elastic()  # a new array
-        kt = self.model.kt
+        kt, term = self.model.kt, np.empty_like(v)
         for b, sb, x in zip(a.tolist(), s.tolist(), xi.tolist()):
-            v += self.z(b) * (sb * kt[b] * x)
+            np.multiply(self.z(b), sb * kt[b] * x, out=term)
+            v += term
         return v
 
     def slip_rates(self, a: np.ndarray, s: np.ndarray, direction: float) -> np.ndarray:
@@ -307,8 +309,16 @@ class RateSolver:
         return np.linalg.lstsq(M, -q, rcond=1e-12)[0]
 
     def carry(self, v: np.ndarray, carried: np.ndarray) -> np.ndarray:
-        """Translate the dynamic rattlers with the contacts that push them (:func:`carry`)."""
-        return carry(self.model, self.rattler, v, carried)
+        """Translate the dynamic rattlers with the contacts that push them (:func:`carry`).
+
+        The last result is kept and returned again (a copy) for the same v,
+        carried set and rattlers: the consistency step asks for it twice per
+        try (:func:`pwl.consistency._decide_local`, then the rate test).
+        """
+        key = (v.tobytes(), carried.tobytes(), self.rattler.tobytes())
+        if self._carried is None or self._carried[0] != key:
+            self._carried = (key, carry(self.model, self.rattler, v, carried))
+        return self._carried[1].copy()
 
     def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
         """Rates of the piece with the given statuses."""

@@ -10,7 +10,7 @@ import pytest
 
 from pwl.contacts import Status
 from pwl.model import build_model
-from pwl.rates import RateSolver, _CsrRows, _surely_regular
+from pwl.rates import RateSolver, _CsrRows, _surely_regular, carry
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +67,18 @@ def test_the_frobenius_screen_never_contradicts_the_condition_number():
     assert _surely_regular(np.eye(4), pivot)
     assert not _surely_regular(np.zeros((3, 3)), pivot)
     assert not _surely_regular(np.diag([1.0, 1e-12]), pivot)
+
+
+def test_the_kept_carry_is_the_carry_and_a_copy(model, solver):
+    rs, status = solver
+    rng = np.random.default_rng(2)
+    v = rng.standard_normal(model.dofs.n_dof)
+    p = model.packing
+    on_rattler = rs.rattler[p.contacts_i] | ((p.contacts_j >= 0) & rs.rattler[np.maximum(p.contacts_j, 0)])
+    carried = on_rattler.copy()
+    first = rs.carry(v, carried)
+    again = rs.carry(v, carried)
+    assert np.array_equal(first, carry(model, rs.rattler, v, carried))
+    assert np.array_equal(again, first) and again is not first
+    again[:] = 0.0
+    assert np.array_equal(rs.carry(v, carried), first)
