@@ -222,7 +222,7 @@ class RateSolver:
         X = X - Zu @ np.linalg.solve(C, W.T @ X)
         self._z = {k: X[:, n] for n, k in enumerate(keys)}
         if self._ve is not None:
-            self._ve = X[:, -1]
+            self._ve = X[:, -1].copy()  # contiguous (see z)
 
     # -- cached solves -------------------------------------------------------
     def v_elastic(self) -> np.ndarray:
@@ -232,11 +232,19 @@ class RateSolver:
         return self._ve
 
     def z(self, a: int) -> np.ndarray:
-        """``H_e^{-1} ct[:, a]``, shape (n_dof,)."""
+        """``H_e^{-1} ct[:, a]``, shape (n_dof,), contiguous.
+
+        A solve carried by :meth:`_update_cache` is a column of its block
+        (stride = the block's width); it is copied out at its first use, so
+        the loops over the solves read contiguous memory.
+        """
         self._used.add(a)
-        if a not in self._z:
-            self._z[a] = self.lu.solve(_column(self.model.ct, a))
-        return self._z[a]
+        z = self._z.get(a)
+        if z is None:
+            z = self._z[a] = self.lu.solve(_column(self.model.ct, a))
+        elif not z.flags.c_contiguous:
+            z = self._z[a] = z.copy()
+        return z
 
     # -- slip variables --------------------------------------------------------
     def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
