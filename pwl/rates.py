@@ -105,18 +105,29 @@ class _CsrRows:
     scipy's full product: each row's nonzeros are summed in CSR order,
     starting from 0, as ``csr_matvec`` and ``csr_matvecs`` do.  Its cost is
     that of the rows asked for (the LCP needs a few rows of ``cn^T Z``, the
-    full product has one per contact).
+    full product has one per contact).  The nonzeros are kept padded to the
+    longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,).
     """
 
     def __init__(self, T: sp.csr_matrix):
-        self.indptr, self.indices, self.data = T.indptr, T.indices, T.data
+        count = np.diff(T.indptr)
+        width = int(count.max(initial=0))
+        self.count = count
+        self.cols = np.zeros((count.size, width), dtype=T.indices.dtype)
+        self.vals = np.zeros((count.size, width))
+        for p in range(width):
+            has = count > p
+            self.cols[has, p] = T.indices[T.indptr[:-1][has] + p]
+            self.vals[has, p] = T.data[T.indptr[:-1][has] + p]
 
     def dofs(self, rows: np.ndarray) -> np.ndarray:
         """Sorted columns holding a nonzero of the given rows."""
-        lo, count = self.indptr[rows], self.indptr[rows + 1] - self.indptr[rows]
-        first = count.cumsum() - count  # where each row starts in the concatenation
-        pos = np.repeat(lo - first, count) + np.arange(int(count.sum()))
-        return np.unique(self.indices[pos])
+        return np.unique(self.nonzero_cols(rows))
+
+    def nonzero_cols(self, rows: np.ndarray) -> np.ndarray:
+        """Columns of the nonzeros of the given rows (unsorted, repeated)."""
+        cols, count = self.cols[rows], self.count[rows]
+        return cols[np.arange(cols.shape[1]) < count[:, None]]
 
     def product(self, rows: np.ndarray, X: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
         """``(T @ X)[rows]``; X of shape (n,) or (n, k).
@@ -124,21 +135,25 @@ class _CsrRows:
         With ``where`` (sorted, containing :meth:`dofs` of the rows) X holds
         only the rows ``where`` of the full operand.
         """
-        lo = self.indptr[rows]
-        count = self.indptr[rows + 1] - lo
-        out = np.zeros((rows.size,) + X.shape[1:])
+        out = self.product_t(rows, X.T, where)
+        return out.T if X.ndim == 2 else out
+
+    def product_t(self, rows: np.ndarray, XT: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+        """``((T @ XT.T)[rows]).T``, shape (k, len(rows)), for XT of shape (k, n) (or (n,)).
+
+        The transposed layout gathers from the contiguous rows of ``XT``
+        (one solve each); ``where`` as in :meth:`product`.
+        """
+        cols, vals, count = self.cols[rows], self.vals[rows], self.count[rows]
+        if where is not None:
+            cols = np.searchsorted(where, cols)
+        out = np.zeros(XT.shape[:-1] + (rows.size,))
         for p in range(int(count.max(initial=0))):
             has = count > p
-            pos = lo[has] + p
-            cols = self.indices[pos]
-            if where is not None:
-                cols = np.searchsorted(where, cols)
-            data = self.data[pos]
-            term = (data if X.ndim == 1 else data[:, None]) * X[cols]
             if has.all():
-                out += term
+                out += XT[..., cols[:, p]] * vals[:, p]
             else:
-                out[has] += term
+                out[..., has] += XT[..., cols[has, p]] * vals[has, p]
         return out
 
 
@@ -261,22 +276,24 @@ class RateSolver:
     def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
         """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s).
 
-        ``M`` needs the solves ``z_b`` only at the dofs of the contacts a: they
-        are gathered there (an array of about 6k x k) instead of stacked whole.
+        ``M`` needs the solves ``z_b`` only at the dofs of the contacts a:
+        they are gathered there, ``v_e`` with them (an array of about
+        k x 6k), instead of stacked whole (n_dof x k).
         """
         ve = direction * self.v_elastic()
-        q = -self.p_dot(a, s, ve)
         if a.size == 0:
-            return q, np.eye(0)
-        dofs = np.union1d(self._rows_n.dofs(a), self._rows_t.dofs(a))
-        Zd = np.empty((dofs.size, a.size))
-        for col, b in enumerate(a):
-            Zd[:, col] = self.z(int(b))[dofs]
+            return -self.p_dot(a, s, ve), np.eye(0)
         m = self.model
+        dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(a), self._rows_t.nonzero_cols(a)]))
+        G = np.empty((a.size + 1, dofs.size))  # row j: z_{a_j} at dofs; last row: ve
+        for col, b in enumerate(a.tolist()):
+            G[col] = self.z(b)[dofs]
+        G[-1] = ve[dofs]
+        nT = self._rows_n.product_t(a, G, dofs)  # nT[j, i] = (cn^T G_j)_{a_i}
+        tT = self._rows_t.product_t(a, G, dofs)
         ratio = m.mu[a] * m.kn[a] / m.kt[a]
-        n = self._rows_n.product(a, Zd, dofs)
-        t = self._rows_t.product(a, Zd, dofs)
-        M = np.eye(a.size) - (n * ratio[:, None] + t * s[:, None]) * (s * m.kt[a])[None, :]
+        q = -(nT[-1] * ratio + tT[-1] * s)
+        M = np.eye(a.size) - (nT[:-1].T * ratio[:, None] + tT[:-1].T * s[:, None]) * (s * m.kt[a])[None, :]
         return q, M
 
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
