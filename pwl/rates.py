@@ -82,13 +82,15 @@ def _surely_regular(M: np.ndarray, pivot: float) -> bool:
     ``_BOUND_MARGIN / pivot`` decides the 2-norm test of
     :meth:`RateSolver.slip_rates` the same way (an inverse costs a fraction
     of the SVD behind ``np.linalg.cond``).  False means "not decided here":
-    the caller computes ``cond`` as before.
+    the caller computes ``cond`` as before.  The Frobenius norms are plain
+    sums (``np.linalg.norm`` is a threaded BLAS dot, slow on a busy machine).
     """
     try:
         inv = np.linalg.inv(M)
     except np.linalg.LinAlgError:
         return False
-    bound = np.linalg.norm(M) * np.linalg.norm(inv)
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is "not decided"
+        bound = np.sqrt((M * M).sum() * (inv * inv).sum())
     return bool(np.isfinite(bound) and bound * pivot < _BOUND_MARGIN)
 
 
