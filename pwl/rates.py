@@ -25,6 +25,13 @@ free rotation: H is singular although the forces are determined, case 3 of
 issue 3) is solved for non-negative slip rates (:func:`scipy.optimize.nnls`;
 the minimum-norm point can slide a contact backwards), which fixes the free
 rotation; the forces do not depend on the choice.
+
+The shortcuts of this module give the very floating-point numbers of the
+plain computation (tests/test_rates.py checks them bit for bit): ``q`` and
+``M`` come from the rows ``a`` of ``cn^T``, ``ct^T`` only (:class:`_CsrRows`,
+the same sums in the same order as scipy's sparse products), the slip-rate
+capacitance is screened by a Frobenius bound before its SVD
+(:func:`_surely_regular`, the same decision) and the last carry is kept.
 """
 from __future__ import annotations
 
