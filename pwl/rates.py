@@ -101,6 +101,11 @@ def _surely_regular(M: np.ndarray, pivot: float) -> bool:
     return bool(np.isfinite(bound) and bound * pivot < _BOUND_MARGIN)
 
 
+#: lcp_data forms the rows a only when k times the number of contacts reaches
+#: this (a choice of route by cost, measured at 400 and 1600 disks; both
+#: routes give the same numbers).
+_ROWS_MIN_WORK = 40_000
+
 #: A Frobenius condition bound decides the slip-rate capacitance regular only
 #: below this fraction of ``1 / pivot``: the margin covers the rounding of the
 #: bound and of the SVD it replaces (both relative errors about cond * eps).
@@ -271,19 +276,44 @@ class RateSolver:
         return z
 
     # -- slip variables --------------------------------------------------------
-    def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray, full: bool = False) -> np.ndarray:
         """``P_a . x`` for variables (a, s), x shape (n_dof,) or (n_dof, k).
 
         Only the rows ``a`` of ``cn^T x`` and ``ct^T x`` are formed
-        (:class:`_CsrRows`), with the same numbers as the full products.
+        (:class:`_CsrRows`), with the same numbers as the full products
+        (``full=True``: the full products, sliced).
         """
         m = self.model
         ratio = m.mu[a] * m.kn[a] / m.kt[a]
-        n, t = self._rows_n.product(a, x), self._rows_t.product(a, x)
+        if full:
+            n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
+        else:
+            n, t = self._rows_n.product(a, x), self._rows_t.product(a, x)
         return n * (ratio if x.ndim == 1 else ratio[:, None]) + t * (s if x.ndim == 1 else s[:, None])
 
     def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
         """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s).
+
+        Two routes to the same numbers: the full products with the stacked
+        solves, cheaper for few variables or contacts, and the rows ``a``
+        only (:meth:`_lcp_rows`) beyond ``_ROWS_MIN_WORK`` (k times the
+        number of contacts).
+        """
+        if a.size * self.model.n_contacts < _ROWS_MIN_WORK:
+            return self._lcp_full(a, s, direction)
+        return self._lcp_rows(a, s, direction)
+
+    def _lcp_full(self, a: np.ndarray, s: np.ndarray, direction: float):
+        """:meth:`lcp_data` from the full products ``cn^T Z``, ``ct^T Z`` (Z: n_dof x k)."""
+        ve = direction * self.v_elastic()
+        q = -self.p_dot(a, s, ve, full=True)
+        if a.size == 0:
+            return q, np.eye(0)
+        Z = np.column_stack([self.z(b) for b in a.tolist()])
+        return q, np.eye(a.size) - self.p_dot(a, s, Z, full=True) * (s * self.model.kt[a])[None, :]
+
+    def _lcp_rows(self, a: np.ndarray, s: np.ndarray, direction: float):
+        """:meth:`lcp_data` from the rows ``a`` only.
 
         ``M`` needs the solves ``z_b`` only at the dofs of the contacts a:
         they are gathered there, ``v_e`` with them (an array of about

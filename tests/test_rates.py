@@ -43,14 +43,15 @@ def test_lcp_data_equals_the_stacked_full_products(model, solver):
     a = np.flatnonzero(model.frictional & (model.dn0 < 0))[:25]
     a = np.concatenate([a, a[:5]])
     s = np.where(np.arange(a.size) % 2 == 0, 1.0, -1.0)
-    q, M = rs.lcp_data(a, s, -1.0)
     ve = -1.0 * rs.v_elastic()
     Z = np.column_stack([rs.z(int(b)) for b in a])
     ratio = model.mu[a] * model.kn[a] / model.kt[a]
     p_ve = (model.cnT @ ve)[a] * ratio + (model.ctT @ ve)[a] * s
     p_z = (model.cnT @ Z)[a] * ratio[:, None] + (model.ctT @ Z)[a] * s[:, None]
-    assert np.array_equal(q, -p_ve)
-    assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
+    for route in (rs.lcp_data, rs._lcp_rows, rs._lcp_full):
+        q, M = route(a, s, -1.0)
+        assert np.array_equal(q, -p_ve)
+        assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
 
 
 def test_the_frobenius_screen_never_contradicts_the_condition_number():
