@@ -25,6 +25,13 @@ free rotation: H is singular although the forces are determined, case 3 of
 issue 3) is solved for non-negative slip rates (:func:`scipy.optimize.nnls`;
 the minimum-norm point can slide a contact backwards), which fixes the free
 rotation; the forces do not depend on the choice.
+
+The shortcuts of this module give the very floating-point numbers of the
+plain computation (tests/test_rates.py checks them bit for bit): ``q`` and
+``M`` come from the rows ``a`` of ``cn^T``, ``ct^T`` only (:class:`_CsrRows`,
+the same sums in the same order as scipy's sparse products), the slip-rate
+capacitance is screened by a Frobenius bound before its SVD
+(:func:`_surely_regular`, the same decision) and the last carry is kept.
 """
 from __future__ import annotations
 
@@ -75,6 +82,95 @@ def _column(A: sp.csc_matrix, a: int) -> np.ndarray:
     return out
 
 
+def _surely_regular(M: np.ndarray, pivot: float) -> bool:
+    """True when ``1 / cond(M) >= pivot`` certainly holds, without an SVD.
+
+    ``cond_2(M) <= ||M||_F ||M^-1||_F``, so a Frobenius bound below
+    ``_BOUND_MARGIN / pivot`` decides the 2-norm test of
+    :meth:`RateSolver.slip_rates` the same way (an inverse costs a fraction
+    of the SVD behind ``np.linalg.cond``).  False means "not decided here":
+    the caller computes ``cond`` as before.  The Frobenius norms are plain
+    sums (``np.linalg.norm`` is a threaded BLAS dot, slow on a busy machine).
+    """
+    try:
+        inv = np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return False
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is "not decided"
+        bound = np.sqrt((M * M).sum() * (inv * inv).sum())
+    return bool(np.isfinite(bound) and bound * pivot < _BOUND_MARGIN)
+
+
+#: lcp_data forms the rows a only when k times the number of contacts reaches
+#: this (a choice of route by cost, measured at 400 and 1600 disks; both
+#: routes give the same numbers).
+_ROWS_MIN_WORK = 40_000
+
+#: A Frobenius condition bound decides the slip-rate capacitance regular only
+#: below this fraction of ``1 / pivot``: the margin covers the rounding of the
+#: bound and of the SVD it replaces (both relative errors about cond * eps).
+_BOUND_MARGIN = 0.5
+
+
+class _CsrRows:
+    """Rows of a CSR matrix, multiplied without forming the full product.
+
+    ``product(rows, X)`` is ``(T @ X)[rows]`` with the same numbers as
+    scipy's full product: each row's nonzeros are summed in CSR order,
+    starting from 0, as ``csr_matvec`` and ``csr_matvecs`` do.  Its cost is
+    that of the rows asked for (the LCP needs a few rows of ``cn^T Z``, the
+    full product has one per contact).  The nonzeros are kept padded to the
+    longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,).
+    """
+
+    def __init__(self, T: sp.csr_matrix):
+        count = np.diff(T.indptr)
+        width = int(count.max(initial=0))
+        self.count = count
+        self.cols = np.zeros((count.size, width), dtype=T.indices.dtype)
+        self.vals = np.zeros((count.size, width))
+        for p in range(width):
+            has = count > p
+            self.cols[has, p] = T.indices[T.indptr[:-1][has] + p]
+            self.vals[has, p] = T.data[T.indptr[:-1][has] + p]
+
+    def dofs(self, rows: np.ndarray) -> np.ndarray:
+        """Sorted columns holding a nonzero of the given rows."""
+        return np.unique(self.nonzero_cols(rows))
+
+    def nonzero_cols(self, rows: np.ndarray) -> np.ndarray:
+        """Columns of the nonzeros of the given rows (unsorted, repeated)."""
+        cols, count = self.cols[rows], self.count[rows]
+        return cols[np.arange(cols.shape[1]) < count[:, None]]
+
+    def product(self, rows: np.ndarray, X: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+        """``(T @ X)[rows]``; X of shape (n,) or (n, k).
+
+        With ``where`` (sorted, containing :meth:`dofs` of the rows) X holds
+        only the rows ``where`` of the full operand.
+        """
+        out = self.product_t(rows, X.T, where)
+        return out.T if X.ndim == 2 else out
+
+    def product_t(self, rows: np.ndarray, XT: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+        """``((T @ XT.T)[rows]).T``, shape (k, len(rows)), for XT of shape (k, n) (or (n,)).
+
+        The transposed layout gathers from the contiguous rows of ``XT``
+        (one solve each); ``where`` as in :meth:`product`.
+        """
+        cols, vals, count = self.cols[rows], self.vals[rows], self.count[rows]
+        if where is not None:
+            cols = np.searchsorted(where, cols)
+        out = np.zeros(XT.shape[:-1] + (rows.size,))
+        for p in range(int(count.max(initial=0))):
+            has = count > p
+            if has.all():
+                out += XT[..., cols[:, p]] * vals[:, p]
+            else:
+                out[..., has] += XT[..., cols[has, p]] * vals[has, p]
+        return out
+
+
 class RateSolver:
     """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
 
@@ -92,6 +188,8 @@ class RateSolver:
         self._ve = None
         self._z: dict[int, np.ndarray] = {}
         self._used: set[int] = set()
+        self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
+        self._carried = None  # (key, result) of the last carry
 
     # -- H_e updates ---------------------------------------------------------
     @property
@@ -153,7 +251,7 @@ class RateSolver:
         X = X - Zu @ np.linalg.solve(C, W.T @ X)
         self._z = {k: X[:, n] for n, k in enumerate(keys)}
         if self._ve is not None:
-            self._ve = X[:, -1]
+            self._ve = X[:, -1].copy()  # contiguous (see z)
 
     # -- cached solves -------------------------------------------------------
     def v_elastic(self) -> np.ndarray:
@@ -163,38 +261,87 @@ class RateSolver:
         return self._ve
 
     def z(self, a: int) -> np.ndarray:
-        """``H_e^{-1} ct[:, a]``, shape (n_dof,)."""
+        """``H_e^{-1} ct[:, a]``, shape (n_dof,), contiguous.
+
+        A solve carried by :meth:`_update_cache` is a column of its block
+        (stride = the block's width); it is copied out at its first use, so
+        the loops over the solves read contiguous memory.
+        """
         self._used.add(a)
-        if a not in self._z:
-            self._z[a] = self.lu.solve(_column(self.model.ct, a))
-        return self._z[a]
+        z = self._z.get(a)
+        if z is None:
+            z = self._z[a] = self.lu.solve(_column(self.model.ct, a))
+        elif not z.flags.c_contiguous:
+            z = self._z[a] = z.copy()
+        return z
 
     # -- slip variables --------------------------------------------------------
-    def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray, full: bool = False) -> np.ndarray:
         """``P_a . x`` for variables (a, s), x shape (n_dof,) or (n_dof, k).
 
-        The products with all of ``cn^T``, ``ct^T`` are cheaper than sparse
-        row extraction for the few columns of x the LCP has.
+        Only the rows ``a`` of ``cn^T x`` and ``ct^T x`` are formed
+        (:class:`_CsrRows`), with the same numbers as the full products
+        (``full=True``: the full products, sliced).
         """
         m = self.model
         ratio = m.mu[a] * m.kn[a] / m.kt[a]
-        n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
+        if full:
+            n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
+        else:
+            n, t = self._rows_n.product(a, x), self._rows_t.product(a, x)
         return n * (ratio if x.ndim == 1 else ratio[:, None]) + t * (s if x.ndim == 1 else s[:, None])
 
     def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
-        """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s)."""
+        """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s).
+
+        Two routes to the same numbers: the full products with the stacked
+        solves, cheaper for few variables or contacts, and the rows ``a``
+        only (:meth:`_lcp_rows`) beyond ``_ROWS_MIN_WORK`` (k times the
+        number of contacts).
+        """
+        if a.size * self.model.n_contacts < _ROWS_MIN_WORK:
+            return self._lcp_full(a, s, direction)
+        return self._lcp_rows(a, s, direction)
+
+    def _lcp_full(self, a: np.ndarray, s: np.ndarray, direction: float):
+        """:meth:`lcp_data` from the full products ``cn^T Z``, ``ct^T Z`` (Z: n_dof x k)."""
         ve = direction * self.v_elastic()
-        Z = np.column_stack([self.z(int(b)) for b in a]) if a.size else np.zeros((ve.size, 0))
-        q = -self.p_dot(a, s, ve)
-        M = np.eye(a.size) - self.p_dot(a, s, Z) * (s * self.model.kt[a])[None, :]
-        return q, M, ve, Z
+        q = -self.p_dot(a, s, ve, full=True)
+        if a.size == 0:
+            return q, np.eye(0)
+        Z = np.column_stack([self.z(b) for b in a.tolist()])
+        return q, np.eye(a.size) - self.p_dot(a, s, Z, full=True) * (s * self.model.kt[a])[None, :]
+
+    def _lcp_rows(self, a: np.ndarray, s: np.ndarray, direction: float):
+        """:meth:`lcp_data` from the rows ``a`` only.
+
+        ``M`` needs the solves ``z_b`` only at the dofs of the contacts a:
+        they are gathered there, ``v_e`` with them (an array of about
+        k x 6k), instead of stacked whole (n_dof x k).
+        """
+        ve = direction * self.v_elastic()
+        if a.size == 0:
+            return -self.p_dot(a, s, ve), np.eye(0)
+        m = self.model
+        dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(a), self._rows_t.nonzero_cols(a)]))
+        G = np.empty((a.size + 1, dofs.size))  # row j: z_{a_j} at dofs; last row: ve
+        for col, b in enumerate(a.tolist()):
+            G[col] = self.z(b)[dofs]
+        G[-1] = ve[dofs]
+        nT = self._rows_n.product_t(a, G, dofs)  # nT[j, i] = (cn^T G_j)_{a_i}
+        tT = self._rows_t.product_t(a, G, dofs)
+        ratio = m.mu[a] * m.kn[a] / m.kt[a]
+        q = -(nT[-1] * ratio + tT[-1] * s)
+        M = np.eye(a.size) - (nT[:-1].T * ratio[:, None] + tT[:-1].T * s[:, None]) * (s * m.kt[a])[None, :]
+        return q, M
 
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
         """``v`` for slip rates ``xi`` of variables (a, s)."""
-        _, _, ve, Z = self.lcp_data(a[:0], s[:0], direction)
-        v = ve.copy()
-        for b, sb, x in zip(a, s, xi):
-            v += self.z(int(b)) * (sb * self.model.kt[b] * x)
+        v = direction * self.v_elastic()  # a new array
+        kt, term = self.model.kt, np.empty_like(v)
+        for b, sb, x in zip(a.tolist(), s.tolist(), xi.tolist()):
+            np.multiply(self.z(b), sb * kt[b] * x, out=term)
+            v += term
         return v
 
     def slip_rates(self, a: np.ndarray, s: np.ndarray, direction: float) -> np.ndarray:
@@ -205,7 +352,9 @@ class RateSolver:
         """
         if a.size == 0:
             return np.zeros(0)
-        q, M, _, _ = self.lcp_data(a, s, direction)
+        q, M = self.lcp_data(a, s, direction)
+        if _surely_regular(M, self.pivot):
+            return np.linalg.solve(M, -q)  # what the test below decides too, without its SVD
         try:
             cond = np.linalg.cond(M)
         except np.linalg.LinAlgError:
@@ -224,8 +373,16 @@ class RateSolver:
         return np.linalg.lstsq(M, -q, rcond=1e-12)[0]
 
     def carry(self, v: np.ndarray, carried: np.ndarray) -> np.ndarray:
-        """Translate the dynamic rattlers with the contacts that push them (:func:`carry`)."""
-        return carry(self.model, self.rattler, v, carried)
+        """Translate the dynamic rattlers with the contacts that push them (:func:`carry`).
+
+        The last result is kept and returned again (a copy) for the same v,
+        carried set and rattlers: the consistency step asks for it twice per
+        try (:func:`pwl.consistency._decide_local`, then the rate test).
+        """
+        key = (v.tobytes(), carried.tobytes(), self.rattler.tobytes())
+        if self._carried is None or self._carried[0] != key:
+            self._carried = (key, carry(self.model, self.rattler, v, carried))
+        return self._carried[1].copy()
 
     def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
         """Rates of the piece with the given statuses."""
