@@ -154,6 +154,7 @@ rattlers.  Measured:
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -565,7 +566,6 @@ def _enumerate(step, status, sgn, zero_force, load):
     combinations is consistent, or if there are more than 64 times as
     many (too many even to sort; a step that long is bisected first).
     """
-    import itertools
     model, theta_open = step[0], step[6]
     zero_shift = np.zeros(status.size)
     _, new0, nsgn0, _, _, changed0, _ = _try(step, status, sgn, zero_shift)
