@@ -320,7 +320,8 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
     Packing
         Left and bottom walls at 0; ``meta`` holds the seed, options,
         the final relative residual and the L-BFGS evaluation count (no
-        timings, so the same seed gives the same file bytes).
+        timings, so the same seed gives the same file bytes, for the same
+        number of BLAS threads: OpenBLAS splits sums between its threads).
     """
     base = options or PrepareOptions()
     fields = {**base.__dict__, "n_disks": int(n_disks), "seed": int(seed), **kwargs}
