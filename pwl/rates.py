@@ -115,7 +115,7 @@ _BOUND_MARGIN = 0.5
 class _CsrRows:
     """Rows of a CSR matrix, multiplied without forming the full product.
 
-    ``product(rows, X)`` is ``(T @ X)[rows]`` with the same numbers as
+    ``product_t(rows, X.T)`` is ``(T @ X)[rows].T`` with the same numbers as
     scipy's full product: each row's nonzeros are summed in CSR order,
     starting from 0, as ``csr_matvec`` and ``csr_matvecs`` do.  Its cost is
     that of the rows asked for (the LCP needs a few rows of ``cn^T Z``, the
@@ -134,29 +134,18 @@ class _CsrRows:
             self.cols[has, p] = T.indices[T.indptr[:-1][has] + p]
             self.vals[has, p] = T.data[T.indptr[:-1][has] + p]
 
-    def dofs(self, rows: np.ndarray) -> np.ndarray:
-        """Sorted columns holding a nonzero of the given rows."""
-        return np.unique(self.nonzero_cols(rows))
-
     def nonzero_cols(self, rows: np.ndarray) -> np.ndarray:
         """Columns of the nonzeros of the given rows (unsorted, repeated)."""
         cols, count = self.cols[rows], self.count[rows]
         return cols[np.arange(cols.shape[1]) < count[:, None]]
 
-    def product(self, rows: np.ndarray, X: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
-        """``(T @ X)[rows]``; X of shape (n,) or (n, k).
-
-        With ``where`` (sorted, containing :meth:`dofs` of the rows) X holds
-        only the rows ``where`` of the full operand.
-        """
-        out = self.product_t(rows, X.T, where)
-        return out.T if X.ndim == 2 else out
-
     def product_t(self, rows: np.ndarray, XT: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
         """``((T @ XT.T)[rows]).T``, shape (k, len(rows)), for XT of shape (k, n) (or (n,)).
 
         The transposed layout gathers from the contiguous rows of ``XT``
-        (one solve each); ``where`` as in :meth:`product`.
+        (one solve each).  With ``where`` (sorted, containing the
+        :meth:`nonzero_cols` of the rows) ``XT`` holds only the columns
+        ``where`` of the full operand.
         """
         cols, vals, count = self.cols[rows], self.vals[rows], self.count[rows]
         if where is not None:
@@ -276,19 +265,12 @@ class RateSolver:
         return z
 
     # -- slip variables --------------------------------------------------------
-    def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray, full: bool = False) -> np.ndarray:
-        """``P_a . x`` for variables (a, s), x shape (n_dof,) or (n_dof, k).
-
-        Only the rows ``a`` of ``cn^T x`` and ``ct^T x`` are formed
-        (:class:`_CsrRows`), with the same numbers as the full products
-        (``full=True``: the full products, sliced).
-        """
+    def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``P_a . x`` for variables (a, s), x shape (n_dof,) or (n_dof, k),
+        from the full products ``cn^T x``, ``ct^T x`` (rows ``a`` taken)."""
         m = self.model
         ratio = m.mu[a] * m.kn[a] / m.kt[a]
-        if full:
-            n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
-        else:
-            n, t = self._rows_n.product(a, x), self._rows_t.product(a, x)
+        n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
         return n * (ratio if x.ndim == 1 else ratio[:, None]) + t * (s if x.ndim == 1 else s[:, None])
 
     def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
@@ -306,11 +288,11 @@ class RateSolver:
     def _lcp_full(self, a: np.ndarray, s: np.ndarray, direction: float):
         """:meth:`lcp_data` from the full products ``cn^T Z``, ``ct^T Z`` (Z: n_dof x k)."""
         ve = direction * self.v_elastic()
-        q = -self.p_dot(a, s, ve, full=True)
+        q = -self.p_dot(a, s, ve)
         if a.size == 0:
             return q, np.eye(0)
         Z = np.column_stack([self.z(b) for b in a.tolist()])
-        return q, np.eye(a.size) - self.p_dot(a, s, Z, full=True) * (s * self.model.kt[a])[None, :]
+        return q, np.eye(a.size) - self.p_dot(a, s, Z) * (s * self.model.kt[a])[None, :]
 
     def _lcp_rows(self, a: np.ndarray, s: np.ndarray, direction: float):
         """:meth:`lcp_data` from the rows ``a`` only.
@@ -319,9 +301,9 @@ class RateSolver:
         they are gathered there, ``v_e`` with them (an array of about
         k x 6k), instead of stacked whole (n_dof x k).
         """
-        ve = direction * self.v_elastic()
         if a.size == 0:
-            return -self.p_dot(a, s, ve), np.eye(0)
+            return np.zeros(0), np.eye(0)
+        ve = direction * self.v_elastic()
         m = self.model
         dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(a), self._rows_t.nonzero_cols(a)]))
         G = np.empty((a.size + 1, dofs.size))  # row j: z_{a_j} at dofs; last row: ve

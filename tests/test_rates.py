@@ -31,10 +31,10 @@ def test_row_products_equal_the_rows_of_the_full_product(model):
         for _ in range(10):
             rows = rng.choice(T.shape[0], size=int(rng.integers(1, 40)), replace=False)
             X = rng.standard_normal((T.shape[1], 7)) * 10.0 ** rng.integers(-8, 3)
-            dofs = rows_of.dofs(rows)
-            assert np.array_equal(rows_of.product(rows, X), (T @ X)[rows])
-            assert np.array_equal(rows_of.product(rows, X[dofs], dofs), (T @ X)[rows])
-            assert np.array_equal(rows_of.product(rows, X[:, 0]), (T @ X[:, 0])[rows])
+            dofs = np.unique(rows_of.nonzero_cols(rows))
+            assert np.array_equal(rows_of.product_t(rows, X.T), (T @ X)[rows].T)
+            assert np.array_equal(rows_of.product_t(rows, X[dofs].T, dofs), (T @ X)[rows].T)
+            assert np.array_equal(rows_of.product_t(rows, X[:, 0]), (T @ X[:, 0])[rows])
             assert np.array_equal(np.unique(T[rows].indices), dofs)
 
 
