@@ -617,8 +617,13 @@ def _chunk_candidates(q, M, idx):
     Returns
     -------
     ndarray, shape (n, k)
-        ``z`` per basis; a singular ``M_BB`` gets its minimum-norm
+        ``z`` per basis; a singular ``M_BB`` (reciprocal condition number
+        below :data:`SINGULAR_RCOND`, the test of
+        :func:`_complementary_solution`) gets its minimum-norm
         (pseudo-inverse) point, checked later like any other candidate.
+        An exactly singular integer minor can have a round-off determinant
+        of 1e-16; ``solve`` would then return some other point of its
+        solution set.
     """
     n, m = idx.shape
     Z = np.zeros((n, q.size))
@@ -628,7 +633,8 @@ def _chunk_candidates(q, M, idx):
     b = -q[idx][..., None]
     x = np.empty((n, m))
     with np.errstate(all="ignore"):
-        singular = np.linalg.det(A) == 0.0   # an exactly zero LU pivot
+        sv = np.linalg.svd(A, compute_uv=False)
+        singular = ~(sv[:, -1] / sv[:, 0] >= SINGULAR_RCOND)  # a zero minor (nan) too
         x[~singular] = np.linalg.solve(A[~singular], b[~singular])[..., 0]
         x[singular] = (np.linalg.pinv(A[singular]) @ b[singular])[..., 0]
     Z[np.arange(n)[:, None], idx] = x

@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from pwl import lcp
 from pwl.lcp import all_solutions, is_solution, solve_lcp
@@ -401,6 +401,10 @@ def test_property_solver_agrees_with_enumeration(problem):
 
 @settings(max_examples=120, deadline=None)
 @given(integer_lcps(k_max=5))
+# an exactly singular minor (rows 1 and 3 of B = (1, 2, 3) equal) whose
+# determinant comes out 1.1e-16: it must get the minimum-norm point too
+@example((np.array([0.0, -1.0, 0.0, -1.0]),
+          np.array([[0.0, 0, 0, 0], [0, 2, -1, -1], [0, 3, -2, 1], [0, 2, -1, -1]])))
 def test_property_all_solutions_matches_brute_force(problem):
     q, M = problem
     sols = all_solutions(q, M)
