@@ -30,8 +30,22 @@ of ``tests/test_reference.py``:
 
 with ``s`` the piece slopes ``dgamma/ddsig`` of the event-driven path, ``h``
 the largest reference step and ``gamma_scale`` the largest ``|gamma|`` of the
-run.  The command exits 0 when the deviation is within the bound *and* no
-sliding count differs away from events, 1 otherwise; a user mistake (not a
+run.  Branch points.  Where the event-driven path leaves a disk *unloaded*
+(:func:`pwl.observables.unloaded_disks`: in the load-bearing structure,
+every closed contact at zero force), statics no longer fixes that disk's
+motion, nor the load at which it takes load again: the quasi-static
+problem has more than one solution from there on, and the reference's
+finite steps may follow another one than the event solver's rule (the
+known limits in the docstring of :mod:`pwl.reference`: seeds 6, 7 and 13
+of 25 disks).  The event path is rerun in memory (``run.json``; the runs
+are small) to find the first such event, the *branch point*
+(:func:`first_branch`).  The bound and the counts are then judged on the
+grid loads before the reference step that contains it
+(:func:`judged_grid`); the deviation after it is printed, not judged.
+Without a branch point the whole path is judged.
+
+The command exits 0 when the judged deviation is within the bound *and* no
+judged sliding count differs away from events, 1 otherwise; a user mistake (not a
 run directory, an unfinished or strain-controlled run, more than
 :data:`MAX_DISKS` disks, ``--steps`` < 1, a reference that cannot follow the
 path at that step) raises :class:`pwl.errors.PwlInputError` (exit 2).
@@ -46,38 +60,144 @@ import numpy as np
 from .cliargs import positive_int
 from .errors import PwlInputError, SolverError
 
-__all__ = ["MAX_DISKS", "CheckResult", "check_reference", "add_check_reference"]
+__all__ = ["MAX_DISKS", "Branch", "CheckResult", "check_reference", "first_branch", "judged_grid",
+           "add_check_reference"]
 
 MAX_DISKS = 40
 
 
+@dataclass(frozen=True)
+class Branch:
+    """The first event after which the event-driven path leaves a disk unloaded.
+
+    Attributes
+    ----------
+    event : int
+        Event number (events.csv); -1 for the initial state.
+    segment : int
+        Protocol segment of the state after the event.
+    load : float
+        dsig of that state.
+    disks : tuple of int
+        The unloaded disks (:func:`pwl.observables.unloaded_disks`).
+    """
+
+    event: int
+    segment: int
+    load: float
+    disks: tuple
+
+
 @dataclass
 class CheckResult:
-    """Outcome of :func:`check_reference`."""
+    """Outcome of :func:`check_reference`.
+
+    ``deviation``, ``mismatches`` and ``checked`` are over the *judged*
+    grid loads (all of them without a branch point, else those before
+    the reference step that contains it); ``deviation_all`` over every
+    grid load.
+    """
 
     steps: int
     h: float
-    deviation: float           # largest |gamma_ref - gamma_event| at grid loads
+    deviation: float           # largest |gamma_ref - gamma_event| at the judged grid loads
     deviation_load: float      # where it occurs
     bound: float
     gamma_scale: float
     mismatches: list = field(default_factory=list)  # (load, n_sliding ref, n_sliding event)
-    checked: int = 0           # grid loads checked for the sliding count
+    checked: int = 0           # judged grid loads checked for the sliding count
+    branch: Branch | None = None
+    deviation_all: float = 0.0  # largest deviation at any grid load, beyond a branch point too
+    mismatches_beyond: list = field(default_factory=list)  # count mismatches beyond the branch point
+    checked_beyond: int = 0
+    judged: int = 0            # grid loads judged
+    grid: int = 0              # grid loads in all
 
     @property
     def passed(self) -> bool:
         return self.deviation <= self.bound and not self.mismatches
 
     def text(self) -> str:
-        lines = [f"reference: {self.steps} steps per segment (h = {self.h:.6g})",
-                 f"largest gamma deviation at the grid loads: {self.deviation:.3e} at dsig = "
-                 f"{self.deviation_load:.9g} (bound {self.bound:.3e}; gamma scale {self.gamma_scale:.3e})",
-                 f"sliding count differs at {len(self.mismatches)} of {self.checked} grid loads away "
-                 "from event loads"]
+        lines = [f"reference: {self.steps} steps per segment (h = {self.h:.6g})"]
+        if self.branch is not None:
+            b = self.branch
+            lines += [f"branch point: after event {b.event} (dsig = {b.load:.9g}, segment {b.segment}) "
+                      f"disk(s) {', '.join(map(str, b.disks))} carry no load but are not rattlers; the "
+                      "quasi-static path is not unique beyond it",
+                      f"judged: the {self.judged} of {self.grid} grid loads before the reference step "
+                      "that contains it"]
+        lines += [f"largest gamma deviation at the judged grid loads: {self.deviation:.3e} at dsig = "
+                  f"{self.deviation_load:.9g} (bound {self.bound:.3e}; gamma scale {self.gamma_scale:.3e})",
+                  f"sliding count differs at {len(self.mismatches)} of {self.checked} judged grid loads "
+                  "away from event loads"]
         for load, nr, ne in self.mismatches[:5]:
             lines.append(f"  dsig = {load:.9g}: reference {nr} sliding, event-driven {ne}")
+        if self.branch is not None:
+            agree = self.deviation_all <= self.bound and not self.mismatches_beyond
+            lines.append(f"beyond the branch point (not judged): largest gamma deviation "
+                         f"{self.deviation_all:.3e}, sliding count differs at {len(self.mismatches_beyond)} "
+                         f"of {self.checked_beyond} grid loads: the two paths "
+                         + ("agree there too" if agree else "part there"))
         lines.append("PASS" if self.passed else "FAIL")
         return "\n".join(lines)
+
+
+def first_branch(packing, protocol, options=None) -> Branch | None:
+    """Rerun the event-driven path in memory and return its first branch point.
+
+    The states after every event are examined with
+    :func:`pwl.observables.unloaded_disks` (the initial state first);
+    ``None`` if no state of the path has an unloaded disk.
+    """
+    from .model import build_model
+    from .observables import unloaded_disks
+    from .runner import run
+    from .solver import initial_state
+    from .tolerances import DEFAULT
+    model = build_model(packing)
+    tol = options.tolerances if options is not None else DEFAULT
+    found = []
+
+    def look(state, event):
+        if not found:
+            disks = unloaded_disks(model, state.u, state.status, tol)
+            if disks.size:
+                found.append(Branch(event=event, segment=int(state.segment), load=float(state.dsig),
+                                    disks=tuple(int(d) for d in disks)))
+
+    look(initial_state(model, protocol), -1)
+    if not found:
+        run(packing, protocol, options=options, progress=lambda s: look(s, int(s.n_events) - 1))
+    return found[0] if found else None
+
+
+def judged_grid(loads, seg, points, branch: Branch | None, tol: float) -> np.ndarray:
+    """Grid loads before the reference step that contains ``branch``.
+
+    Parameters
+    ----------
+    loads, seg : ndarray, shape (K,)
+        Grid loads and their segments (:func:`pwl.reference.protocol_loads`;
+        segment -1 is the start).
+    points : ndarray
+        The protocol's turning points.
+    branch : Branch or None
+    tol : float
+        Load tolerance: a grid load within it of the branch load is not
+        before it.
+
+    Returns
+    -------
+    ndarray of bool, shape (K,)
+        All true without a branch point.
+    """
+    loads, seg = np.asarray(loads, dtype=float), np.asarray(seg)
+    if branch is None:
+        return np.ones(loads.size, dtype=bool)
+    pts = np.asarray(points, dtype=float)
+    s = min(branch.segment, pts.size - 2)
+    direction = np.sign(pts[s + 1] - pts[s])
+    return (seg < s) | ((seg == s) & ((branch.load - loads) * direction > tol))
 
 
 def _float_col(cols, name):
@@ -148,6 +268,8 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
     if int(steps) < 1:
         raise PwlInputError("--steps", f"must be >= 1, got {steps}", "e.g. --steps 100")
     packing, protocol, pieces, events = _load_run(Path(rundir))
+    from .runner import run_setup
+    branch = first_branch(packing, protocol, run_setup(Path(rundir))[2])
     if not pieces or not pieces.get("segment"):
         raise PwlInputError(str(rundir), "pieces.csv is empty", "rerun pwl run")
     P = _piece_arrays(pieces)
@@ -162,20 +284,25 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
     ev_loads = np.array([float(x) for x in events.get("dsig", [])])
     tol = 1e-12 * packing.pressure
     compared = counts_compared(loads, ev_loads, tol)
-    dev, dev_load, mismatches, checked = 0.0, float(loads[0]), [], 0
+    judged = judged_grid(loads, seg, pts, branch, tol)
+    dev, dev_load, dev_all = 0.0, float(loads[0]), 0.0
+    counted = {True: [[], 0], False: [[], 0]}  # judged / beyond: (mismatches, checked)
     for k, (x, s) in enumerate(zip(loads, seg)):
         got = _event_value(P, max(int(s), 0), float(x))
         if got is None:
             raise PwlInputError(str(rundir), f"pieces.csv does not cover dsig = {x!r} on segment {s}",
                                 "rerun pwl run")
         d = abs(ref[k].gamma - got[0])
-        if d > dev:
+        dev_all = max(dev_all, d)
+        if judged[k] and d > dev:  # beyond the branch point: reported, not judged
             dev, dev_load = d, float(x)
         if not compared[k]:  # away from events only (pwl.reference.counts_compared)
             continue
-        checked += 1
+        tally = counted[bool(judged[k])]
+        tally[1] += 1
         if ref[k].n_sliding != got[1]:
-            mismatches.append((float(x), ref[k].n_sliding, got[1]))
+            tally[0].append((float(x), ref[k].n_sliding, got[1]))
+    (mismatches, checked), (beyond, checked_beyond) = counted[True], counted[False]
     dsig = P["dsig1"] - P["dsig0"]
     ok = dsig != 0
     slopes = (P["gamma1"] - P["gamma0"])[ok] / dsig[ok]
@@ -183,7 +310,9 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
     scale = float(max(np.abs(P["gamma0"]).max(), np.abs(P["gamma1"]).max()))
     bound = spread * h / 4 * (1 + 1e-6) + 1e-9 * scale
     return CheckResult(steps=int(steps), h=h, deviation=float(dev), deviation_load=dev_load, bound=bound,
-                       gamma_scale=scale, mismatches=mismatches, checked=checked)
+                       gamma_scale=scale, mismatches=mismatches, checked=checked, branch=branch,
+                       deviation_all=float(dev_all), judged=int(judged.sum()), grid=int(loads.size),
+                       mismatches_beyond=beyond, checked_beyond=checked_beyond)
 
 
 def _cmd_check_reference(args) -> int:
@@ -202,9 +331,12 @@ def add_check_reference(sub) -> None:
                                    "(pwl.reference, N fixed steps per segment, no event detection) and "
                                    "print the largest gamma deviation at the reference's grid loads "
                                    "and the grid loads where the sliding count differs away from "
-                                   "events. Exit 0 when the deviation is within the kink bound "
-                                   "(s_max - s_min) h / 4 + 1e-9 max|gamma| and no count differs, "
-                                   "1 otherwise.")
+                                   "events. Where the event path leaves a disk in the structure "
+                                   "with no load (a branch point: the quasi-static path is not unique "
+                                   "beyond it) only the grid loads before it are judged. Exit 0 when "
+                                   "the judged deviation is within the kink bound "
+                                   "(s_max - s_min) h / 4 + 1e-9 max|gamma| and no judged count "
+                                   "differs, 1 otherwise.")
     p.add_argument("rundir", help="run directory written by pwl run -o")
     p.add_argument("--steps", type=positive_int, default=100, metavar="N",
                    help="reference steps per protocol segment (default 100)")

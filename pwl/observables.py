@@ -12,7 +12,12 @@ Pure functions of the model, the state arrays and the piece rates:
   contact force;
 * the microscopic stiffness ``V*^T K S V*`` (Eq. 27) and the macroscopic
   ``k = d dsig / d gamma`` of a piece, linked exactly by
-  ``V*^T K S V* = (gdot . v*) d dsig / d gamma`` (DESIGN.md section 6).
+  ``V*^T K S V* = (gdot . v*) d dsig / d gamma`` (DESIGN.md section 6);
+* the *unloaded disks* of a state: disks in the load-bearing structure (not
+  rattlers of its closed set) whose closed contacts all carry zero normal
+  force.  Such a disk is in equilibrium wherever it moves without closing
+  a gap, so statics does not fix its motion: the quasi-static path is not
+  unique from there on (:func:`unloaded_disks`).
 """
 from __future__ import annotations
 
@@ -21,9 +26,10 @@ import numpy as np
 from .contacts import Status
 from .model import Model
 from .rates import Rates
+from .tolerances import DEFAULT, Tolerances
 
 __all__ = ["gamma", "dgamma", "elastic_energy", "equilibrium_residual", "vksv", "stiffness",
-           "piece_work", "piece_dissipation"]
+           "piece_work", "piece_dissipation", "unloaded_disks"]
 
 
 def gamma(model: Model, u: np.ndarray) -> float:
@@ -51,6 +57,48 @@ def equilibrium_residual(model: Model, dn: np.ndarray, dt: np.ndarray, status: n
     closed = status != Status.OPEN
     f = model.contact_force(dn, dt, closed)
     return float(np.abs(f - model.applied_force(dn, dt, closed, load)).max() / model.force_scale)
+
+
+def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
+                   tol: Tolerances = DEFAULT) -> np.ndarray:
+    """Disks that are not rattlers of the closed set but carry no load.
+
+    A disk is *unloaded* when it has closed contacts, every one of them
+    with ``|Fn| <= tol.critical * force_scale`` (the zero-force test of the
+    status LCP, so ``|Ft| <= mu Fn`` is zero too), and
+    :meth:`~pwl.model.Model.structure` does not make it a dynamic rattler
+    (it keeps two or more closed contacts with the wall-anchored network).
+    Forces in equilibrium are then independent of its position: any motion
+    of it that closes no gap keeps every contact law and the equilibrium,
+    so its path, and with it the load at which it takes load again, is not
+    fixed by statics.  The event solver follows one such path (its rule is
+    in :mod:`pwl.consistency`); another valid solver can follow another.
+
+    Parameters
+    ----------
+    model : Model
+    u : ndarray, shape (n_dof,)
+        Dof displacement.
+    status : ndarray of int8, shape (M,)
+    tol : Tolerances
+
+    Returns
+    -------
+    ndarray of int
+        Sorted disk indices.
+    """
+    closed = status != Status.OPEN
+    fn = -model.kn * (model.dn0 + model.cnT @ u)
+    loaded_contact = closed & (np.abs(fn) > tol.critical * model.force_scale)
+    rattler = model.structure(closed)[2]
+    n = model.packing.n_disks
+    touched = np.zeros(n, dtype=bool)
+    loaded = np.zeros(n, dtype=bool)
+    for end in (model.packing.contacts_i, model.packing.contacts_j):
+        disk = end >= 0  # j < 0 is a wall
+        touched[end[disk & closed]] = True
+        loaded[end[disk & loaded_contact]] = True
+    return np.flatnonzero(touched & ~loaded & ~rattler)
 
 
 def vksv(model: Model, rates: Rates, status: np.ndarray) -> float:

@@ -125,6 +125,18 @@ sticking starts for the contacts of a disk that ends the step unloaded
 the finite step to hold such a contact at zero gap and zero force
 together, a bilateral zero-force constraint, which springs and a tether
 express only to the round-off level where the choice is made.
+
+Neither choice is wrong: such a disk is in equilibrium wherever it moves
+without closing a gap, so statics fixes neither its motion nor the load
+at which it takes load again, and the quasi-static path has more than one
+continuation from the load where it loses its load (a *branch point*,
+:func:`pwl.observables.unloaded_disks`).  The comparison is therefore
+judged up to the first branch point of the event path
+(:func:`pwl.check_cli.first_branch`, :func:`pwl.check_cli.judged_grid`),
+and what follows is reported unjudged.  On seeds 6, 7 and 13 the first
+branch point is the disk and load named below, and before it the paths
+agree (bound and counts, 50/100/200 steps); seed 19 has one too (disk 2
+at -0.091 P0) and agrees beyond it as well.
 :func:`pwl.rates.carry` concerns rattlers only, and these disks are not
 rattlers.  Measured:
 

@@ -5,9 +5,9 @@ import csv
 import pytest
 
 import pwl
-from pwl.check_cli import add_check_reference, check_reference
+from pwl.check_cli import Branch, add_check_reference, check_reference, first_branch, judged_grid
 from pwl.errors import PwlInputError
-from pwl.protocol import turning_points
+from pwl.protocol import sine, turning_points
 from pwl.runner import run
 
 
@@ -33,7 +33,7 @@ def _main(argv):
 def test_passes_on_a_20_disk_run(rundir, capsys):
     assert _main(["check-reference", str(rundir), "--steps", "50"]) == 0
     out = capsys.readouterr().out
-    assert "largest gamma deviation at the grid loads" in out and out.strip().endswith("PASS")
+    assert "largest gamma deviation at the judged grid loads" in out and out.strip().endswith("PASS")
     res = check_reference(rundir, steps=50)
     assert res.passed and res.checked > 100 and not res.mismatches
     # the reference is exact at its grid points here (see tests/test_reference.py)
@@ -78,3 +78,66 @@ def test_refuses_an_unfinished_run(rundir, tmp_path):
     (half / "summary.json").unlink()
     with pytest.raises(PwlInputError, match="not finished"):
         check_reference(half)
+
+
+@pytest.fixture(scope="module")
+def branching_run(tmp_path_factory):
+    """25 disks, seed 13, full cycle: disk 1 loses its load at -0.112 P0 on the way
+    to -A, and the reference keeps other contacts of it shut than the event
+    solver does (the known limits in the docstring of pwl.reference)."""
+    p = pwl.prepare(25, seed=13)
+    out = tmp_path_factory.mktemp("branch") / "run"
+    protocol = sine(0.2 * p.pressure, 1)
+    run(p, protocol, outdir=out)
+    return p, protocol, out
+
+
+def test_the_branch_point_is_the_zero_force_disk(branching_run):
+    p, protocol, _ = branching_run
+    b = first_branch(p, protocol)
+    assert b.disks == (1,) and b.segment == 1  # segment 1: A -> -A
+    assert abs(b.load / p.pressure + 0.112) < 5e-4
+
+
+def test_judges_the_path_up_to_the_branch_point(branching_run, capsys):
+    _, _, out = branching_run
+    assert _main(["check-reference", str(out), "--steps", "50"]) == 0
+    text = capsys.readouterr().out
+    assert "branch point: after event" in text and "the two paths part there" in text
+    res = check_reference(out, steps=50)
+    assert res.passed and res.branch is not None and res.checked > 50
+    assert 0 < res.judged < res.grid
+    # beyond it the sliding counts differ (disk 1's contacts): judged, they would fail
+    assert res.mismatches_beyond
+
+
+def test_a_tampered_path_before_the_branch_point_fails(branching_run, tmp_path):
+    import shutil
+    _, _, out = branching_run
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    path = bad / "pieces.csv"
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+        fields = list(rows[0].keys())
+    for r in rows:  # a 10 % error on the first loading segment only
+        if r["segment"] == "0":
+            r["gamma0"], r["gamma1"] = repr(float(r["gamma0"]) * 1.1), repr(float(r["gamma1"]) * 1.1)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    res = check_reference(bad, steps=50)
+    assert res.branch is not None and not res.passed and res.deviation > res.bound
+
+
+def test_judged_grid_by_hand():
+    # turning points 0 -> 1 -> -1; grid of 4 steps per segment
+    loads = [0.0, 0.25, 0.5, 0.75, 1.0, 0.5, 0.0, -0.5, -1.0]
+    seg = [-1, 0, 0, 0, 0, 1, 1, 1, 1]
+    points = [0.0, 1.0, -1.0]
+    assert judged_grid(loads, seg, points, None, 1e-12).all()
+    b = Branch(event=3, segment=1, load=0.2, disks=(4,))  # on the way down, between 0.5 and 0
+    assert judged_grid(loads, seg, points, b, 1e-12).tolist() == [True] * 6 + [False] * 3
+    b = Branch(event=1, segment=0, load=0.5, disks=(4,))  # exactly on a grid load: not before it
+    assert judged_grid(loads, seg, points, b, 1e-12).tolist() == [True, True] + [False] * 7

@@ -44,6 +44,7 @@ import pytest
 
 import pwl
 from pwl.protocol import turning_points
+from pwl.check_cli import first_branch, judged_grid
 from pwl.reference import counts_compared, incremental_path, protocol_loads
 from pwl.runner import run
 
@@ -81,10 +82,11 @@ def _compare(packing, protocol, result, n):
     g_ref = np.array([s.gamma for s in ref])
     scale = max(abs(q["gamma1"]) for q in result.pieces)
     g_ev = np.array([_event_gamma(result.pieces, max(s, 0), x)[0] for s, x in zip(seg, loads)])
-    grid_err = float(np.max(np.abs(g_ref - g_ev)))
+    err = np.abs(g_ref - g_ev)
+    grid_err = float(np.max(err))
     ev_loads = np.array([e["dsig"] for e in result.events])
     tol = 1e-12 * packing.pressure
-    out = {"loads": loads, "seg": seg, "ref": ref, "grid_err": grid_err, "scale": scale,
+    out = {"loads": loads, "seg": seg, "ref": ref, "err": err, "grid_err": grid_err, "scale": scale,
            "h": float(np.max(np.abs(np.diff(protocol.points)))) / n}  # the longest step
     # interpolant of the reference at the event loads (inside their steps)
     kink_err = []
@@ -100,7 +102,7 @@ def _compare(packing, protocol, result, n):
     out["kink_err"] = float(max(kink_err))
     # midpoints of steps without an event, and the sliding counts there
     compared = counts_compared(loads, ev_loads, tol)
-    mid_err, mismatches, checked = 0.0, [], 0
+    mid_err, mismatches, mismatch_idx, checked = 0.0, [], [], 0
     for k in range(1, loads.size):
         a, b = loads[k - 1], loads[k]
         if np.any((ev_loads >= min(a, b) - tol) & (ev_loads <= max(a, b) + tol)):
@@ -115,7 +117,8 @@ def _compare(packing, protocol, result, n):
         checked += 1
         if ref[k].n_sliding != n_sl or abs(ref[k].ms - ms) > 1e-12:
             mismatches.append((float(b), ref[k].n_sliding, n_sl))
-    out.update(mid_err=mid_err, mismatches=mismatches, checked=checked)
+            mismatch_idx.append(k)
+    out.update(mid_err=mid_err, mismatches=mismatches, mismatch_idx=mismatch_idx, checked=checked)
     return out
 
 
@@ -264,6 +267,36 @@ def test_reference_full_cycle(seed):
         assert not c["mismatches"], c["mismatches"][:5]
 
 
+def _agree_before_the_branch(packing, protocol, c, branch):
+    """The O(h) bound and the sliding counts on the grid loads before the branch
+    point; returns whether the paths part after it (bound or counts)."""
+    judged = judged_grid(c["loads"], c["seg"], protocol.points, branch, 1e-12 * packing.pressure)
+    bound = c["h"] / packing.pressure * c["scale"]
+    assert judged.sum() > c["loads"].size // 2
+    assert c["err"][judged].max() <= bound, (c["h"], c["err"][judged].max())
+    assert not [m for m, k in zip(c["mismatches"], c["mismatch_idx"]) if judged[k]]
+    return c["grid_err"] > bound or bool(c["mismatches"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, disk, load", [(6, 11, -0.191), (13, 1, -0.112)])
+def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load):
+    """Seeds 6 and 13: a disk loses its load and the two solvers keep different
+    contacts of it shut (known limits in the docstring of pwl.reference, where
+    the disk and the load were found).  The path agrees up to that branch
+    point at every step size, and parts after it (seed 6 in gamma, seed 13 in
+    the sliding count): the restriction to the unique part is needed."""
+    from pwl.protocol import sine
+    packing = pwl.prepare(25, seed=seed)
+    protocol = sine(0.2 * packing.pressure, 1)
+    result = run(packing, protocol)
+    branch = first_branch(packing, protocol)
+    assert branch.disks == (disk,) and abs(branch.load / packing.pressure - load) < 5e-4
+    parted = [_agree_before_the_branch(packing, protocol, _compare(packing, protocol, result, n), branch)
+              for n in STEPS]
+    assert any(parted)
+
+
 @pytest.mark.slow
 def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeypatch):
     """25 disks, seed 7, full cycle: at -0.19651 P0 four contacts change at once
@@ -274,7 +307,8 @@ def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeyp
     (:func:`pwl.reference._enumerate`).  Without it the path cannot follow;
     with it gamma is within the O(h) bound at every step size (measured
     2.7e-3, 3.7e-4, 3.4e-4 of the scale at 50/100/200 steps).  The sliding
-    counts are not checked: they differ on the zero-force disks 11 and 21
+    counts agree up to the branch point, where disk 21 loses its load
+    (-0.153 P0), and differ after it on the zero-force disks 11 and 21
     (known limits in the docstring of :mod:`pwl.reference`).
     """
     import pwl.reference as ref_mod
@@ -283,9 +317,15 @@ def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeyp
     packing = pwl.prepare(25, seed=7)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
+    branch = first_branch(packing, protocol)  # disk 21 at -0.153 P0, before the four changes
+    assert 21 in branch.disks
+    parted = []
     for n in STEPS:
         c = _compare(packing, protocol, result, n)
         assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
+        parted.append(_agree_before_the_branch(packing, protocol, c, branch))
+    assert any(parted)
+
     def no_enumeration(*args):
         raise SolverError("enumeration disabled")
     monkeypatch.setattr(ref_mod, "_enumerate", no_enumeration)
