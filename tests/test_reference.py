@@ -285,15 +285,20 @@ def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load):
     contacts of it shut (known limits in the docstring of pwl.reference, where
     the disk and the load were found).  The path agrees up to that branch
     point at every step size, and parts after it (seed 6 in gamma, seed 13 in
-    the sliding count): the restriction to the unique part is needed."""
+    the sliding count): the restriction to the unique part is needed.  Where
+    they part, the reference's path is a solution too: every step is in
+    equilibrium with the contact laws (its residual, below 1e-10)."""
     from pwl.protocol import sine
     packing = pwl.prepare(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
     branch = first_branch(packing, protocol)
     assert branch.disks == (disk,) and abs(branch.load / packing.pressure - load) < 5e-4
-    parted = [_agree_before_the_branch(packing, protocol, _compare(packing, protocol, result, n), branch)
-              for n in STEPS]
+    parted = []
+    for n in STEPS:
+        c = _compare(packing, protocol, result, n)
+        assert all(s.residual < 1e-10 for s in c["ref"])
+        parted.append(_agree_before_the_branch(packing, protocol, c, branch))
     assert any(parted)
 
 
