@@ -30,7 +30,9 @@ of ``tests/test_reference.py``:
 
 with ``s`` the piece slopes ``dgamma/ddsig`` of the event-driven path, ``h``
 the largest reference step and ``gamma_scale`` the largest ``|gamma|`` of the
-run.  Branch points.  Where the event-driven path leaves a disk *unloaded*
+run.
+
+Branch points.  Where the event-driven path leaves a disk *unloaded*
 (:func:`pwl.observables.unloaded_disks`: in the load-bearing structure,
 every closed contact at zero force), statics no longer fixes that disk's
 motion, nor the load at which it takes load again: the quasi-static
@@ -151,7 +153,7 @@ def first_branch(packing, protocol, options=None) -> Branch | None:
     """
     from .model import build_model
     from .observables import unloaded_disks
-    from .runner import run
+    from .runner import _Stop, run
     from .solver import initial_state
     from .tolerances import DEFAULT
     model = build_model(packing)
@@ -159,15 +161,17 @@ def first_branch(packing, protocol, options=None) -> Branch | None:
     found = []
 
     def look(state, event):
-        if not found:
-            disks = unloaded_disks(model, state.u, state.status, tol)
-            if disks.size:
-                found.append(Branch(event=event, segment=int(state.segment), load=float(state.dsig),
-                                    disks=tuple(int(d) for d in disks)))
+        disks = unloaded_disks(model, state.u, state.status, tol)
+        if disks.size:
+            found.append(Branch(event=event, segment=int(state.segment), load=float(state.dsig),
+                                disks=tuple(int(d) for d in disks)))
+            raise _Stop()  # the rest of the path is not needed
 
-    look(initial_state(model, protocol), -1)
-    if not found:
+    try:
+        look(initial_state(model, protocol), -1)
         run(packing, protocol, options=options, progress=lambda s: look(s, int(s.n_events) - 1))
+    except _Stop:
+        pass
     return found[0] if found else None
 
 
