@@ -19,12 +19,18 @@ Algorithm
    contacts, then Newton on the fixed contact set of the non-rattlers
    (exact Hessian of the enthalpy, sparse direct solve) until the residual
    stops halving (round-off floor) below ``prepare_residual``; the contact set is recomputed after each
-   step and the loop repeats if it changed.
+   step and the loop repeats if it changed.  If plain Newton steps stall
+   above the target (from about 6400 disks: the walls' step is below half
+   their ulp and rounds away while the disks move as if it had), the
+   polish goes on with wall-consistent steps, whose disk part is solved for
+   the wall move actually made (:func:`_newton_polish`).  A polish that
+   still fails raises :class:`~pwl.errors.SolverError`.
 4. Move each rattler off any overlap it still has (rattlers carry no load).
 5. List potential contacts: every pair with gap below ``gap_cutoff`` (in
    units of the mean radius; default 0.1), closed ones with their overlap
    and ``dt = 0`` (the frictionless state is sticking with zero tangential
    spring), open ones with their gap.
+
 """
 from __future__ import annotations
 
@@ -37,7 +43,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from .contacts import Wall, find_rattlers
-from .errors import PwlInputError
+from .errors import PwlInputError, SolverError
 from .geometry import contact_geometry, potential_contacts
 from .packing import Box, Material, Packing
 from .tolerances import DEFAULT, Tolerances
@@ -250,9 +256,36 @@ def _closed_set(positions, radii, box, reach):
     return i[keep], j[keep]
 
 
-def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50):
-    """Newton on the closed contact set of the non-rattlers; returns the new state."""
-    x, bx, prev = positions.copy(), box, np.inf
+def _wall_consistent_step(hess, grad, box, n_disk_vars):
+    """Newton step whose disk part is solved for the wall move actually made.
+
+    The two wall unknowns (right, top) are the last two.  The wall step ``w``
+    comes from the Schur complement on them; the walls are moved to
+    ``fl(x_right + w_x)``, ``fl(y_top + w_y)``; the disk step is then solved
+    for the applied (rounded) wall displacement, not the requested one.  When
+    ``|w|`` is below half an ulp of the wall coordinate the walls stay put and
+    the disks are balanced against the walls where they are.
+    """
+    nd = n_disk_vars
+    h = hess.tocsc()
+    lu = spla.splu(h[:nd, :nd].tocsc())
+    hdw = h[:nd, nd:].toarray()
+    a = lu.solve(hdw)
+    c = lu.solve(grad[:nd])
+    schur = h[nd:, nd:].toarray() - hdw.T @ a
+    w = np.linalg.solve(schur, -grad[nd:] + hdw.T @ c)
+    applied = np.array([(box.x_right + w[0]) - box.x_right, (box.y_top + w[1]) - box.y_top])
+    disks = lu.solve(-(grad[:nd] + hdw @ applied))
+    return np.concatenate([disks, applied])
+
+
+def _polish_steps(x, bx, radii, opts, tol: Tolerances, max_iter, wall_consistent):
+    """Up to ``max_iter`` Newton steps; returns ``(x, box, rattler, rel, converged)``.
+
+    Converged: the residual is at most ``tol.prepare_residual`` and no longer
+    halves (the float64 floor of this kind of step).
+    """
+    x, prev = x.copy(), np.inf
     for _ in range(max_iter):
         i, j = _closed_set(x, radii, bx, 0.0)
         rattler = find_rattlers(radii.size, i, j, np.ones(i.size, bool))
@@ -260,15 +293,61 @@ def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50):
         i, j = i[live], j[live]
         rel = _relative_residual(x, radii, bx, i, j, opts.kn, opts.pressure, rattler)
         if rel <= tol.prepare_residual and rel > 0.5 * prev:
-            return x, bx, rattler, rel  # converged to the round-off floor
+            return x, bx, rattler, rel, True
         prev = rel
-        grad, hess, var = _newton_system(x, radii, bx, i, j, opts.kn, opts.pressure, ~rattler)
-        step = spla.splu(hess).solve(-grad)
         act = ~rattler
+        grad, hess, var = _newton_system(x, radii, bx, i, j, opts.kn, opts.pressure, act)
+        try:
+            if wall_consistent:
+                step = _wall_consistent_step(hess, grad, bx, 2 * int(act.sum()))
+            else:
+                step = spla.splu(hess).solve(-grad)
+        except RuntimeError:  # SuperLU: exactly singular factor
+            raise SolverError(f"prepare: the stiffness of the closed contacts is singular "
+                              f"(a floppy mode) at residual {rel:.3g} of the mean force; "
+                              f"try another seed or a higher pressure") from None
         x[act] += step[: 2 * int(act.sum())].reshape(-1, 2)
         bx = Box(bx.x_left, bx.x_right + step[-2], bx.y_bottom, bx.y_top + step[-1])
-    raise RuntimeError(f"Newton polish did not converge (residual {rel:.3g} of the mean force, "
-                       f"target {tol.prepare_residual:g})")
+    return x, bx, None, rel, False
+
+
+def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50):
+    """Newton on the closed contact set of the non-rattlers; returns the new state.
+
+    Two phases of at most ``max_iter`` steps each, both stopping when the
+    residual is at most ``tol.prepare_residual`` and no longer halves:
+
+    1. plain Newton steps (the full step rounded into the coordinates);
+    2. only if phase 1 ends above the target: wall-consistent steps
+       (:func:`_wall_consistent_step`) from where phase 1 stopped.
+
+    Why phase 2: at 6400 disks (seed 1) the plain steps reach the floor in
+    three steps with the walls ~5e-15 (0.17 ulp of L = 156) from balance;
+    each step asks the walls to move by that, the move rounds to nothing,
+    and the disks next to the walls move as if it had happened, so each
+    wall's 62 contacts keep a coherent error ``n_wall * kn * |w|`` = 1.5e-10
+    of the mean force (the disks are at 3.7e-11) for every later step.  One
+    wall-consistent step brings the walls to 3.1e-11 and 1.5e-12.
+    Phase 1 is the former polish unchanged, so every packing it polished
+    (all seeded test cases) keeps its bytes.
+
+    Raises
+    ------
+    SolverError
+        If phase 2 also ends above the target, or the stiffness of the
+        closed contacts is singular.
+    """
+    x, bx, rattler, rel, ok = _polish_steps(positions, box, radii, opts, tol, max_iter, False)
+    if not ok:
+        x, bx, rattler, rel, ok = _polish_steps(x, bx, radii, opts, tol, max_iter, True)
+    if not ok:
+        raise SolverError(f"prepare: the Newton polish did not reach the residual target in "
+                          f"{max_iter} plain and {max_iter} wall-consistent steps (residual "
+                          f"{rel:.3g} of the mean force, target Tolerances.prepare_residual = "
+                          f"{tol.prepare_residual:g}): the closed contacts have no well-"
+                          f"conditioned equilibrium near the minimised state; try another seed "
+                          f"(and report the disk count and seed)")
+    return x, bx, rattler, rel
 
 
 def _free_rattlers(positions, radii, box, rattler, max_sweeps=20):
@@ -286,7 +365,8 @@ def _free_rattlers(positions, radii, box, rattler, max_sweeps=20):
                 x[a] += push * nrm
             else:  # only the rattler j moves, away from i
                 x[b] -= push * nrm
-    raise RuntimeError("could not free the rattlers from their overlaps")
+    raise SolverError(f"prepare: could not move the rattlers off their overlaps in {max_sweeps} "
+                      f"sweeps; try another seed")
 
 
 def _initial_state(opts: PrepareOptions):
@@ -322,6 +402,14 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         the final relative residual and the L-BFGS evaluation count (no
         timings, so the same seed gives the same file bytes, for the same
         number of BLAS threads: OpenBLAS splits sums between its threads).
+
+    Raises
+    ------
+    PwlInputError
+        An invalid option.
+    SolverError
+        The Newton polish does not reach ``tolerances.prepare_residual``,
+        or the rattlers cannot be freed.
     """
     base = options or PrepareOptions()
     fields = {**base.__dict__, "n_disks": int(n_disks), "seed": int(seed), **kwargs}

@@ -18,6 +18,7 @@ written ``dn`` and the geometry give the same equilibrium verdict.
 ``BALANCE_TOL = 1e-9`` of the mean contact force: the issue's acceptance
 criterion (and ``Tolerances.equilibrium``).
 """
+import importlib
 import json
 import math
 import time
@@ -26,7 +27,11 @@ import numpy as np
 import pytest
 
 import pwl
-from pwl.errors import PwlInputError
+from pwl.cli import main as cli_main
+from pwl.contacts import find_rattlers
+from pwl.errors import PwlInputError, SolverError
+from pwl.packing import Box
+from pwl.tolerances import DEFAULT
 
 DN_TOL = 1e-12          # in mean radii, see the module docstring
 BALANCE_TOL = 1e-9      # of the mean contact force
@@ -234,3 +239,65 @@ def test_radii_in_range_custom():
     packing = pwl.prepare(12, seed=5, radius=2.0, polydispersity=0.1)
     assert (1.8 <= packing.radii).all() and (packing.radii <= 2.2).all()
     assert np.unique(packing.radii).size == packing.radii.size
+
+
+# ----------------------------------------------------------------------------
+# Newton polish: the wall-consistent phase, the error on failure
+# ----------------------------------------------------------------------------
+
+_prepare_mod = importlib.import_module("pwl.prepare")  # pwl.prepare is the function
+
+
+@pytest.fixture(scope="module")
+def minimised25():
+    """The L-BFGS state of prepare(25, seed=1), before the polish."""
+    opts = _prepare_mod.PrepareOptions(n_disks=25, seed=1)
+    radii, pos, box_len = _prepare_mod._initial_state(opts)
+    pos, lx, ly, _ = _prepare_mod._lbfgs(radii, pos, box_len, opts, None)
+    return pos, radii, Box(0.0, float(lx), 0.0, float(ly)), opts
+
+
+def test_wall_consistent_steps_reach_the_target(minimised25):
+    pos, radii, box, opts = minimised25
+    x, bx, rattler, rel, ok = _prepare_mod._polish_steps(pos, box, radii, opts, DEFAULT, 50, True)
+    assert ok and rel <= DEFAULT.prepare_residual
+    assert bx.x_left == 0.0 and bx.y_bottom == 0.0
+    assert not np.array_equal(x, pos)
+
+
+def test_wall_consistent_step_moves_walls_by_representable_amounts(minimised25):
+    pos, radii, box, opts = minimised25
+    i, j = _prepare_mod._closed_set(pos, radii, box, 0.0)
+    rattler = find_rattlers(radii.size, i, j, np.ones(i.size, bool))
+    live = ~rattler[i] & ((j < 0) | ~rattler[np.maximum(j, 0)])
+    i, j, act = i[live], j[live], ~rattler
+    grad, hess, _ = _prepare_mod._newton_system(pos, radii, box, i, j, opts.kn, opts.pressure, act)
+    nd = 2 * int(act.sum())
+    step = _prepare_mod._wall_consistent_step(hess, grad, box, nd)
+    full = np.linalg.solve(hess.toarray(), -grad)
+    for wall, k in ((box.x_right, -2), (box.y_top, -1)):
+        assert (wall + step[k]) - wall == step[k]  # applied exactly: no rounding left over
+        assert step[k] == pytest.approx(full[k], rel=1e-6)
+    # the disk part solves the disk rows for the applied wall move
+    h = hess.toarray()
+    np.testing.assert_allclose(h[:nd, :nd] @ step[:nd] + h[:nd, nd:] @ step[nd:], -grad[:nd],
+                               atol=1e-12 * np.abs(grad).max())
+
+
+def test_polish_that_cannot_converge_raises_solver_error(minimised25):
+    pos, radii, box, opts = minimised25
+    with pytest.raises(SolverError) as err:
+        _prepare_mod._newton_polish(pos, radii, box, opts, DEFAULT, max_iter=1)
+    msg = str(err.value)
+    assert "prepare_residual" in msg and "try another seed" in msg
+
+
+def test_cli_reports_a_failed_polish_without_traceback(monkeypatch, tmp_path, capsys):
+    real = _prepare_mod._newton_polish
+    monkeypatch.setattr(_prepare_mod, "_newton_polish",
+                        lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+    code = cli_main(["prepare", "--disks", "25", "--seed", "1", "-o", str(tmp_path / "p.json")])
+    err = capsys.readouterr().err
+    assert code != 0 and "Newton polish did not reach" in err and "Traceback" not in err
+    assert not (tmp_path / "p.json").exists()
+
