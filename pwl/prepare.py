@@ -31,9 +31,34 @@ Algorithm
    and ``dt = 0`` (the frictionless state is sticking with zero tangential
    spring), open ones with their gap.
 
+BLAS threads
+------------
+With ``2 N + 2 > SERIAL_BLAS_ABOVE`` (10000) L-BFGS variables, i.e. from
+N = 5000 disks, the whole preparation runs with BLAS limited to one thread
+(``threadpoolctl``); below, the thread count is left as it is.  Measured
+(L-BFGS-B, maxcor 30, on a quadratic, ms per evaluation, default two
+threads / one thread, on this 2-core machine):
+
+* quiet machine: equal within 6 % at every size from 4000 to 20002
+  variables (12802: 2.59 / 2.63);
+* one core busy with another process: 0.98 / 0.37 at 802, 2.3 / 1.0 at
+  3202, 4.0 / 1.8 at 9000, 4.3 / 2.0 at 10000, 6.2 / 2.1 at 10002 and
+  7.4 / 2.7 at 12802 variables.  The step between 10000 and 10002 is
+  OpenBLAS splitting its level-1 routines (ddot, daxpy), which it does
+  only for vectors longer than 10000; the slowdown below (and the byte
+  change below) comes from other threaded calls.
+
+The thread count changes the bytes of a prepared packing at any size (25
+disks, seed 1: 1080 L-BFGS evaluations with two threads, 1066 with one),
+and the seeded tests depend on those bytes, so the limit cannot start at
+small N.  It starts where the level-1 split does, where the loss on a
+shared machine is largest and which leaves every packing below 5000 disks
+as it was.  Packings of N >= 5000 disks are therefore the same on any core
+count; smaller ones depend on it (see :func:`prepare`).
 """
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +66,7 @@ import scipy.optimize as so
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
 from .contacts import Wall, find_rattlers
 from .errors import PwlInputError, SolverError
@@ -49,6 +75,14 @@ from .packing import Box, Material, Packing
 from .tolerances import DEFAULT, Tolerances
 
 __all__ = ["PrepareOptions", "prepare", "force_residual"]
+
+#: Above this many L-BFGS variables (``2 N + 2``) :func:`prepare` runs BLAS on
+#: one thread.  Above it OpenBLAS also splits ddot and daxpy between threads,
+#: and on a loaded 2-core machine the default threads make the L-BFGS-B
+#: iteration 2.7-3x slower (2.2x just below).  Below it the thread count is
+#: left alone: it changes the bytes of every prepared packing, even at 25
+#: disks (module docstring).
+SERIAL_BLAS_ABOVE = 10000
 
 
 @dataclass(frozen=True)
@@ -402,6 +436,10 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         the final relative residual and the L-BFGS evaluation count (no
         timings, so the same seed gives the same file bytes, for the same
         number of BLAS threads: OpenBLAS splits sums between its threads).
+        From N = 5000 disks (``2 N + 2 > SERIAL_BLAS_ABOVE``) BLAS runs on
+        one thread during the preparation, so those bytes do not depend on
+        the core count (see the module docstring for why the rule starts
+        there).
 
     Raises
     ------
@@ -415,14 +453,16 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
     fields = {**base.__dict__, "n_disks": int(n_disks), "seed": int(seed), **kwargs}
     opts = PrepareOptions(**fields)
     opts.validate()
-    radii, pos, box_len = _initial_state(opts)
-    cb = (lambda k: progress("minimise", k)) if progress else None
-    pos, lx, ly, n_eval = _lbfgs(radii, pos, box_len, opts, cb)
-    if progress:
-        progress("newton", 0)
-    box = Box(0.0, float(lx), 0.0, float(ly))
-    pos, box, rattler, rel = _newton_polish(pos, radii, box, opts, tolerances)
-    pos = _free_rattlers(pos, radii, box, rattler)
+    serial = 2 * opts.n_disks + 2 > SERIAL_BLAS_ABOVE
+    with threadpool_limits(1, user_api="blas") if serial else nullcontext():
+        radii, pos, box_len = _initial_state(opts)
+        cb = (lambda k: progress("minimise", k)) if progress else None
+        pos, lx, ly, n_eval = _lbfgs(radii, pos, box_len, opts, cb)
+        if progress:
+            progress("newton", 0)
+        box = Box(0.0, float(lx), 0.0, float(ly))
+        pos, box, rattler, rel = _newton_polish(pos, radii, box, opts, tolerances)
+        pos = _free_rattlers(pos, radii, box, rattler)
     cut = opts.gap_cutoff * float(radii.mean())
     i, j = potential_contacts(pos, radii, box, cut)
     _, dn = contact_geometry(pos, radii, box, i, j)

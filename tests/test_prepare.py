@@ -26,6 +26,8 @@ import time
 import numpy as np
 import pytest
 
+from threadpoolctl import threadpool_limits
+
 import pwl
 from pwl.cli import main as cli_main
 from pwl.contacts import find_rattlers
@@ -242,7 +244,7 @@ def test_radii_in_range_custom():
 
 
 # ----------------------------------------------------------------------------
-# Newton polish: the wall-consistent phase, the error on failure
+# Newton polish: the wall-consistent phase, the error on failure, BLAS threads
 # ----------------------------------------------------------------------------
 
 _prepare_mod = importlib.import_module("pwl.prepare")  # pwl.prepare is the function
@@ -301,3 +303,12 @@ def test_cli_reports_a_failed_polish_without_traceback(monkeypatch, tmp_path, ca
     assert code != 0 and "Newton polish did not reach" in err and "Traceback" not in err
     assert not (tmp_path / "p.json").exists()
 
+
+def test_serial_blas_rule_is_the_one_thread_packing(monkeypatch):
+    """Above SERIAL_BLAS_ABOVE variables prepare runs BLAS on one thread."""
+    with threadpool_limits(1, user_api="blas"):
+        one_thread = pwl.prepare(25, seed=1)
+    monkeypatch.setattr(_prepare_mod, "SERIAL_BLAS_ABOVE", 0)
+    ruled = pwl.prepare(25, seed=1)
+    assert np.array_equal(ruled.positions, one_thread.positions)
+    assert np.array_equal(ruled.dn, one_thread.dn) and ruled.box == one_thread.box
