@@ -399,8 +399,8 @@ def _free_rattlers(positions, radii, box, rattler, max_sweeps=20):
                 x[a] += push * nrm
             else:  # only the rattler j moves, away from i
                 x[b] -= push * nrm
-    raise SolverError(f"prepare: could not move the rattlers off their overlaps in {max_sweeps} "
-                      f"sweeps; try another seed")
+    raise SolverError(f"could not move the rattlers off their overlaps in {max_sweeps} sweeps "
+                      f"(rattlers pressed together); pwl prepare: try another seed")
 
 
 def _initial_state(opts: PrepareOptions):

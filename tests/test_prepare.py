@@ -286,6 +286,15 @@ def test_wall_consistent_step_moves_walls_by_representable_amounts(minimised25):
                                atol=1e-12 * np.abs(grad).max())
 
 
+def test_polish_continues_with_wall_consistent_steps_when_plain_ones_stop(minimised25):
+    """Two plain steps end above the target; the polish finishes with phase 2."""
+    pos, radii, box, opts = minimised25
+    *_, rel_plain, ok = _prepare_mod._polish_steps(pos, box, radii, opts, DEFAULT, 2, False)
+    assert not ok
+    x, bx, rattler, rel = _prepare_mod._newton_polish(pos, radii, box, opts, DEFAULT, max_iter=2)
+    assert rel <= DEFAULT.prepare_residual and rattler is not None
+
+
 def test_polish_that_cannot_converge_raises_solver_error(minimised25):
     pos, radii, box, opts = minimised25
     with pytest.raises(SolverError) as err:
