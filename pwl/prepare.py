@@ -41,20 +41,23 @@ threads / one thread, on this 2-core machine):
 
 * quiet machine: equal within 6 % at every size from 4000 to 20002
   variables (12802: 2.59 / 2.63);
-* one core busy with another process: 0.98 / 0.37 at 802, 2.3 / 1.0 at
-  3202, 4.0 / 1.8 at 9000, 4.3 / 2.0 at 10000, 6.2 / 2.1 at 10002 and
-  7.4 / 2.7 at 12802 variables.  The step between 10000 and 10002 is
-  OpenBLAS splitting its level-1 routines (ddot, daxpy), which it does
-  only for vectors longer than 10000; the slowdown below (and the byte
-  change below) comes from other threaded calls.
+* one core busy with another process: 4.0 / 1.8 at 9000, 4.3 / 2.0 at
+  10000, 6.2 / 2.1 at 10002 and 7.4 / 2.7 at 12802 variables.  The step
+  between 10000 and 10002 is OpenBLAS splitting its level-1 routines
+  (ddot, daxpy), which it does only for vectors longer than 10000; the
+  slowdown below it (and the byte change below it) must come from
+  other threaded calls.  With both cores busy: 1.0-4.5 / 0.4-0.6 at 802 and
+  2.3-11.6 / 1.0-1.4 at 3202 variables (two runs).
 
 The thread count changes the bytes of a prepared packing at any size (25
 disks, seed 1: 1080 L-BFGS evaluations with two threads, 1066 with one),
 and the seeded tests depend on those bytes, so the limit cannot start at
-small N.  It starts where the level-1 split does, where the loss on a
-shared machine is largest and which leaves every packing below 5000 disks
-as it was.  Packings of N >= 5000 disks are therefore the same on any core
-count; smaller ones depend on it (see :func:`prepare`).
+small N.  It starts where the level-1 split adds to the loss, below the
+sizes the benchmark needs (6400, 10^4) and above every seeded case, so
+every packing below 5000 disks stays as it was; a lower start would also
+speed up smaller preparations on a loaded machine, at the price of their
+bytes.  Packings of N >= 5000 disks are the same on any core count;
+smaller ones depend on it (see :func:`prepare`).
 """
 from __future__ import annotations
 
