@@ -25,7 +25,13 @@ memory is its own:
 * ``peak_rss_mib`` is the subprocess's peak resident memory (packing,
   model, factor and run together);
 * ``refactor_over_woodbury`` is the refactor time over the Woodbury time
-  (how many times faster the low-rank updates are).
+  (how many times faster the low-rank updates are);
+* ``relaxations`` and ``relaxation_seconds``: the jumps after
+  instabilities inside the Woodbury window (:mod:`pwl.relax`; one
+  instability can take several) and the seconds they took, and
+  ``per_event_over_floor_without_relaxations`` the floor ratio of the rest;
+  ``failure`` is the run's failure message (empty if none: a failed run's
+  window is not a whole cycle, and the table says so).
 
 A run that exceeds ``--timeout`` seconds is recorded as ``"timeout"`` with
 the time limit, not waited for.  Benchmarks are not tests: the test suite
@@ -47,6 +53,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 import pwl
+import pwl.solver as solver_mod
 from pwl.io.packing_json import load_packing, save_packing
 from pwl.model import build_model
 from pwl.protocol import sine
@@ -69,23 +76,43 @@ def cached_packing(n: int, cache: Path):
     return packing
 
 
-def time_cycle(packing, mode: str) -> tuple[float, int]:
+def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
     """Seconds and events of one cycle after the first quarter, one run.
 
     The clock starts at the last event before the first extremum, so the
     window holds the reversal there and the whole cycle up to ``t = 1.25``
-    (whose end closes the protocol and is no event).
+    (whose end closes the protocol and is no event).  The third item holds
+    the window's instabilities and the seconds spent relaxing them (the
+    solver's ``relax`` is wrapped by a timer here), and the run's
+    ``failure`` (a failed run's window is not a whole cycle).
     """
     proto = sine(AMPLITUDE * packing.pressure, CYCLES)
-    mark = {"t": time.perf_counter(), "events": 0}
+    mark = {"t": time.perf_counter(), "events": 0, "relax": 0.0, "jumps": 0}
+    spent = {"relax": 0.0, "jumps": 0}
+    real_relax = solver_mod.relax
+
+    def timed_relax(*args):
+        t = time.perf_counter()
+        try:
+            return real_relax(*args)
+        finally:
+            spent["relax"] += time.perf_counter() - t
+            spent["jumps"] += 1
 
     def clock(state):
         if state.segment == 0:
-            mark["t"], mark["events"] = time.perf_counter(), state.n_events
+            mark.update(t=time.perf_counter(), events=state.n_events, relax=spent["relax"],
+                        jumps=spent["jumps"])
 
-    result = run(packing, proto, options=RunOptions(linear_algebra=mode), progress=clock)
+    solver_mod.relax = timed_relax
+    try:
+        result = run(packing, proto, options=RunOptions(linear_algebra=mode), progress=clock)
+    finally:
+        solver_mod.relax = real_relax
     seconds = time.perf_counter() - mark["t"]
-    return seconds, result.summary["events"] - mark["events"]
+    facts = {"relaxations": spent["jumps"] - mark["jumps"], "relaxation_seconds": spent["relax"] - mark["relax"],
+             "failure": result.summary["failure"]}
+    return seconds, result.summary["events"] - mark["events"], facts
 
 
 def solve_floor(packing, repeat: int) -> float:
@@ -105,8 +132,8 @@ def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
     """The row of one (size, mode), measured in this process."""
     packing = cached_packing(n, cache)
     runs = [time_cycle(packing, mode) for _ in range(repeat)]
-    seconds = min(t for t, _ in runs)
-    return {"n_disks": n, "mode": mode, "seconds": seconds, "events": runs[0][1],
+    best = min(runs, key=lambda r: r[0])
+    return {"n_disks": n, "mode": mode, "seconds": best[0], "events": best[1], **best[2],
             "solve_floor_seconds": solve_floor(packing, repeat),
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
@@ -135,8 +162,11 @@ def combine(rows: list[dict]) -> dict:
         out[f"{mode}_peak_rss_mib"] = r.get("peak_rss_mib", None)
     if "seconds" in w:
         out.update(events=w["events"], seconds_per_event=w["seconds"] / max(w["events"], 1),
-                   solve_floor_seconds=w["solve_floor_seconds"])
+                   solve_floor_seconds=w["solve_floor_seconds"], relaxations=w["relaxations"],
+                   relaxation_seconds=w["relaxation_seconds"], failure=w["failure"])
         out["per_event_over_floor"] = out["seconds_per_event"] / w["solve_floor_seconds"]
+        out["per_event_over_floor_without_relaxations"] = (
+            (w["seconds"] - w["relaxation_seconds"]) / max(w["events"], 1) / w["solve_floor_seconds"])
         if by.get("refactor", {}).get("seconds"):
             out["refactor_over_woodbury"] = by["refactor"]["seconds"] / w["seconds"]
     return out
@@ -159,6 +189,12 @@ def table(rows: list[dict]) -> str:
             f"{_cell(None if spe is None else 1e3 * r['solve_floor_seconds'], '.3f'):>9} "
             f"{_cell(r.get('per_event_over_floor'), '.0f'):>7} {_cell(r.get('refactor_over_woodbury'), '.2f'):>5} "
             f"{_cell(r.get('woodbury_peak_rss_mib'), '.0f'):>7}")
+        if r.get("relaxations"):
+            lines.append(f"{'':>6} {r['relaxations']} relaxations (instabilities) took "
+                         f"{r['relaxation_seconds']:.1f} s of the Woodbury cycle; without them "
+                         f"{r['per_event_over_floor_without_relaxations']:.0f}x the floor per event")
+        if r.get("failure"):
+            lines.append(f"{'':>6} the run failed, so the window is not a whole cycle: {r['failure']}")
         for mode in MODES:
             if r.get(f"{mode}_timeout"):
                 lines.append(f"{'':>6} {mode} stopped after its {r[f'{mode}_timeout']:.0f} s time limit")

@@ -52,9 +52,11 @@ __all__ = ["State", "initial_state", "RunOptions", "MAX_STALL"]
 MAX_STALL = 200
 
 #: Per-run costs in summary.json (docs/formats.md): seconds in each step of
-#: the loop, and counts of the work the status update did.
+#: the loop, and counts of the work the status update did;
+#: ``relaxation_seconds`` is the part of ``seconds_status_update`` spent in
+#: the jumps after instabilities (:mod:`pwl.relax`).
 COST_KEYS = ("seconds_step", "seconds_linear_update", "seconds_status_update", "seconds_logging",
-             "assignments", "lcp_pivots", "relaxations")
+             "assignments", "lcp_pivots", "relaxations", "relaxation_seconds")
 
 
 @dataclass(frozen=True)
@@ -372,7 +374,8 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
     m, rows = ctx.model, []
     for _ in range(MAX_JUMPS):
         ctx.costs["relaxations"] += 1
-        jump = relax(m, s.u, s.dt, s.status, s.sgn, s.dsig, direction, ctx.tol.jump_step * m.pressure)
+        jump = ctx.timed("relaxation_seconds", relax, m, s.u, s.dt, s.status, s.sgn, s.dsig, direction,
+                         ctx.tol.jump_step * m.pressure)
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
                                  f"({res.reason}) and no equilibrium was found at a slightly "

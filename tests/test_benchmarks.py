@@ -35,3 +35,14 @@ def test_a_run_over_its_time_limit_is_recorded_not_awaited(tmp_path, capsys):
     assert bench.main(["--sizes", "20", "--modes", "woodbury", "--repeat", "1", "--timeout", "0.01",
                        "--cache", str(tmp_path)]) == 0
     assert "stopped after its 0 s time limit" in capsys.readouterr().out
+
+
+def test_relaxations_in_the_window_are_counted_and_timed():
+    """100 disks, seed 3: its one instability (-0.083 P0, t = 0.93) falls in
+    the cycle window; the window's relaxations are those of a plain run."""
+    p = pwl.prepare(100, seed=3)
+    plain = run(p, sine(0.2 * p.pressure, 1.25)).summary
+    assert plain["instabilities"] == 1 and not plain["failure"]
+    seconds, events, facts = bench.time_cycle(p, "woodbury")
+    assert facts["relaxations"] == plain["costs"]["relaxations"] >= 1
+    assert 0 < facts["relaxation_seconds"] < seconds and facts["failure"] == ""

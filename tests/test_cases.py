@@ -172,6 +172,7 @@ def test_case4_joint_normal_change_or_instability(seed100_3):
     assert any(not r.solved for r in resolutions)
     s = result.summary
     assert s["instabilities"] >= 1 and s["finished"] and not s["failure"]
+    assert 0.0 < s["costs"]["relaxation_seconds"] <= s["costs"]["seconds_status_update"]
     rows = [r for r in result.events if r["kind"] == "instability"]
     assert all(r["released"] >= 0 for r in rows)
     assert abs(s["energy_balance_error"]) < 1e-9 and s["max_residual"] < 1e-9

@@ -203,6 +203,7 @@ def test_summary_costs_add_up(run50):
     # every event but the last (the end of the protocol) resolves at least one assignment
     assert c["assignments"] >= s["events"] - 1
     assert c["relaxations"] >= s["instabilities"]
+    assert 0.0 <= c["relaxation_seconds"] <= c["seconds_status_update"]
 
 
 def test_tiny_amplitude_is_the_direct_elastic_solve(packing50):
