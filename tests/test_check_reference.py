@@ -41,20 +41,28 @@ def test_passes_on_a_20_disk_run(rundir, capsys):
     assert 0 < res.bound < 1e-2 * res.gamma_scale
 
 
-def test_detects_a_tampered_path(rundir, tmp_path):
+def _tampered(rundir, bad, segments=None):
+    """A copy of ``rundir`` at ``bad`` with every gamma of pieces.csv 10 % off
+    (on the given segments only, if named)."""
     import shutil
-    bad = tmp_path / "bad"
     shutil.copytree(rundir, bad)
     path = bad / "pieces.csv"
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
         fields = list(rows[0].keys())
-    for r in rows:  # a 10 % error in every gamma (1 % passes the loose O(h) bound at 20 steps)
-        r["gamma0"], r["gamma1"] = repr(float(r["gamma0"]) * 1.1), repr(float(r["gamma1"]) * 1.1)
+    for r in rows:
+        if segments is None or int(r["segment"]) in segments:
+            r["gamma0"], r["gamma1"] = repr(float(r["gamma0"]) * 1.1), repr(float(r["gamma1"]) * 1.1)
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
+    return bad
+
+
+def test_detects_a_tampered_path(rundir, tmp_path):
+    # a 10 % error in every gamma (1 % passes the loose O(h) bound at 20 steps)
+    bad = _tampered(rundir, tmp_path / "bad")
     assert _main(["check-reference", str(bad), "--steps", "50"]) == 1
 
 
@@ -112,21 +120,8 @@ def test_judges_the_path_up_to_the_branch_point(branching_run, capsys):
 
 
 def test_a_tampered_path_before_the_branch_point_fails(branching_run, tmp_path):
-    import shutil
     _, _, out = branching_run
-    bad = tmp_path / "bad"
-    shutil.copytree(out, bad)
-    path = bad / "pieces.csv"
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-        fields = list(rows[0].keys())
-    for r in rows:  # a 10 % error on the first loading segment only
-        if r["segment"] == "0":
-            r["gamma0"], r["gamma1"] = repr(float(r["gamma0"]) * 1.1), repr(float(r["gamma1"]) * 1.1)
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=fields)
-        w.writeheader()
-        w.writerows(rows)
+    bad = _tampered(out, tmp_path / "bad", segments={0})  # the first loading segment only
     res = check_reference(bad, steps=50)
     assert res.branch is not None and not res.passed and res.deviation > res.bound
 
