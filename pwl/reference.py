@@ -134,7 +134,8 @@ continuation from the load where it loses its load (a *branch point*,
 judged up to the first branch point of the event path
 (:func:`pwl.check_cli.first_branch`, :func:`pwl.check_cli.judged_grid`),
 and what follows is reported unjudged.  On seeds 6, 7 and 13 the first
-branch point is the disk and load named below, and before it the paths
+branch point is the disk named below (on 6 and 13 at the load named
+there; on 7 at -0.153 P0), and before it the paths
 agree (bound and counts, 50/100/200 steps); seed 19 has one too (disk 2
 at -0.091 P0) and agrees beyond it as well.
 :func:`pwl.rates.carry` concerns rattlers only, and these disks are not
