@@ -209,9 +209,9 @@ def _float_col(cols, name):
 
 
 def _load_run(rundir: Path):
-    from .io import packing_from_dict
-    from .protocol import Protocol
+    """``(packing, protocol, options, pieces, events)`` of a finished, checkable run."""
     from .runlog import read_csv, read_json
+    from .runner import run_setup
     if not rundir.is_dir() or not (rundir / "run.json").exists():
         raise PwlInputError(str(rundir), "is not a pwl run directory (no run.json)",
                             "give the directory written by pwl run -o")
@@ -219,11 +219,9 @@ def _load_run(rundir: Path):
         if not (rundir / name).exists():
             raise PwlInputError(str(rundir), f"has no {name}: the run is not finished",
                                 "finish it with pwl run --resume first")
+    packing, protocol, options = run_setup(rundir)
+    control = options.control
     try:
-        meta = read_json(rundir / "run.json")
-        packing = packing_from_dict(meta["packing"])
-        protocol = Protocol.from_dict(meta["protocol"])
-        control = meta.get("options", {}).get("control", "stress")
         summary = read_json(rundir / "summary.json")
         pieces = read_csv(rundir / "pieces.csv")
         events = read_csv(rundir / "events.csv")
@@ -245,7 +243,7 @@ def _load_run(rundir: Path):
     if packing.n_disks > MAX_DISKS:
         raise PwlInputError("packing", f"{packing.n_disks} disks: the small-step reference is for at "
                             f"most {MAX_DISKS} disks", "check a smaller run, e.g. pwl prepare --disks 20")
-    return packing, protocol, pieces, events
+    return packing, protocol, options, pieces, events
 
 
 def _piece_arrays(pieces):
@@ -271,11 +269,10 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
     from .reference import counts_compared, incremental_path, protocol_loads
     if int(steps) < 1:
         raise PwlInputError("--steps", f"must be >= 1, got {steps}", "e.g. --steps 100")
-    packing, protocol, pieces, events = _load_run(Path(rundir))
-    from .runner import run_setup
-    branch = first_branch(packing, protocol, run_setup(Path(rundir))[2])
+    packing, protocol, options, pieces, events = _load_run(Path(rundir))
     if not pieces or not pieces.get("segment"):
         raise PwlInputError(str(rundir), "pieces.csv is empty", "rerun pwl run")
+    branch = first_branch(packing, protocol, options)
     P = _piece_arrays(pieces)
     loads, seg = protocol_loads(protocol, int(steps))
     try:
