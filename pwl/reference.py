@@ -137,9 +137,7 @@ and what follows is reported unjudged.  On seeds 6, 7 and 13 the first
 branch point is the disk named below (on 6 and 13 at the load named
 there; on 7 at -0.153 P0), and before it the paths
 agree (bound and counts, 50/100/200 steps); seed 19 has one too (disk 2
-at -0.091 P0) and agrees beyond it as well.
-:func:`pwl.rates.carry` concerns rattlers only, and these disks are not
-rattlers.  Measured:
+at -0.091 P0) and agrees beyond it as well.  Measured:
 
 * seed 6: disk 11 (contact 12 to disk 3, 38 to disk 15, 39 to the left
   wall, frictionless) loses its load at -0.191 P0 on the way to -A.  The
