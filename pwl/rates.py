@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import nnls
+from scipy.sparse.csgraph import connected_components
 
 import warnings
 
@@ -390,11 +391,24 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
     """Translate dynamic rattlers with the contacts that push them (zero force).
 
     A rattler touched by closed contacts that cannot hold it is carried:
-    its translation keeps those gaps at zero (least squares if several),
-    its rotation stays zero, and it exerts no force on anyone.  Each
-    rattler in turn (by index) is translated so that ``offset + cn^T v``
-    vanishes on its carried contacts: rates with no offset, positions
-    (:func:`pwl.relax`'s seating, ``v = u``) with ``offset = dn0``.
+    its translation keeps those gaps at zero, its rotation stays zero, and
+    it exerts no force on anyone.  Rattlers joined by carried contacts are
+    translated together, one *cluster* at a time: the translations ``w`` of
+    a cluster's disks are the minimum-norm least-squares solution of
+    ``offset + cn^T (v + w) = 0`` on all the cluster's carried contacts
+    (rates with no offset; positions, :func:`pwl.relax`'s seating with
+    ``v = u``, with ``offset = dn0``).
+
+    The solution is exact (the gaps are zero to rounding): rattlers are the
+    disks peeled off the wall-anchored 2-core (:func:`pwl.contacts.find_rattlers_fast`),
+    each disk is peeled with at most one contact to what is left, so a
+    cluster of ``k`` disks has at most ``k`` carried contacts and, ordered by
+    peeling, their rows are triangular in the disks' ``2k`` translations.
+    (Disk by disk, a rattler with three carried contacts, two of them to
+    other rattlers, could not be kept on all three.)  A floating cluster, a
+    2-core that does not reach the walls, adds its own contacts, which a
+    common translation keeps as they are.  A lone rattler's solve is the
+    2-column least squares it always was.
 
     Parameters
     ----------
@@ -411,14 +425,28 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
     i, j = m.packing.contacts_i[cols], m.packing.contacts_j[cols]
     jj = np.maximum(j, 0)
     on_i, on_j = rattler[i], (j >= 0) & rattler[jj]
+    label = _clusters(m.packing.n_disks, i[on_i & on_j], jj[on_i & on_j])
+    lab_i, lab_j = np.where(on_i, label[i], -1), np.where(on_j, label[jj], -1)
     T = m.cnT  # CSR: row a holds contact a's normal column of c
-    for disk in np.unique(np.concatenate([i[on_i], jj[on_j]])):
-        d = int(m.dofs.disk_dof[disk])
-        group = cols[(on_i & (i == disk)) | (on_j & (j == disk))]
-        B, vn0 = np.zeros((group.size, 2)), np.zeros(group.size)
+    disks = np.unique(np.concatenate([i[on_i], jj[on_j]]))
+    for cluster in np.unique(label[disks]):
+        dof = m.dofs.disk_dof[disks[label[disks] == cluster]]
+        group = cols[(lab_i == cluster) | (lab_j == cluster)]
+        B, vn0 = np.zeros((group.size, 2 * dof.size)), np.zeros(group.size)
         for r, a in enumerate(group):  # rows of T by their CSR slices, no sparse indexing
             idx, val = T.indices[T.indptr[a]:T.indptr[a + 1]], T.data[T.indptr[a]:T.indptr[a + 1]]
             vn0[r] = val @ v[idx] + (offset[a] if offset is not None else 0.0)
-            B[r] = [val[idx == d].sum(), val[idx == d + 1].sum()]
-        v[d:d + 2] += np.linalg.lstsq(B, -vn0, rcond=None)[0]
+            for k, d in enumerate(dof):
+                B[r, 2 * k:2 * k + 2] = [val[idx == d].sum(), val[idx == d + 1].sum()]
+        w = np.linalg.lstsq(B, -vn0, rcond=None)[0]
+        for k, d in enumerate(dof):
+            v[d:d + 2] += w[2 * k:2 * k + 2]
     return v
+
+
+def _clusters(n_disks: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cluster label per disk: disks joined by the edges (a, b) share one (shape (N,))."""
+    if a.size == 0:
+        return np.arange(n_disks)
+    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(n_disks, n_disks))
+    return connected_components(g, directed=False)[1]

@@ -24,7 +24,9 @@ jumps to, within the linearised model (``c`` fixed):
    iteration polishes them to the exact Coulomb equilibrium.  A contact
    that closes in the jump starts its tangential spring at the start of the
    jump (``Dt = 0`` there), so it takes the jump's tangential motion (the
-   usual convention of an implicit step).
+   usual convention of an implicit step).  The dynamic rattlers of the end
+   state, pinned in these systems, are then seated on their closed
+   contacts (:func:`_seated`): they carry no force.
 3. the energy released is ``W - dE``: the work of the dead load over the
    jump minus the change of elastic energy.  (Under strain control the top
    wall is held at the pushed position: its row of the system is the
@@ -37,7 +39,7 @@ ends with an error naming the event.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -156,24 +158,25 @@ def relax(m: Model, u, dt, status, sgn, dsig, direction, step) -> Jump | None:
     if start is None:
         return None
     du, st, sg = start
-    jump = _active_set(m, base, st, sg, du_pin=du)
-    return None if jump is None else _seat_rattlers(m, jump)
+    return _active_set(m, base, st, sg, du_pin=du)
 
 
-def _seat_rattlers(m: Model, jump: Jump) -> Jump:
-    """Put the dynamic rattlers of the Tresca route exactly on their near contacts.
+def _seated(m: Model, u, du, status, dn0, dt_base):
+    """Put the dynamic rattlers of the end state exactly on their carried contacts.
 
-    The Tresca minimisation leaves a rattler's gaps at zero only to its
-    tolerance (``POLISHABLE`` in force); a rattler carries no load, so it is
-    translated (least squares, :func:`pwl.rates.carry` on positions)
-    until those gaps are zero to rounding, and its contacts' tangential
-    springs are reset, so that no contact on it exerts a force.
+    The linear systems pin the rattlers (:func:`_linear_system`), so their
+    neighbours move under them in the jump and their closed contacts would
+    carry force; the Tresca minimisation leaves a rattler's gaps at zero only to its
+    tolerance (``POLISHABLE`` in force).  A rattler carries no load, so it is
+    translated (:func:`pwl.rates.carry` on positions) until the gaps of its
+    closed contacts, and of its contacts within ``POLISHABLE`` of zero force,
+    are zero to rounding.  Returns ``(du, dn1, dt_trial)`` of the seated state.
     """
-    closed = jump.status != Status.OPEN
+    closed = status != Status.OPEN
     effective, _, rattler = m.structure(closed)
-    near = np.abs(m.kn * (m.dn0 + m.cnT @ jump.u)) <= POLISHABLE * m.force_scale
-    u = carry(m, rattler, jump.u, near, offset=m.dn0)
-    return replace(jump, u=u, dt=np.where(closed & ~effective, 0.0, jump.dt))
+    near = np.abs(m.kn * (dn0 + m.cnT @ du)) <= POLISHABLE * m.force_scale
+    du = carry(m, rattler, u + du, (closed & ~effective) | near, offset=m.dn0) - u
+    return du, dn0 + m.cnT @ du, dt_base + m.ctT @ du
 
 
 def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
@@ -195,6 +198,7 @@ def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
         cur = np.where(carried, st, st_eff)
         changed = np.flatnonzero((new != cur) | ((new == Status.SLIP) & (new_sg != sg)))
         if changed.size == 0:
+            du, dn1, dt_trial = _seated(m, u, du, new, dn0, dt_base)
             return _jump(m, u, du, status, new, new_sg, dn1, dt_trial, load, applied0, dt, it)
         if single:  # least-index single updates after a cycle of the full updates
             keep = np.ones(new.size, dtype=bool)
@@ -370,7 +374,8 @@ def _jump(m, u, du, status0, status, sgn, dn1, dt_trial, load, applied0, dt0, it
     slip = status == Status.SLIP
     dt1 = np.where(status == Status.STICK, dt_trial, 0.0)
     dt1 = np.where(slip, sgn * m.mu * (-m.kn * dn1) / np.where(m.kt > 0, m.kt, 1.0), dt1)
-    dt1 = np.where(m.frictional, dt1, 0.0)
+    effective = m.structure(status != Status.OPEN)[0]
+    dt1 = np.where(m.frictional & effective, dt1, 0.0)  # a rattler's contacts carry no force
     e0 = elastic_energy(m, m.dn0 + m.cnT @ u, dt0, status0)
     e1 = elastic_energy(m, dn1, dt1, status)
     # dead loads do work f . du; a prescribed top wall's reaction varies over the jump

@@ -17,8 +17,9 @@ default) for small packings (up to about 10 disks: the matrices are dense
   ``pin_stiffness`` on the pinned dofs of :meth:`pwl.model.Model.structure`,
   and on a rotation whose frictional contacts all slide, as
   :mod:`pwl.reference` does) and solves ``H v = dir gdot`` by LU at ``dps``
-  digits; dynamic rattlers are carried by their closed contacts (least
-  squares), as :meth:`pwl.rates.RateSolver.carry` does;
+  digits; dynamic rattlers are carried by their closed contacts (cluster
+  by cluster, the minimum-norm translations that shut the carried gaps), as
+  :meth:`pwl.rates.RateSolver.carry` does;
 * it computes, in high precision, the step to the next status change with
   the table of :mod:`pwl.events` (``Fs+ = 0``, ``Fs- = 0``, ``Fn = 0``, gap
   ``= 0``, the turning point), advances ``u``, ``Dt`` and the load exactly,
@@ -58,6 +59,7 @@ from .contacts import Status
 from .model import Model, build_model
 from .packing import Packing
 from .protocol import Protocol
+from .rates import _clusters
 from .tolerances import DEFAULT, Tolerances
 
 __all__ = ["ReplayError", "FloatState", "EventCheck", "ReplayReport", "float_run",
@@ -279,30 +281,29 @@ class _Mp:
         return v, vn, vt, ddt
 
     def _carry(self, v, carried, rattler):
+        """Carry the rattlers, cluster by cluster: the minimum-norm translations
+        that shut the cluster's carried gaps, ``w = B^T (B B^T)^-1 r`` (least
+        squares by the normal equations if it has more gaps than translations)."""
         p, dofs = self.model.packing, self.model.dofs
         v = list(v)
-        for disk in np.flatnonzero(rattler):
-            d = int(dofs.disk_dof[disk])
-            cols = np.flatnonzero(carried & ((p.contacts_i == disk) | (p.contacts_j == disk)))
+        i, j = p.contacts_i, p.contacts_j
+        jj = np.maximum(j, 0)
+        on_i, on_j = carried & rattler[i], carried & (j >= 0) & rattler[jj]
+        label = _clusters(p.n_disks, i[on_i & on_j], jj[on_i & on_j])
+        for cluster in np.unique(label[np.flatnonzero(rattler)]):
+            cols = np.flatnonzero((on_i & (label[i] == cluster)) | (on_j & (label[jj] == cluster)))
             if cols.size == 0:
                 continue
-            B = [[dict(self.cn[a]).get(d, mpmath.mpf(0)), dict(self.cn[a]).get(d + 1, mpmath.mpf(0))]
-                 for a in cols]
-            r = [-self.dot(self.cn[a], v) for a in cols]
-            if len(cols) == 1:
-                b = B[0]
-                s = r[0] / (b[0] ** 2 + b[1] ** 2)
-                x = [b[0] * s, b[1] * s]
-            else:  # least squares by the normal equations (2 x 2)
-                a11 = mpmath.fsum(b[0] ** 2 for b in B)
-                a12 = mpmath.fsum(b[0] * b[1] for b in B)
-                a22 = mpmath.fsum(b[1] ** 2 for b in B)
-                g1 = mpmath.fsum(b[0] * y for b, y in zip(B, r))
-                g2 = mpmath.fsum(b[1] * y for b, y in zip(B, r))
-                det = a11 * a22 - a12 ** 2
-                x = [(a22 * g1 - a12 * g2) / det, (a11 * g2 - a12 * g1) / det]
-            v[d] += x[0]
-            v[d + 1] += x[1]
+            d = [int(dofs.disk_dof[disk]) + k for disk in np.flatnonzero(rattler & (label == cluster))
+                 for k in (0, 1)]
+            B = mpmath.matrix([[dict(self.cn[a]).get(c, mpmath.mpf(0)) for c in d] for a in cols])
+            r = mpmath.matrix([-self.dot(self.cn[a], v) for a in cols])
+            if len(cols) <= len(d):
+                x = B.T * mpmath.lu_solve(B * B.T, r)
+            else:
+                x = mpmath.lu_solve(B.T * B, B.T * r)
+            for k, c in enumerate(d):
+                v[c] += x[k]
         return v
 
 

@@ -3,7 +3,8 @@
 The rate solver forms only the rows of ``cn^T Z`` the LCP needs, screens the
 slip-rate capacitance with a Frobenius bound before an SVD and keeps its last
 carry; each is checked here against the computation it replaces, bit for bit
-(the event logs of a run must not change).
+(the event logs of a run must not change).  The carry itself is checked on a
+cluster of rattlers: it must keep every carried gap shut.
 """
 import numpy as np
 import pytest
@@ -83,3 +84,35 @@ def test_the_kept_carry_is_the_carry_and_a_copy(model, solver):
     assert np.array_equal(again, first) and again is not first
     again[:] = 0.0
     assert np.array_equal(rs.carry(v, carried), first)
+
+
+def test_carry_keeps_every_gap_of_a_rattler_cluster_shut(model, rattler_tree):
+    """Disk by disk, x's three carried gaps (two of them to rattlers) cannot
+    all be kept shut by x's two translations; carried as one cluster they are
+    (the rows are triangular in the six translations), and nothing else moves."""
+    closed, rattler, tree = rattler_tree
+    effective = model.structure(closed)[0]
+    carried = closed & ~effective
+    assert set(tree) <= set(np.flatnonzero(carried))
+    rng = np.random.default_rng(5)
+    v = rng.standard_normal(model.dofs.n_dof)
+    moved = carry(model, rattler, v, carried)
+    scale = np.abs(v).max()
+    assert np.abs((model.cnT @ moved)[carried]).max() <= 1e-13 * scale
+    assert np.abs((model.cnT @ v)[tree]).min() > 1e-3 * scale  # there was something to do
+    dof = model.dofs.disk_dof
+    translations = np.concatenate([[dof[d], dof[d] + 1] for d in np.flatnonzero(rattler)])
+    untouched = np.ones(model.dofs.n_dof, dtype=bool)
+    untouched[translations] = False
+    assert np.array_equal(moved[untouched], v[untouched])  # rotations and the structure stay
+
+
+def test_carry_positions_seats_the_cluster(model, rattler_tree):
+    """On positions (offset dn0, as pwl.relax seats rattlers) the gaps become zero."""
+    closed, rattler, tree = rattler_tree
+    carried = closed & ~model.structure(closed)[0]
+    u = np.zeros(model.dofs.n_dof)
+    seated = carry(model, rattler, u, carried, offset=model.dn0)
+    gap = model.dn0 + model.cnT @ seated
+    assert np.abs(model.dn0[tree]).min() > 0.0
+    assert np.abs(gap[carried]).max() <= 1e-13 * np.abs(model.dn0).max()

@@ -93,3 +93,24 @@ def test_solver_logs_and_counts_an_instability(packing50, monkeypatch):
     assert len(rows) == 1 and rows[0]["released"] >= -1e-12 * s["elastic_energy0"]
     assert s["finished"] and abs(s["energy_balance_error"]) < 1e-9
     assert s["max_residual"] < 1e-9
+
+
+def test_the_end_state_seats_its_rattlers(packing50, rattler_tree):
+    """The linear systems pin the rattlers while their neighbours move; the
+    end state puts them back on their closed contacts (all gaps shut, so no
+    force), moving nothing else."""
+    closed, rattler, tree = rattler_tree
+    m = build_model(packing50)
+    status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
+    carried = closed & ~m.structure(closed)[0]
+    du = 1e-3 * np.abs(m.dn0[closed]).mean() * np.random.default_rng(4).standard_normal(m.dofs.n_dof)
+    pinned = np.concatenate([m.dofs.disk_dof[rattler] + k for k in range(3)])
+    du[pinned] = 0.0
+    u = np.zeros(m.dofs.n_dof)
+    before = m.dn0 + m.cnT @ du
+    assert np.abs(before[tree]).min() > 0.0
+    du1, dn1, dt1 = relax_module._seated(m, u, du, status, m.dn0, np.zeros(m.n_contacts))
+    assert np.abs(m.kn * dn1)[carried].max() <= 1e-12 * m.force_scale
+    assert np.array_equal(dn1, m.dn0 + m.cnT @ du1) and np.array_equal(dt1, m.ctT @ du1)
+    structure = np.setdiff1d(np.arange(m.dofs.n_dof), pinned)
+    assert np.array_equal(du1[structure], du[structure])

@@ -170,3 +170,22 @@ def test_detects_a_wrong_event_load():
     states[k] = type(s)(**{**s.__dict__, "dsig": s.dsig * (1 + 1e-8)})
     rep = replay(p, pr, result.events, states=states)
     assert rep.max_rel_load > 1e-9 and not rep.ok()
+
+
+def test_the_high_precision_carry_agrees_with_the_float_carry(packing50, rattler_tree):
+    """A cluster of three rattlers carried by two routes: float least squares
+    (pwl.rates.carry) and the 50-digit minimum-norm solve of the replay."""
+    import mpmath
+
+    from pwl.rates import carry
+    from pwl.replay import _Mp
+
+    closed, rattler, tree = rattler_tree
+    model = build_model(packing50)
+    carried = closed & ~model.structure(closed)[0]
+    v = np.random.default_rng(3).standard_normal(model.dofs.n_dof)
+    with mpmath.workdps(50):
+        exact = _Mp(model)._carry([mpmath.mpf(float(x)) for x in v], carried, rattler)
+        exact = np.array([float(x) for x in exact])
+    assert not np.array_equal(exact, v)
+    assert np.abs(carry(model, rattler, v, carried) - exact).max() <= 1e-13 * np.abs(v).max()
