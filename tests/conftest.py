@@ -13,18 +13,18 @@ from hypothesis import settings
 settings.register_profile("ci", derandomize=True, database=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
-import pwl
+from _packings import prepared
 from pwl.model import build_model
 
 
 @pytest.fixture(scope="session")
 def packing30():
-    return pwl.prepare(30, seed=3)
+    return prepared(30, seed=3)
 
 
 @pytest.fixture(scope="session")
 def packing50():
-    return pwl.prepare(50, seed=1)
+    return prepared(50, seed=1)
 
 
 @pytest.fixture(scope="session")

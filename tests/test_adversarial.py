@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 
+from _packings import prepared
 import pwl
 from pwl.cli import main
 from pwl.contacts import Wall
@@ -22,7 +23,7 @@ from pwl.verify import verify_run
 
 @pytest.fixture(scope="module")
 def packing12():
-    return pwl.prepare(12, seed=2)
+    return prepared(12, seed=2)
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +66,7 @@ def test_frictionless_is_a_valid_run_without_slip(tmp_path, mat, seed):
     """Frictionless runs of packings prepared with friction.  On seed 3 a
     two-disk cluster unloads at once and the run passes it by a relaxation
     (whose active-set iteration alone cycles there)."""
-    p = pwl.prepare(30, seed=seed)
+    p = prepared(30, seed=seed)
     result = _verified(with_material(p, **mat), sine(0.2 * p.pressure, 1), tmp_path / "r")
     s = result.summary
     assert s["failure"] == ""
@@ -110,7 +111,7 @@ def test_huge_mu_without_openings_nothing_slides(packing12, tmp_path):
 # ----------------------------------------------------------------------------
 
 def test_one_disk(tmp_path):
-    p = pwl.prepare(1, seed=1)
+    p = prepared(1, seed=1)
     assert p.n_disks == 1
     result = _verified(p, sine(0.2 * p.pressure, 1), tmp_path / "r")
     assert set(result.summary["counts"]) == {"reversal"}
@@ -170,7 +171,7 @@ def test_all_rattlers_is_a_clear_error(tmp_path, capsys, flag):
 
 
 def test_two_disk_packing_gives_no_traceback(tmp_path, capsys):
-    p = pwl.prepare(2, seed=1)
+    p = prepared(2, seed=1)
     f = tmp_path / "p2.json"
     pwl.save_packing(p, f)
     code = main(["run", str(f), "-q", "--cycles", "1", "-o", str(tmp_path / "r")])

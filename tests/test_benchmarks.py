@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from _packings import prepared
 import pwl
 from pwl.protocol import sine
 from pwl.runner import run
@@ -18,7 +19,7 @@ def test_one_cycle_row_and_cache(tmp_path):
     out = tmp_path / "bench.json"
     assert bench.main(["--sizes", "20", "--repeat", "1", "--cache", str(tmp_path / "c"), "-o", str(out)]) == 0
     row = json.loads(out.read_text())["rows"][0]
-    p = pwl.prepare(20, seed=1)
+    p = pwl.prepare(20, seed=1)  # prepared here, as the benchmark does (not the stored one)
     # the cached packing is the prepared one
     assert bench.load_packing(tmp_path / "c" / "packing_20_seed1.json").positions.tolist() == p.positions.tolist()
     result = run(p, sine(0.2 * p.pressure, 1.25))
@@ -40,7 +41,7 @@ def test_a_run_over_its_time_limit_is_recorded_not_awaited(tmp_path, capsys):
 def test_relaxations_in_the_window_are_counted_and_timed():
     """100 disks, seed 3: its one instability (-0.083 P0, t = 0.93) falls in
     the cycle window; the window's relaxations are those of a plain run."""
-    p = pwl.prepare(100, seed=3)
+    p = prepared(100, seed=3)
     plain = run(p, sine(0.2 * p.pressure, 1.25)).summary
     assert plain["instabilities"] == 1 and not plain["failure"]
     seconds, events, facts = bench.time_cycle(p, "woodbury")

@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from _packings import prepared
 import pwl
 import pwl.consistency as consistency
 from pwl.contacts import Status
@@ -68,12 +69,12 @@ def _recorded_run(packing, cycles=1):
 
 @pytest.fixture(scope="module")
 def seed5():
-    return _recorded_run(pwl.prepare(50, seed=5), cycles=2)
+    return _recorded_run(prepared(50, seed=5), cycles=2)
 
 
 @pytest.fixture(scope="module")
 def seed100_3():
-    return _recorded_run(pwl.prepare(100, seed=3), cycles=2)
+    return _recorded_run(prepared(100, seed=3), cycles=2)
 
 
 def test_case1_single_flips_cycle_but_a_consistent_set_exists(seed5):
@@ -98,7 +99,7 @@ def test_case2_contact_closes_sliding_with_the_sign_of_its_rate(seed5):
     assert bad == []
     rows = [r for r in result.events if r["kind"] == "close" and r["status"] == "slip"]
     assert rows, "expected a contact that closes already sliding"
-    model = build_model(pwl.prepare(50, seed=5))
+    model = build_model(prepared(50, seed=5))
     for r in rows:
         a, state = r["contact"], states[r["event"] + 1]
         direction = model_direction(state)
@@ -185,7 +186,7 @@ def test_400_disk_seed5_passes_its_instabilities():
     only settles with damped steps; the run must go on through it and verify."""
     from pwl.verify import verify_run
     import tempfile
-    p = pwl.prepare(400, seed=5)
+    p = prepared(400, seed=5)
     with tempfile.TemporaryDirectory() as d:
         result = run(p, sine(0.2 * p.pressure, 2), outdir=d)
         assert not result.summary["failure"], result.summary["failure"]

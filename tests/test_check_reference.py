@@ -4,7 +4,7 @@ import csv
 
 import pytest
 
-import pwl
+from _packings import prepared
 from pwl.check_cli import Branch, add_check_reference, check_reference, first_branch, judged_grid
 from pwl.errors import PwlInputError
 from pwl.protocol import sine, turning_points
@@ -13,7 +13,7 @@ from pwl.runner import run
 
 @pytest.fixture(scope="module")
 def rundir(tmp_path_factory):
-    p = pwl.prepare(20, seed=1)
+    p = prepared(20, seed=1)
     out = tmp_path_factory.mktemp("check") / "run"
     run(p, turning_points([0.0, 0.2 * p.pressure, -0.1 * p.pressure, 0.0]), outdir=out)
     return out
@@ -93,7 +93,7 @@ def branching_run(tmp_path_factory):
     """25 disks, seed 13, full cycle: disk 1 loses its load at -0.112 P0 on the way
     to -A, and the reference keeps other contacts of it shut than the event
     solver does (the known limits in the docstring of pwl.reference)."""
-    p = pwl.prepare(25, seed=13)
+    p = prepared(25, seed=13)
     out = tmp_path_factory.mktemp("branch") / "run"
     protocol = sine(0.2 * p.pressure, 1)
     run(p, protocol, outdir=out)

@@ -5,6 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from _packings import prepared
 import pwl
 from pwl.equilibrate import equilibrate
 from pwl.errors import PwlInputError
@@ -16,7 +17,7 @@ NOISE = 1e-6
 
 @pytest.fixture(scope="module")
 def base():
-    return pwl.prepare(40, seed=1)
+    return prepared(40, seed=1)
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +119,7 @@ def test_run_refuses_a_packing_out_of_equilibrium_and_names_equilibrate(tmp_path
     from pwl.cli import main
     from pwl.protocol import sine
     from pwl.runner import run
-    p = pwl.prepare(30, seed=3)
+    p = prepared(30, seed=3)
     bad = replace(p, dn=p.dn * (1 + 1e-6 * np.arange(p.n_contacts) / p.n_contacts))
     with pytest.raises(PwlInputError, match="pwl equilibrate"):
         run(bad, sine(0.2 * p.pressure, 1))

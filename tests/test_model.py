@@ -9,7 +9,7 @@ obstacle (the defect this replaces) the same close event stiffened the sample.
 import numpy as np
 import pytest
 
-import pwl
+from _packings import prepared
 from pwl.contacts import Status
 from pwl.model import build_model
 from pwl.protocol import sine
@@ -18,7 +18,7 @@ from pwl.runner import run
 
 @pytest.fixture(scope="module")
 def packing():
-    p = pwl.prepare(30, seed=3)
+    p = prepared(30, seed=3)
     assert p.rattler.any()
     return p
 

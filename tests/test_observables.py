@@ -4,6 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from _packings import prepared
 import pwl
 from pwl.contacts import Status
 from pwl.model import build_model
@@ -12,7 +13,7 @@ from pwl.observables import unloaded_disks
 
 @pytest.fixture(scope="module")
 def model():
-    return build_model(pwl.prepare(25, seed=1))
+    return build_model(prepared(25, seed=1))
 
 
 def _start(model):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-import pwl
+from _packings import prepared
 from pwl.cli import main
 from pwl.errors import PwlInputError
 from pwl.plots import FIGURES, classify, fit_parabola, last_cycle, load_run, slip_points
@@ -14,7 +14,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def rundir(tmp_path_factory):
-    packing = pwl.prepare(40, seed=2)
+    packing = prepared(40, seed=2)
     out = tmp_path_factory.mktemp("plots") / "run"
     run(packing, sine(0.2 * packing.pressure, 2), outdir=out)
     return out

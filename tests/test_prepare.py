@@ -201,9 +201,9 @@ def test_acceptance_check_400(tmp_path):
 # determinism
 # ----------------------------------------------------------------------------
 
-def test_same_seed_gives_identical_file(packing30, tmp_path):
-    again = pwl.prepare(30, seed=3)
-    _, a = _saved_doc(packing30, tmp_path, "a.json")
+def test_same_seed_gives_identical_file(tmp_path):
+    once, again = pwl.prepare(30, seed=3), pwl.prepare(30, seed=3)
+    _, a = _saved_doc(once, tmp_path, "a.json")
     _, b = _saved_doc(again, tmp_path, "b.json")
     assert a.read_bytes() == b.read_bytes()
 

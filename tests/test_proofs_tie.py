@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import pwl
+from _packings import prepared
 from proofs import tie
 from proofs.eq28_30 import exact_dk_numeric
 from pwl.protocol import sine
@@ -38,7 +38,7 @@ RTOL_EXACT = 1e-9
 
 @pytest.fixture(scope="module")
 def run100():
-    packing = pwl.prepare(100, seed=1)
+    packing = prepared(100, seed=1)
     proto = sine(0.2 * packing.pressure, 1)
     model, result, states = tie.record_run(packing, proto)
     return model, proto, result, states

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from _packings import prepared
 import pwl
 from pwl.contacts import Wall
 from pwl.protocol import sine
@@ -32,7 +33,7 @@ FAST = settings(max_examples=10, deadline=None, derandomize=True, database=None,
 
 @pytest.fixture(scope="module")
 def packing12():
-    return pwl.prepare(12, seed=2)
+    return prepared(12, seed=2)
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +90,7 @@ def test_random_prepared_runs_verify(n, seed, mu, ratio, amp, cycles):
 
 
 def test_singular_initial_stiffness_is_not_an_exception():
-    p = pwl.prepare(9, seed=1)
+    p = prepared(9, seed=1)
     result = run(p, sine(0.25 * p.pressure, 0.5))
     assert result.summary["finished"]
 

@@ -45,7 +45,7 @@ its load and the quasi-static path stops being unique, and part after it:
 import numpy as np
 import pytest
 
-import pwl
+from _packings import prepared
 from pwl.protocol import turning_points
 from pwl.check_cli import first_branch, judged_grid
 from pwl.reference import counts_compared, incremental_path, protocol_loads
@@ -74,7 +74,7 @@ def _event_segment(protocol, e):
 
 @pytest.fixture(scope="module")
 def case():
-    packing = pwl.prepare(25, seed=1)
+    packing = prepared(25, seed=1)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     return packing, protocol, run(packing, protocol)
 
@@ -207,7 +207,7 @@ def test_wedged_disk_takes_the_most_sticking_branch(monkeypatch):
     can fail, and the choice is what decides it.
     """
     import pwl.reference as ref_mod
-    packing = pwl.prepare(25, seed=10)
+    packing = prepared(25, seed=10)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     result = run(packing, protocol)
     c = _compare(packing, protocol, result, 50)
@@ -222,7 +222,7 @@ def test_wedged_disk_takes_the_most_sticking_branch(monkeypatch):
 
 def test_slip_to_stick_inside_a_step_is_first_order():
     """25 disks, seed 7: the grid error of a slip->stick change inside a step halves with the step."""
-    packing = pwl.prepare(25, seed=7)
+    packing = prepared(25, seed=7)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     result = run(packing, protocol)
     assert any(e["kind"] == "slip_to_stick" and e["cause"] != "reversal" for e in result.events)
@@ -244,7 +244,7 @@ def test_reference_other_packings(seed):
     change inside a step; seed 11 at 50 steps: 1.9e-3 of the scale against
     4e-3); the other seeds are exact at the grid points to 1e-8.
     """
-    packing = pwl.prepare(25, seed=seed)
+    packing = prepared(25, seed=seed)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     result = run(packing, protocol)
     cs = [_compare(packing, protocol, result, n) for n in STEPS]
@@ -261,7 +261,7 @@ def test_reference_full_cycle(seed):
     apart (10 sticks as 44 slides); seed 19 a contact whose slip sign alone
     flips, tried stuck."""
     from pwl.protocol import sine
-    packing = pwl.prepare(25, seed=seed)
+    packing = prepared(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
     for n in STEPS:
@@ -292,7 +292,7 @@ def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load):
     they part, the reference's path is a solution too: every step is in
     equilibrium with the contact laws (its residual, below 1e-10)."""
     from pwl.protocol import sine
-    packing = pwl.prepare(25, seed=seed)
+    packing = prepared(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
     branch = first_branch(packing, protocol)
@@ -322,7 +322,7 @@ def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeyp
     import pwl.reference as ref_mod
     from pwl.errors import SolverError
     from pwl.protocol import sine
-    packing = pwl.prepare(25, seed=7)
+    packing = prepared(25, seed=7)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
     branch = first_branch(packing, protocol)  # disk 21 at -0.153 P0, before the four changes

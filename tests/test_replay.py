@@ -9,7 +9,7 @@ precision.
 import numpy as np
 import pytest
 
-import pwl
+from _packings import prepared
 from pwl.io import packing_from_dict
 from pwl.model import build_model
 from pwl.protocol import turning_points
@@ -108,7 +108,7 @@ def test_triangle_two_wall_slips():
 @pytest.fixture(scope="module")
 def rich():
     """10 disks, seed 2: openings, closures and several slips in one cycle."""
-    p = pwl.prepare(10, seed=2)
+    p = prepared(10, seed=2)
     pr = turning_points([0.0, 0.25 * p.pressure, -0.25 * p.pressure, 0.0])
     return (p, pr) + float_run(p, pr)
 
@@ -124,7 +124,7 @@ def test_prepared_rich_packing(rich):
 @pytest.mark.parametrize("n,seed", [(6, 1), (8, 1), pytest.param(10, 3, marks=pytest.mark.slow),
                                     pytest.param(10, 1, marks=pytest.mark.slow)])
 def test_prepared_packings(n, seed):
-    p = pwl.prepare(n, seed=seed)
+    p = prepared(n, seed=seed)
     pr = turning_points([0.0, 0.25 * p.pressure, -0.25 * p.pressure, 0.0])
     result, states = float_run(p, pr)
     rep = replay(p, pr, result.events, states=states)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-import pwl
+from _packings import prepared
 from pwl.cli import main
 from pwl.report import (_measure_loop, loop_asymmetry, measure, shoelace_area, sign_split,
                         weighted_line, write_report)
@@ -17,7 +17,7 @@ KEYS = ("asymmetry", "parabola", "stiffness", "reversals", "ms_monotonic", "slip
 
 @pytest.fixture(scope="module")
 def rundir(tmp_path_factory):
-    packing = pwl.prepare(60, seed=1)
+    packing = prepared(60, seed=1)
     out = tmp_path_factory.mktemp("report") / "run"
     run(packing, sine(0.2 * packing.pressure, 2), outdir=out)
     return out

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-import pwl
+from _packings import prepared
 from pwl.contacts import Status
 from pwl.model import build_model
 from pwl.protocol import sine, turning_points
@@ -55,13 +55,13 @@ def run50(packing50):
 @pytest.fixture(scope="module")
 def run100():
     """100 disks, seed 1: its first reversal keeps one contact sliding."""
-    p = pwl.prepare(100, 1)
+    p = prepared(100, 1)
     return _checked_run(p, sine(0.2 * p.pressure, 1))
 
 
 @pytest.mark.parametrize("n,seed", [(50, 3), (100, 2)])
 def test_statuses_consistent_at_every_event(n, seed):
-    p = pwl.prepare(n, seed)
+    p = prepared(n, seed)
     result, _, found, _ = _checked_run(p, sine(0.2 * p.pressure, 1))
     assert result.summary["finished"]
     assert result.summary["events"] > 5
@@ -129,7 +129,7 @@ def test_reversal_keeps_only_necessary_sliders(run50, run100):
 def test_reversals_of_the_400_disk_demo():
     """The issue-3 case (400 disks, seed 1, A = 0.2 P0, two cycles): every slider
     left after a reversal is one that the LCP cannot stick."""
-    p = pwl.prepare(400, 1)
+    p = prepared(400, 1)
     result, model, found, reversals = _checked_run(p, sine(0.2 * p.pressure, 2), every_event=False)
     assert result.summary["finished"] and found == []
     counts = _sliders_after_reversals(model, reversals)
@@ -138,7 +138,7 @@ def test_reversals_of_the_400_disk_demo():
 
 @pytest.mark.parametrize("n,seed", [(50, 1), (100, 2)])
 def test_woodbury_and_refactor_agree(n, seed):
-    p = pwl.prepare(n, seed)
+    p = prepared(n, seed)
     proto = sine(0.2 * p.pressure, 1)
     a = run(p, proto, options=RunOptions(linear_algebra="woodbury"))
     b = run(p, proto, options=RunOptions(linear_algebra="refactor"))
@@ -150,7 +150,7 @@ def test_woodbury_and_refactor_agree(n, seed):
 
 
 def test_woodbury_and_refactor_agree_400():
-    p = pwl.prepare(400, 1)
+    p = prepared(400, 1)
     proto = sine(0.2 * p.pressure, 1)
     a = run(p, proto, options=RunOptions(linear_algebra="woodbury"))
     b = run(p, proto, options=RunOptions(linear_algebra="refactor"))

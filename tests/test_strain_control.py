@@ -10,6 +10,7 @@ both.
 import numpy as np
 import pytest
 
+from _packings import prepared
 from pwl.protocol import turning_points
 from pwl.runner import run
 from pwl.solver import RunOptions
@@ -54,9 +55,8 @@ def test_strain_control_passes_a_stress_peak_where_stress_control_stops():
     seed-1 one of the other tests reaches no peak by eps = 1e-2, and on the
     seed-2 one the relaxation finds no equilibrium at eps = 7.2e-3: README,
     Known limitations.)"""
-    import pwl
     from pwl.protocol import turning_points
-    p = pwl.prepare(50, seed=3)
+    p = prepared(50, seed=3)
     stress = run(p, turning_points([0.0, 3 * p.pressure]))
     assert stress.summary["finished"] and stress.summary["failure"]
     assert stress.events[-1]["kind"] == "failure"

@@ -9,6 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
+from _packings import prepared
 import pwl
 import pwl.protocol
 import pwl.runner
@@ -22,7 +23,7 @@ NAMES = [name for name, _ in CHECKS]
 
 @pytest.fixture(scope="module")
 def packing40():
-    return pwl.prepare(40, seed=2)
+    return prepared(40, seed=2)
 
 
 @pytest.fixture(scope="module")

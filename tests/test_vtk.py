@@ -5,6 +5,7 @@ import csv
 import numpy as np
 import pytest
 
+from _packings import prepared
 from pwl.contacts import WALL_NAMES
 from pwl.errors import PwlInputError
 from pwl.interop_cli import add_export
@@ -159,12 +160,11 @@ def test_export_of_any_event_is_the_state_of_that_event(tmp_path):
     """pwl export --event N replays the run: its statuses are those logged at event N."""
     import csv as _csv
 
-    import pwl
     from pwl.cli import main
     from pwl.protocol import sine
     from pwl.runner import run, state_at_event
 
-    p = pwl.prepare(30, seed=3)
+    p = prepared(30, seed=3)
     states = []
     result = run(p, sine(0.2 * p.pressure, 1), outdir=tmp_path / "run", progress=states.append)
     row = next(r for r in result.events if r["kind"] == "stick_to_slip")
