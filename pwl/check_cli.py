@@ -38,8 +38,8 @@ every closed contact at zero force), statics no longer fixes that disk's
 motion, nor the load at which it takes load again: the quasi-static
 problem has more than one solution from there on, and the reference's
 finite steps may follow another one than the event solver's rule (the
-known limits in the docstring of :mod:`pwl.reference`: seeds 6, 7 and 13
-of 25 disks).  The event path is rerun in memory (``run.json``; the runs
+known limits in the docstring of :mod:`pwl.reference`: seeds 6 and 7 of
+25 disks).  The event path is rerun in memory (``run.json``; the runs
 are small) to find the first such event, the *branch point*
 (:func:`first_branch`).  The bound and the counts are then judged on the
 grid loads before the reference step that contains it

@@ -194,7 +194,7 @@ def _variables(model, fric, branch, apex, apex_closed, effective):
 def _local(model: Model, status: np.ndarray, apex: np.ndarray) -> np.ndarray:
     """Apex contacts on disks that stay rattlers whatever the apex statuses (shape of apex).
 
-    The wall-anchored 2-core only grows when contacts close, so a disk that
+    The wall-anchored core (:mod:`pwl.contacts`) only grows when contacts close, so a disk that
     is a rattler with every apex contact closed is one for every assignment:
     its contacts never enter H_e and their statuses change no rate.  Each is
     decided on its own (:func:`_decide_local`) instead of being enumerated.
@@ -258,6 +258,11 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     vn_moved = model.cnT @ v_moved if carried.any() else vn_all
     vn = np.where(carried[apex], vn_all[apex], vn_moved[apex])
     ok = np.where(apex_closed, vn <= vscale, vn >= -vscale)
+    if local is not None:
+        # a closed local contact is closed by _decide_local's rule: its gap closes with the
+        # rattler held still, or the carried rattler runs into it (a pushed chain of rattlers
+        # meeting a disk that moves away: held still, that contact would open)
+        ok |= local & apex_closed
     if not ok.all():
         return None, res, ~ok
     new_status, new_sgn = status.copy(), sgn.copy()

@@ -10,17 +10,23 @@ Contract
   or sliding.  The slip direction ``sgn Dt`` is stored separately.
 * :func:`find_rattlers` prunes the contact graph (networkx) iteratively:
   a disk is a rattler when it has fewer than two load-bearing contacts with
-  bodies that are themselves not rattlers (walls never are).  Two is the
+  bodies that are themselves not rattlers (walls never are), or exactly
+  two, not both frictional.  Two is the
   right threshold for the *frictional* problem solved by pwl: a disk held by
   two contacts that carry force is in equilibrium only with the two forces
   collinear, and with sticking tangential springs both its translations and
   its rotation are restrained, so its stiffness block is regular.  After the
   pruning, clusters not connected to a wall (e.g. a floating triangle, a
   2-core of its own) are rattlers too: no load reaches them.  A disk
-  with one contact cannot carry any force at all.  (The 3-contact rule of
-  frictionless isostaticity is not used: the frictionless preparation leaves
-  no stable disk with exactly two contacts anyway, and the solver needs the
-  frictional criterion when contacts open during a run.)
+  with one contact cannot carry any force at all.  Nor, generically, can a
+  disk held by two contacts of which one is frictionless: that force passes
+  through the centre, so torque balance leaves the other without a
+  tangential force, and two forces through the centre are collinear only
+  at diametrically opposite contacts.  Such a disk is a rattler too (the
+  3-contact rule of frictionless isostaticity, for the disks it concerns:
+  a frictionless run, mu = 0 or Kt = 0, has no stable two-contact disk).
+  Treated as part of the structure, its two zero forces would only wander
+  by rounding across Fn = 0 and stall the path (30 disks, seed 1, mu = 0).
 """
 from __future__ import annotations
 
@@ -60,7 +66,8 @@ def wall_code(name: str) -> int:
     return _CODE_OF[name]
 
 
-def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray) -> np.ndarray:
+def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray,
+                  frictional: np.ndarray | None = None) -> np.ndarray:
     """Flag rattlers by iterative pruning of the load-bearing contact graph.
 
     Parameters
@@ -71,42 +78,61 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
         Contact bodies; ``j < 0`` are walls.
     loaded : ndarray of bool, shape (M,)
         Whether each contact is closed and carries force.
+    frictional : ndarray of bool, shape (M,), optional
+        Whether each contact has friction (all, when not given).  A disk
+        held by exactly two contacts needs both to be frictional.
 
     Returns
     -------
     rattler : ndarray of bool, shape (N,)
         True for disks with fewer than two load-bearing contacts with
-        non-rattlers once all rattlers are pruned.
+        non-rattlers (or exactly two, not both frictional) once all
+        rattlers are pruned.
     """
+    fr = np.ones(len(i), dtype=bool) if frictional is None else np.asarray(frictional, dtype=bool)
     g = nx.Graph()  # a pair of bodies has at most one contact
     g.add_nodes_from(range(n_disks))
     # Walls never rattle: link the four wall nodes in a cycle so that each
     # has degree >= 2 whatever touches it.
     walls = [("wall", int(w)) for w in Wall]
-    nx.add_cycle(g, walls)
-    for a, b in zip(i[loaded], j[loaded]):
-        g.add_edge(int(a), ("wall", int(b)) if b < 0 else int(b))
-    core = nx.k_core(g, k=2)
+    nx.add_cycle(g, walls, frictional=True)
+    for a, b, f in zip(i[loaded], j[loaded], fr[loaded]):
+        g.add_edge(int(a), ("wall", int(b)) if b < 0 else int(b), frictional=bool(f))
+
+    def holds(d):
+        edges = g.edges(d, data="frictional")
+        return len(edges) >= 3 or (len(edges) == 2 and all(f for _, _, f in edges))
+
+    while True:
+        drop = [d for d in g if isinstance(d, int) and not holds(d)]
+        if not drop:
+            break
+        g.remove_nodes_from(drop)
     # a cluster not connected to the walls (a floating ring) carries no load
-    anchored = nx.node_connected_component(core, walls[0])
+    anchored = nx.node_connected_component(g, walls[0])
     keep = {n for n in anchored if isinstance(n, int)}
     return np.array([d not in keep for d in range(n_disks)], dtype=bool)
 
 
-def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray) -> np.ndarray:
+def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray,
+                       frictional: np.ndarray | None = None) -> np.ndarray:
     """Same criterion as :func:`find_rattlers`, with numpy peeling and scipy csgraph.
 
     The solver calls this at every open/close; the networkx version is the
     reference the tests compare it with.
     """
-    i, j = np.asarray(i)[loaded], np.asarray(j)[loaded]
+    fr = np.ones(len(i), dtype=bool) if frictional is None else np.asarray(frictional, dtype=bool)
+    i, j, fr = np.asarray(i)[loaded], np.asarray(j)[loaded], fr[loaded]
     a = i
     b = np.where(j >= 0, j, n_disks)  # every wall is one anchored node n_disks
     alive = np.ones(n_disks + 1, dtype=bool)
     while True:
         edge = alive[a] & alive[b]
         deg = np.bincount(a[edge], minlength=n_disks + 1) + np.bincount(b[edge], minlength=n_disks + 1)
-        drop = alive[:n_disks] & (deg[:n_disks] < 2)
+        fe = edge & fr
+        fdeg = np.bincount(a[fe], minlength=n_disks + 1) + np.bincount(b[fe], minlength=n_disks + 1)
+        holds = (deg >= 3) | ((deg == 2) & (fdeg == 2))
+        drop = alive[:n_disks] & ~holds[:n_disks]
         if not drop.any():
             break
         alive[:n_disks][drop] = False

@@ -21,7 +21,9 @@ contacts with every frictional contact sticking (DESIGN.md section 5), plus a
   only frictionless walls).  Nothing loads it, so pinning it changes no
   other dof's solution and only fixes the choice ``omega = 0`` for it;
 * every dof of a *dynamic rattler*: a disk that the closed set leaves with
-  fewer than two load-bearing contacts (DESIGN.md section 5), the prepared
+  fewer than two load-bearing contacts (DESIGN.md section 5), or with two
+  not both frictional (which hold no load either, :mod:`pwl.contacts`;
+  DESIGN.md counts only the number), the prepared
   packing's rattlers included (every disk has dofs).  It is frozen
   (``v = 0``), its contacts are decoupled, and its gaps are still tracked;
   when a gap closes on it, the consistency step re-engages it if the closed
@@ -132,7 +134,8 @@ class Model:
         most calls: an event asks for one closed set several times.
 
         Disks that the closed set leaves without load (fewer than two closed
-        contacts with the wall-anchored network, :func:`~pwl.contacts.find_rattlers_fast`)
+        contacts with the wall-anchored network, or two not both frictional,
+        :func:`~pwl.contacts.find_rattlers_fast`)
         become *dynamic rattlers*: all three of their dofs are pinned and
         their contacts are decoupled (treated as open in H_e).  Rotation dofs
         with no effective closed frictional contact are pinned too.
@@ -157,7 +160,7 @@ class Model:
 
     def _structure(self, closed: np.ndarray):
         p = self.packing
-        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed)
+        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, self.frictional)
         i, j = p.contacts_i, p.contacts_j
         touches = rat[i] | ((j >= 0) & rat[np.maximum(j, 0)])
         effective = closed & ~touches

@@ -400,10 +400,11 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
     ``v = u``, with ``offset = dn0``).
 
     The solution is exact (the gaps are zero to rounding): rattlers are the
-    disks peeled off the wall-anchored 2-core (:func:`pwl.contacts.find_rattlers_fast`),
-    each disk is peeled with at most one contact to what is left, so a
-    cluster of ``k`` disks has at most ``k`` carried contacts and, ordered by
-    peeling, their rows are triangular in the disks' ``2k`` translations.
+    disks peeled off the wall-anchored core (:func:`pwl.contacts.find_rattlers_fast`),
+    each disk is peeled with at most one contact to what is left (two, not
+    both frictional, whose normals then span the plane unless the contacts
+    are diametrically opposite), so, ordered by peeling, a cluster's rows
+    are block-triangular in the disks' translations, with full row rank.
     (Disk by disk, a rattler with three carried contacts, two of them to
     other rattlers, could not be kept on all three.)  A floating cluster, a
     2-core that does not reach the walls, adds its own contacts, which a

@@ -84,9 +84,10 @@ halve with the step.  Between grid points the reference is linear, so near
 any kink of the exact path its interpolant is off by ``O(step)`` as well.
 
 Known limits (full cycles 0 -> A -> -A -> 0, A = 0.2 P0, same seeds, 50
-steps per segment): 16 of 20 agree (sliding counts and gamma to h / P0 of
+steps per segment): 17 of 20 agree (sliding counts and gamma to h / P0 of
 its scale).  Seed 8 has an instability and a failure, which the event
-solver logs and the reference cannot follow.  Seeds 6, 7 and 13 part on
+solver logs and the reference cannot follow.  Seeds 6 and 7 part, and
+seed 13 parted until the rule for two-contact disks below, on
 *zero-force disks*, which neither solver treats as rattlers (two of their
 contacts stay shut, so they stay in the wall-anchored 2-core and
 :func:`pwl.rates.carry` is not involved).  When such a disk loses its
@@ -148,10 +149,15 @@ at -0.091 P0) and agrees beyond it as well.  Measured:
   closes at -0.089 P0: gamma differs by 1.2e-2 of its scale in between,
   6.9e-3 at the end;
 * seed 13: disk 1 (contact 4 to disk 3, 5 to disk 10, 6 to the top wall)
-  at -0.112 P0: the solver opens 4 (its trigger) and keeps 5 stuck and 6
+  at -0.112 P0: the solver opened 4 (its trigger) and kept 5 stuck and 6
   shut; the reference opens 6 and keeps 4 stuck and 5 sliding at a force
-  of 1e-15.  The sliding count differs by one until the disk re-engages,
-  at -0.116 P0 on reloading in both; gamma agrees to 1e-6 of its scale;
+  of 1e-15.  The sliding count differed by one until the disk re-engages,
+  at -0.116 P0 on reloading in both; gamma agreed to 1e-6 of its scale.
+  Opening 4 leaves the disk on 5 and the frictionless wall contact 6,
+  which hold no load (:mod:`pwl.contacts`): since such a disk counts as a
+  rattler, the solver's consistency step opens 6 instead (a pivot), as the
+  reference does, and the two agree over the whole cycle at 50, 100 and
+  200 steps (tests/test_reference.py);
 * seed 7: at -0.19651 P0 four contacts change at once (34 sticks as 46
   slides, and 22 and 45, at zero force on disk 21, swap); the iteration
   does not settle there and the enumeration (:func:`_enumerate`) does.

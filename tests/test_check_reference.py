@@ -91,8 +91,9 @@ def test_refuses_an_unfinished_run(rundir, tmp_path):
 @pytest.fixture(scope="module")
 def branching_run(tmp_path_factory):
     """25 disks, seed 13, full cycle: disk 1 loses its load at -0.112 P0 on the way
-    to -A, and the reference keeps other contacts of it shut than the event
-    solver does (the known limits in the docstring of pwl.reference)."""
+    to -A, so the path may branch there (the known limits in the docstring of
+    pwl.reference).  Since a disk held by two contacts of which one is
+    frictionless counts as a rattler, the two solvers take the same branch."""
     p = prepared(25, seed=13)
     out = tmp_path_factory.mktemp("branch") / "run"
     protocol = sine(0.2 * p.pressure, 1)
@@ -111,12 +112,12 @@ def test_judges_the_path_up_to_the_branch_point(branching_run, capsys):
     _, _, out = branching_run
     assert _main(["check-reference", str(out), "--steps", "50"]) == 0
     text = capsys.readouterr().out
-    assert "branch point: after event" in text and "the two paths part there" in text
+    assert "branch point: after event" in text and "the two paths agree there too" in text
     res = check_reference(out, steps=50)
     assert res.passed and res.branch is not None and res.checked > 50
     assert 0 < res.judged < res.grid
-    # beyond it the sliding counts differ (disk 1's contacts): judged, they would fail
-    assert res.mismatches_beyond
+    # beyond it, unjudged, the paths agree too: the same counts, gamma within the bound
+    assert not res.mismatches_beyond and res.deviation_all <= res.bound
 
 
 def test_a_tampered_path_before_the_branch_point_fails(branching_run, tmp_path):
@@ -124,6 +125,17 @@ def test_a_tampered_path_before_the_branch_point_fails(branching_run, tmp_path):
     bad = _tampered(out, tmp_path / "bad", segments={0})  # the first loading segment only
     res = check_reference(bad, steps=50)
     assert res.branch is not None and not res.passed and res.deviation > res.bound
+
+
+def test_a_path_that_parts_beyond_the_branch_point_passes_and_says_so(branching_run, tmp_path, capsys):
+    """Beyond the branch point the event path may take another branch: a path
+    10 % off there (the last segment, -A -> 0) is not judged, and reported."""
+    _, _, out = branching_run
+    other = _tampered(out, tmp_path / "other", segments={2})
+    assert _main(["check-reference", str(other), "--steps", "50"]) == 0
+    assert "the two paths part there" in capsys.readouterr().out
+    res = check_reference(other, steps=50)
+    assert res.passed and res.deviation <= res.bound < res.deviation_all
 
 
 def test_judged_grid_by_hand():

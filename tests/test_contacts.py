@@ -13,13 +13,13 @@ from pwl.contacts import WALL_NAMES, Status, Wall, find_rattlers, wall_code
 L, R, B, T = int(Wall.LEFT), int(Wall.RIGHT), int(Wall.BOTTOM), int(Wall.TOP)
 
 
-def rattlers(n, contacts, loaded=None):
+def rattlers(n, contacts, loaded=None, frictional=None):
     """``find_rattlers`` on a list of (i, j) pairs; returns the rattler indices."""
     i = np.array([c[0] for c in contacts], dtype=np.int64)
     j = np.array([c[1] for c in contacts], dtype=np.int64)
     if loaded is None:
         loaded = np.ones(len(contacts), dtype=bool)
-    flags = find_rattlers(n, i, j, np.asarray(loaded, dtype=bool))
+    flags = find_rattlers(n, i, j, np.asarray(loaded, dtype=bool), frictional)
     assert flags.dtype == bool and flags.shape == (n,)
     return set(np.flatnonzero(flags).tolist())
 
@@ -55,6 +55,18 @@ def test_chain_between_two_walls_is_kept():
 
 def test_disk_between_left_and_right_walls_is_not_a_rattler():
     assert rattlers(1, [(0, L), (0, R)]) == set()
+
+
+def test_two_contacts_hold_a_disk_only_if_both_are_frictional():
+    """Torque balance: a frictionless contact's force passes through the
+    centre, so the other's has no tangential part; two central forces are
+    collinear only at opposite contacts, so generically both vanish."""
+    chain = [(0, L), (0, 1), (1, R)]
+    assert rattlers(2, chain, frictional=[True, True, True]) == set()
+    assert rattlers(2, chain, frictional=[False, True, True]) == {0, 1}  # 0 goes, then 1
+    assert rattlers(2, chain, frictional=[True, True, False]) == {0, 1}
+    # three contacts hold a disk whatever their friction
+    assert rattlers(1, [(0, L), (0, R), (0, B)], frictional=[False, False, False]) == set()
 
 
 def test_disk_between_a_wall_and_a_held_disk():
@@ -131,3 +143,7 @@ def test_fast_rattlers_agree_with_networkx():
         loaded = rng.random(ii.size) < 0.8
         np.testing.assert_array_equal(find_rattlers_fast(n, ii, jj, loaded),
                                       find_rattlers(n, ii, jj, loaded), err_msg=f"trial {trial}")
+        frictional = rng.random(ii.size) < 0.7
+        np.testing.assert_array_equal(find_rattlers_fast(n, ii, jj, loaded, frictional),
+                                      find_rattlers(n, ii, jj, loaded, frictional),
+                                      err_msg=f"trial {trial}, with frictionless contacts")

@@ -282,15 +282,18 @@ def _agree_before_the_branch(packing, protocol, c, branch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, disk, load", [(6, 11, -0.191), (13, 1, -0.112)])
-def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load):
-    """Seeds 6 and 13: a disk loses its load and the two solvers keep different
-    contacts of it shut (known limits in the docstring of pwl.reference, where
-    the disk and the load were found).  The path agrees up to that branch
-    point at every step size, and parts after it (seed 6 in gamma, seed 13 in
-    the sliding count): the restriction to the unique part is needed.  Where
-    they part, the reference's path is a solution too: every step is in
-    equilibrium with the contact laws (its residual, below 1e-10)."""
+@pytest.mark.parametrize("seed, disk, load, parts", [(6, 11, -0.191, True), (13, 1, -0.112, False)])
+def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load, parts):
+    """Seeds 6 and 13: a disk loses its load, and the path may branch there
+    (known limits in the docstring of pwl.reference, where the disk and the
+    load were found).  The path agrees up to that branch point at every step
+    size.  On seed 6 the two solvers keep different contacts of the disk shut
+    and part after it (in gamma): the restriction to the unique part is
+    needed; where they part, the reference's path is a solution too: every
+    step is in equilibrium with the contact laws (its residual, below
+    1e-10).  On seed 13 they parted by one sliding count until a disk held by
+    two contacts of which one is frictionless (a wall) counted as a rattler;
+    now they take the same branch at every step size."""
     from pwl.protocol import sine
     packing = prepared(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
@@ -302,7 +305,7 @@ def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load):
         c = _compare(packing, protocol, result, n)
         assert all(s.residual < 1e-10 for s in c["ref"])
         parted.append(_agree_before_the_branch(packing, protocol, c, branch))
-    assert any(parted)
+    assert any(parted) == parts
 
 
 @pytest.mark.slow
