@@ -40,7 +40,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import nnls
-from scipy.sparse.csgraph import connected_components
 
 import warnings
 
@@ -446,8 +445,25 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
 
 
 def _clusters(n_disks: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cluster label per disk: disks joined by the edges (a, b) share one (shape (N,))."""
+    """Cluster label per disk: disks joined by the edges (a, b) share one (shape (N,)).
+
+    Union-find over the edges, which are few (contacts between two rattlers):
+    each disk's label is the least disk of its cluster.
+    """
+    label = np.arange(n_disks)
     if a.size == 0:
-        return np.arange(n_disks)
-    g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(n_disks, n_disks))
-    return connected_components(g, directed=False)[1]
+        return label
+    parent = {}
+
+    def root(x):
+        while parent.get(x, x) != x:
+            x = parent[x]
+        return x
+
+    for x, y in zip(a.tolist(), b.tolist()):
+        rx, ry = root(x), root(y)
+        if rx != ry:
+            parent[max(rx, ry)] = min(rx, ry)
+    for x in parent:
+        label[x] = root(x)
+    return label

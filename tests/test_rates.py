@@ -116,3 +116,10 @@ def test_carry_positions_seats_the_cluster(model, rattler_tree):
     gap = model.dn0 + model.cnT @ seated
     assert np.abs(model.dn0[tree]).min() > 0.0
     assert np.abs(gap[carried]).max() <= 1e-13 * np.abs(model.dn0).max()
+
+
+def test_clusters_by_hand():
+    from pwl.rates import _clusters
+    # 0-1, 3-4-5 (given as 5-4 and 4-3), 2 alone
+    assert _clusters(6, np.array([0, 5, 4]), np.array([1, 4, 3])).tolist() == [0, 0, 2, 3, 3, 3]
+    assert _clusters(3, np.array([], dtype=int), np.array([], dtype=int)).tolist() == [0, 1, 2]
