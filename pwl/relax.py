@@ -245,9 +245,9 @@ def _tresca(m: Model, dn0, dt_base, f_ext):
         free[m.dofs.top] = False
         du[m.dofs.top], f[m.dofs.top] = f_ext[m.dofs.top], 0.0
     g = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn0, 0.0), 0.0)
-    best = (np.inf, None)
+    best, factors = (np.inf, None), {}
     for it in range(MAX_ITERATIONS):
-        du = _minimise(m, dn0, dt_base, f, g, du, free)
+        du = _minimise(m, dn0, dt_base, f, g, du, free, factors)
         if du is None:
             break
         dn = dn0 + m.cnT @ du
@@ -287,9 +287,13 @@ def _friction_force(m: Model, x, g):
     return np.where(m.frictional, np.clip(m.kt * x, -g, g), 0.0)
 
 
-def _minimise(m: Model, dn0, dt_base, f, g, du, free):
+def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors=None):
     """Minimise Pi(du) at fixed g (see :func:`_tresca`); None if it diverges or stalls.
 
+    The generalised Hessian depends only on which contacts are on their stiff
+    side (``comp``, ``stick``); ``factors`` keeps the LU of the last one, so a
+    Newton step with the same sets, within this call or the next friction-bound
+    round, reuses it (the same matrix: the same factor, bit for bit).
     Each Newton direction is followed by an exact line search: along it
     ``dPi/dt`` is piecewise linear and increasing (Pi is convex), so its
     root is bracketed by doubling and found by regula falsi (:func:`_line_search`), without comparing
@@ -310,8 +314,7 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free):
     for _ in range(MAX_ITERATIONS):
         if np.abs(grad).max() <= SETTLE * m.force_scale:
             return du
-        H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
-        step = -spla.splu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg))).solve(grad)
+        step = -_hessian_lu(m, comp, stick, keep, reg, factors).solve(grad)
         t = _line_search(_slope_along(m, dn0 + m.cnT @ du, m.cnT @ step, dt_base + m.ctT @ du,
                                       m.ctT @ step, g, float(f @ step)),
                          DIVERGED * m.length_scale / max(np.abs(step).max(), 1e-300))
@@ -323,6 +326,18 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free):
             break  # no progress in float64: the polish takes it from here
         du, grad = new, grad_new
     return du if np.abs(grad).max() <= POLISHABLE * m.force_scale else None
+
+
+def _hessian_lu(m: Model, comp, stick, keep, reg, factors):
+    """LU of the regularised generalised Hessian for the stiff sets (comp, stick)."""
+    key = (comp.tobytes(), stick.tobytes())
+    if factors is not None and factors.get("key") == key:
+        return factors["lu"]
+    H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
+    lu = spla.splu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg)))
+    if factors is not None:
+        factors.update(key=key, lu=lu)
+    return lu
 
 
 def _slope_along(m: Model, dn, dn_step, dt, dt_step, g, f_step):
