@@ -36,8 +36,9 @@ class Tolerances:
     prepare_residual : float
         Largest residual (relative to the mean contact force) a prepared
         packing may have.  The Newton polish goes on while it still halves
-        the residual (down to the float64 round-off floor, about
-        ``eps * L * Kn / <Fn>``, 5e-12 at 400 disks) and fails if it
+        the residual (down to the float64 round-off floor, of the order
+        of ``eps * L * Kn / <Fn>``: 5e-12 at 400 disks by that estimate,
+        where prepared packings end at 2.1e-11 to 2.2e-11) and fails if it
         stagnates above this.
     critical : float
         A closed contact is *critical* (takes part in the status LCP) when
