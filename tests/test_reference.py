@@ -35,11 +35,12 @@ scale).  Seed 7 needs the joint flip (contact 0 slides as contact 42
 sticks); seeds 2 and 10 the most-sticking choice (a wedged disk locks as a
 strut, as in the event solver); seed 9 a contact whose slip sign flips back
 and forth to be tried stuck.  Full cycles: see the known limits in the
-docstring of :mod:`pwl.reference` (16 of the 20 agree; seed 7 settles only
+docstring of :mod:`pwl.reference` (17 of the 20 agree; seed 7 settles only
 with the enumeration of its critical contacts, and its gamma agrees, but
-its sliding counts differ on zero-force disks, like seeds 6 and 13; on all
-three the paths agree up to the first branch point, where such a disk loses
-its load and the quasi-static path stops being unique, and part after it:
+its sliding counts differ on zero-force disks, like seed 6; on seeds 6, 7
+and 13 the paths agree up to the first branch point, where such a disk
+loses its load and the quasi-static path stops being unique; on 6 and 7
+they part after it, on 13 no longer:
 ``test_reference_full_cycle_up_to_the_branch_point``).
 """
 import numpy as np
