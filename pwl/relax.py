@@ -287,7 +287,7 @@ def _friction_force(m: Model, x, g):
     return np.where(m.frictional, np.clip(m.kt * x, -g, g), 0.0)
 
 
-def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors=None):
+def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors):
     """Minimise Pi(du) at fixed g (see :func:`_tresca`); None if it diverges or stalls.
 
     The generalised Hessian depends only on which contacts are on their stiff
@@ -329,14 +329,14 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors=None):
 
 
 def _hessian_lu(m: Model, comp, stick, keep, reg, factors):
-    """LU of the regularised generalised Hessian for the stiff sets (comp, stick)."""
+    """LU of the regularised generalised Hessian for the stiff sets (comp, stick),
+    kept in ``factors`` (a dict, the caller's for one Tresca route) while they repeat."""
     key = (comp.tobytes(), stick.tobytes())
-    if factors is not None and factors.get("key") == key:
+    if factors.get("key") == key:
         return factors["lu"]
     H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
     lu = spla.splu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg)))
-    if factors is not None:
-        factors.update(key=key, lu=lu)
+    factors.update(key=key, lu=lu)
     return lu
 
 
