@@ -160,6 +160,58 @@ class _CsrRows:
         return out
 
 
+class _SolveBlock:
+    """Cached solves ``z_a = H_e^{-1} ct[:, a]``, the columns of one block.
+
+    ``block[:, col[a]]`` holds ``z_a`` (Fortran order, so each is
+    contiguous); ``block`` has spare columns, the first ``k`` are in use.
+    ``used`` records the contacts asked for since the last :meth:`reset`:
+    an update of ``H_e`` carries those and drops the rest.
+    """
+
+    def __init__(self, n: int):
+        self.n = n
+        self.clear()
+
+    def clear(self) -> None:
+        self.block = np.empty((self.n, 0), order="F")
+        self.col: dict[int, int] = {}
+        self.used: set[int] = set()
+
+    def columns(self, a: list, solve) -> list:
+        """Column indices of the contacts ``a``; ``solve(missing)`` gives the
+        solves not cached yet, shape (n, len(missing))."""
+        missing = [b for b in dict.fromkeys(a) if b not in self.col]
+        if missing:
+            k = len(self.col)
+            if k + len(missing) > self.block.shape[1]:
+                grown = np.empty((self.n, max(2 * self.block.shape[1], k + len(missing), 8)), order="F")
+                grown[:, :k] = self.block[:, :k]
+                self.block = grown
+            self.block[:, k:k + len(missing)] = solve(missing)
+            self.col.update((b, k + n) for n, b in enumerate(missing))
+        self.used.update(a)
+        return [self.col[b] for b in a]
+
+    def used_keys(self) -> list:
+        """The cached contacts used since the last reset, in column order."""
+        return [b for b in self.col if b in self.used]
+
+    def take(self, keys: list, extra=None) -> np.ndarray:
+        """The solves of ``keys`` (and ``extra`` as a last column), a new (n, k) array."""
+        X = np.empty((self.n, len(keys) + (extra is not None)), order="F")
+        X[:, :len(keys)] = self.block[:, [self.col[b] for b in keys]]
+        if extra is not None:
+            X[:, -1] = extra
+        return X
+
+    def reset(self, keys: list, X: np.ndarray) -> None:
+        """Keep only ``keys``, their solves the first columns of ``X``."""
+        self.block = X
+        self.col = {b: n for n, b in enumerate(keys)}
+        self.used = set()
+
+
 class RateSolver:
     """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
 
@@ -175,8 +227,8 @@ class RateSolver:
         self.lu = LowRankLU(model.elastic_stiffness(self._closed), mode=mode, max_rank=max_rank,
                             max_condition=max_condition)
         self._ve = None
-        self._z: dict[int, np.ndarray] = {}
-        self._used: set[int] = set()
+        self._z = _SolveBlock(model.dofs.n_dof)
+        self._last_lcp = None  # (direction, {(a, s): index}, q, M) of the last lcp_data
         self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
         self._carried = None  # (key, result) of the last carry
 
@@ -210,6 +262,7 @@ class RateSolver:
             cols_u.append(e); cols_w.append(sign * m.pin_stiffness * e)
         self._closed, self._effective, self._pins, self.rattler = new, effective, pins, rattler
         if cols_u:
+            self._last_lcp = None
             U, W = np.hstack(cols_u), np.hstack(cols_w)
             self._update_cache(U, W)
             self.lu.update(U, W)
@@ -224,23 +277,24 @@ class RateSolver:
         (``refactor``) and an update that makes the capacitance nearly
         singular drop the cache instead.
         """
-        keys = [k for k in self._z if k in self._used]  # carry only what was used since
-        self._used = set()
+        keys = self._z.used_keys()  # carry only what was used since
         if self.mode == "refactor" or (not keys and self._ve is None) or self.lu.singular:
             # (a singular H_e, left by an assignment the consistency step rejected,
             # has no solves to carry: the next update may well undo it)
-            self._ve, self._z = None, {}
+            self._ve = None
+            self._z.clear()
             return
         Zu = self.lu.solve(U)
         C = np.eye(U.shape[1]) + W.T @ Zu
         if np.linalg.cond(C) > 1e8:
-            self._ve, self._z = None, {}
+            self._ve = None
+            self._z.clear()
             return
-        X = np.column_stack([self._z[k] for k in keys] + ([self._ve] if self._ve is not None else []))
-        X = X - Zu @ np.linalg.solve(C, W.T @ X)
-        self._z = {k: X[:, n] for n, k in enumerate(keys)}
+        X = self._z.take(keys, extra=self._ve)
+        X -= Zu @ np.linalg.solve(C, W.T @ X)
         if self._ve is not None:
-            self._ve = X[:, -1].copy()  # contiguous (see z)
+            self._ve = X[:, -1].copy()
+        self._z.reset(keys, X)
 
     # -- cached solves -------------------------------------------------------
     def v_elastic(self) -> np.ndarray:
@@ -250,19 +304,18 @@ class RateSolver:
         return self._ve
 
     def z(self, a: int) -> np.ndarray:
-        """``H_e^{-1} ct[:, a]``, shape (n_dof,), contiguous.
+        """``H_e^{-1} ct[:, a]``, shape (n_dof,): a view of the cache, valid
+        until the next update of ``H_e``."""
+        col = self._z.columns([a], self._solve_ct)[0]
+        return self._z.block[:, col]
 
-        A solve carried by :meth:`_update_cache` is a column of its block
-        (stride = the block's width); it is copied out at its first use, so
-        the loops over the solves read contiguous memory.
-        """
-        self._used.add(a)
-        z = self._z.get(a)
-        if z is None:
-            z = self._z[a] = self.lu.solve(_column(self.model.ct, a))
-        elif not z.flags.c_contiguous:
-            z = self._z[a] = z.copy()
-        return z
+    def zs(self, a: np.ndarray) -> np.ndarray:
+        """Column indices of the solves ``z_b``, b in ``a``, in ``self._z.block``
+        (the missing ones solved together, in one multi-column solve)."""
+        return self._z.columns(a.tolist(), self._solve_ct)
+
+    def _solve_ct(self, a: list) -> np.ndarray:
+        return self.lu.solve(self.model.ct[:, a].toarray())
 
     # -- slip variables --------------------------------------------------------
     def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -281,9 +334,33 @@ class RateSolver:
         only (:meth:`_lcp_rows`) beyond ``_ROWS_MIN_WORK`` (k times the
         number of contacts).
         """
+        hit = self._last_lcp_slice(a, s, direction)
+        if hit is not None:
+            return hit
         if a.size * self.model.n_contacts < _ROWS_MIN_WORK:
-            return self._lcp_full(a, s, direction)
-        return self._lcp_rows(a, s, direction)
+            q, M = self._lcp_full(a, s, direction)
+        else:
+            q, M = self._lcp_rows(a, s, direction)
+        self._last_lcp = (direction, {(b, sb): k for k, (b, sb) in enumerate(zip(a.tolist(), s.tolist()))},
+                          q, M)
+        return q, M
+
+    def _last_lcp_slice(self, a: np.ndarray, s: np.ndarray, direction: float):
+        """``q``, ``M`` for variables that the last :meth:`lcp_data` call had
+        (same ``H_e``, same direction): its entries, or None.
+
+        Each entry of ``q`` and ``M`` is a sum over one variable pair that
+        does not depend on the other variables, so the slice holds the very
+        numbers a new call would compute (the accepted assignment's sliding
+        subset, asked for by :meth:`rates` right after the LCP).
+        """
+        if self._last_lcp is None or self._last_lcp[0] != direction:
+            return None
+        index = self._last_lcp[1]
+        take = [index.get(key) for key in zip(a.tolist(), s.tolist())]
+        if None in take:
+            return None
+        return self._last_lcp[2][take], self._last_lcp[3][np.ix_(take, take)]
 
     def _lcp_full(self, a: np.ndarray, s: np.ndarray, direction: float):
         """:meth:`lcp_data` from the full products ``cn^T Z``, ``ct^T Z`` (Z: n_dof x k)."""
@@ -291,7 +368,8 @@ class RateSolver:
         q = -self.p_dot(a, s, ve)
         if a.size == 0:
             return q, np.eye(0)
-        Z = np.column_stack([self.z(b) for b in a.tolist()])
+        cols = self.zs(a)
+        Z = self._z.block[:, cols]
         return q, np.eye(a.size) - self.p_dot(a, s, Z) * (s * self.model.kt[a])[None, :]
 
     def _lcp_rows(self, a: np.ndarray, s: np.ndarray, direction: float):
@@ -307,8 +385,8 @@ class RateSolver:
         m = self.model
         dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(a), self._rows_t.nonzero_cols(a)]))
         G = np.empty((a.size + 1, dofs.size))  # row j: z_{a_j} at dofs; last row: ve
-        for col, b in enumerate(a.tolist()):
-            G[col] = self.z(b)[dofs]
+        cols = self.zs(a)
+        G[:-1] = self._z.block[np.ix_(dofs, cols)].T
         G[-1] = ve[dofs]
         nT = self._rows_n.product_t(a, G, dofs)  # nT[j, i] = (cn^T G_j)_{a_i}
         tT = self._rows_t.product_t(a, G, dofs)
@@ -320,10 +398,9 @@ class RateSolver:
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
         """``v`` for slip rates ``xi`` of variables (a, s)."""
         v = direction * self.v_elastic()  # a new array
-        kt, term = self.model.kt, np.empty_like(v)
-        for b, sb, x in zip(a.tolist(), s.tolist(), xi.tolist()):
-            np.multiply(self.z(b), sb * kt[b] * x, out=term)
-            v += term
+        if a.size:
+            cols = self.zs(a)
+            v += self._z.block[:, cols] @ (s * self.model.kt[a] * xi)
         return v
 
     def slip_rates(self, a: np.ndarray, s: np.ndarray, direction: float) -> np.ndarray:
@@ -407,8 +484,10 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
     (Disk by disk, a rattler with three carried contacts, two of them to
     other rattlers, could not be kept on all three.)  A floating cluster, a
     2-core that does not reach the walls, adds its own contacts, which a
-    common translation keeps as they are.  A lone rattler's solve is the
-    2-column least squares it always was.
+    common translation keeps as they are.  A lone rattler on a single
+    carried contact (most of them) has the 1 x 2 problem's closed form, the
+    translation along the contact normal that shuts the gap; the others
+    call a dense least squares per cluster.
 
     Parameters
     ----------
@@ -426,22 +505,43 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
     jj = np.maximum(j, 0)
     on_i, on_j = rattler[i], (j >= 0) & rattler[jj]
     label = _clusters(m.packing.n_disks, i[on_i & on_j], jj[on_i & on_j])
-    lab_i, lab_j = np.where(on_i, label[i], -1), np.where(on_j, label[jj], -1)
-    T = m.cnT  # CSR: row a holds contact a's normal column of c
+    row_cluster = np.where(on_i, label[i], label[jj])  # both ends of a row share a cluster
     disks = np.unique(np.concatenate([i[on_i], jj[on_j]]))
-    for cluster in np.unique(label[disks]):
+    per_disks = np.bincount(label[disks], minlength=m.packing.n_disks)
+    per_rows = np.bincount(row_cluster, minlength=m.packing.n_disks)
+    lone = (per_rows[row_cluster] == 1) & (per_disks[row_cluster] == 1)
+    row, idx, val = _row_entries(m.cnT, cols)  # row r of these: contact cols[r]'s normal column
+    vn0 = np.bincount(row, weights=val * v[idx], minlength=cols.size)
+    if offset is not None:
+        vn0 += offset[cols]
+    # a lone rattler on one carried contact: the 1 x 2 least squares in closed form,
+    # w = -vn0 b / |b|^2 with b the contact normal's entries at the disk's translations
+    d = m.dofs.disk_dof[np.where(on_i, i, jj)]
+    bx = np.bincount(row, weights=val * (idx == d[row]), minlength=cols.size)[lone]
+    by = np.bincount(row, weights=val * (idx == d[row] + 1), minlength=cols.size)[lone]
+    scale = -vn0[lone] / (bx * bx + by * by)
+    v[d[lone]] += scale * bx
+    v[d[lone] + 1] += scale * by
+    for cluster in np.unique(row_cluster[~lone]):
         dof = m.dofs.disk_dof[disks[label[disks] == cluster]]
-        group = cols[(lab_i == cluster) | (lab_j == cluster)]
-        B, vn0 = np.zeros((group.size, 2 * dof.size)), np.zeros(group.size)
-        for r, a in enumerate(group):  # rows of T by their CSR slices, no sparse indexing
-            idx, val = T.indices[T.indptr[a]:T.indptr[a + 1]], T.data[T.indptr[a]:T.indptr[a + 1]]
-            vn0[r] = val @ v[idx] + (offset[a] if offset is not None else 0.0)
-            for k, d in enumerate(dof):
-                B[r, 2 * k:2 * k + 2] = [val[idx == d].sum(), val[idx == d + 1].sum()]
-        w = np.linalg.lstsq(B, -vn0, rcond=None)[0]
-        for k, d in enumerate(dof):
-            v[d:d + 2] += w[2 * k:2 * k + 2]
+        group = np.flatnonzero(row_cluster == cluster)
+        B = np.zeros((group.size, 2 * dof.size))
+        for r, g in enumerate(group):
+            at = row == g
+            for k, dd in enumerate(dof):
+                B[r, 2 * k:2 * k + 2] = [val[at & (idx == dd)].sum(), val[at & (idx == dd + 1)].sum()]
+        w = np.linalg.lstsq(B, -vn0[group], rcond=None)[0]
+        for k, dd in enumerate(dof):
+            v[dd:dd + 2] += w[2 * k:2 * k + 2]
     return v
+
+
+def _row_entries(T: sp.csr_matrix, rows: np.ndarray):
+    """The nonzeros of the given rows of a CSR matrix as (row position, column, value)."""
+    start, count = T.indptr[rows], np.diff(T.indptr)[rows]
+    row = np.repeat(np.arange(rows.size), count)
+    pos = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + np.repeat(start, count)
+    return row, T.indices[pos], T.data[pos]
 
 
 def _clusters(n_disks: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -55,6 +55,31 @@ def test_lcp_data_equals_the_stacked_full_products(model, solver):
         assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
 
 
+def test_lcp_data_of_a_subset_is_the_fresh_computation(model):
+    """The subset of the last call's variables is sliced from it (rates after an
+    accepted assignment): the same numbers as a solver that never saw the
+    superset, and a change of H_e or of the direction computes afresh."""
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    rs, fresh = RateSolver(model, status), RateSolver(model, status)
+    a = np.flatnonzero(model.frictional & (model.dn0 < 0))[:30]
+    a = np.concatenate([a, a[:6]])
+    s = np.where(np.arange(a.size) < 30, 1.0, -1.0)
+    rs.lcp_data(a, s, 1.0)
+    pick = np.array([29, 3, 31, 0, 17])  # out of order, both branches of one contact
+    q, M = rs.lcp_data(a[pick], s[pick], 1.0)
+    q0, M0 = fresh.lcp_data(a[pick], s[pick], 1.0)
+    assert np.array_equal(q, q0) and np.array_equal(M, M0)
+    assert rs._last_lcp_slice(a[pick], s[pick], -1.0) is None  # the other direction
+    assert rs._last_lcp_slice(a[pick], -s[pick], 1.0) is None  # a branch it never had
+    b = int(a[0])
+    rs.set_closed([b], [False])
+    fresh.set_closed([b], [False])
+    assert rs._last_lcp_slice(a[pick], s[pick], 1.0) is None  # H_e changed
+    q, M = rs.lcp_data(a[pick], s[pick], 1.0)
+    q0, M0 = fresh.lcp_data(a[pick], s[pick], 1.0)
+    assert np.array_equal(q, q0) and np.array_equal(M, M0)
+
+
 def test_the_frobenius_screen_never_contradicts_the_condition_number():
     rng = np.random.default_rng(1)
     pivot = 1e-10
@@ -105,6 +130,33 @@ def test_carry_keeps_every_gap_of_a_rattler_cluster_shut(model, rattler_tree):
     untouched = np.ones(model.dofs.n_dof, dtype=bool)
     untouched[translations] = False
     assert np.array_equal(moved[untouched], v[untouched])  # rotations and the structure stay
+
+
+def test_carry_is_one_least_squares_over_all_rattlers(model, rattler_tree):
+    """The per-cluster solves (closed form for a lone rattler on one contact,
+    dense least squares otherwise) against one minimum-norm least squares of
+    all carried gaps in all rattlers' translations: the blocks are
+    independent, so the two routes agree."""
+    closed, rattler, _ = rattler_tree
+    p = model.packing
+    closed = closed.copy()
+    lone = np.flatnonzero(~closed & (p.contacts_j >= 0) & rattler[p.contacts_i]
+                          & ~rattler[np.maximum(p.contacts_j, 0)])
+    closed[lone[:3]] = True  # lone rattlers on one contact beside the cluster
+    rattler = model.structure(closed)[2]
+    carried = closed & ~model.structure(closed)[0]
+    rng = np.random.default_rng(11)
+    v = rng.standard_normal(model.dofs.n_dof)
+    moved = carry(model, rattler, v, carried)
+    dof = model.dofs.disk_dof
+    trans = np.concatenate([[dof[d], dof[d] + 1] for d in np.flatnonzero(rattler) if dof[d] >= 0])
+    B = model.cnT[carried][:, trans].toarray()
+    w = np.linalg.lstsq(B, -(model.cnT @ v)[carried], rcond=None)[0]
+    expect = v.copy()
+    expect[trans] += w
+    assert (carried & ~np.isin(np.arange(p.contacts_i.size), lone)).sum() >= 3
+    assert np.abs(moved - expect).max() <= 1e-13 * np.abs(v).max()
+    assert np.abs((model.cnT @ moved)[carried]).max() <= 1e-13 * np.abs(v).max()
 
 
 def test_carry_positions_seats_the_cluster(model, rattler_tree):
