@@ -20,7 +20,10 @@ Solves use the Woodbury identity, with ``Z = A0^{-1} U`` and the capacitance
 
 (``I + U^T Y`` equals ``C^T``, so one small LU of ``C`` serves both).  ``Z``
 grows by one sparse solve per new column at each update; ``Y`` is filled
-lazily, at the first transpose solve that needs it.  The low-rank change
+lazily, at the first transpose solve that needs it.  A caller that needs
+``A^{-1} U`` of the matrix before an update (to carry its own solves across
+it) gets it from :meth:`LowRankLU.solve_and_update` with the update's solve
+``A0^{-1} U``, at no extra sparse solve.  The low-rank change
 ``U W^T`` is never inverted and no dense ``n x n`` array is ever formed.
 
 Refactor rule
@@ -254,7 +257,7 @@ class LowRankLU:
                 f"n_refactors={self._n_refactors}, singular={self.singular})")
 
     # ---------------------------------------------------------------- public
-    def update(self, U, W) -> None:
+    def update(self, U, W, *, _base_solve=None) -> None:
         """Apply ``A <- A + U W^T``.
 
         Parameters
@@ -274,7 +277,7 @@ class LowRankLU:
         if Uc.shape[1] == 0:
             return
         self._append(Uc, Wc)
-        self._sync()
+        self._sync(_base_solve)
         if self._cap_ratio <= self._singular_rtol:
             self._error = (
                 "LowRankLU: the update made the matrix singular relative to "
@@ -286,6 +289,39 @@ class LowRankLU:
             self._try_refactor()
         else:
             self._error = None
+
+    def solve_and_update(self, U, W) -> np.ndarray:
+        """``A^{-1} U`` for the current ``A``, then :meth:`update` with ``(U, W)``.
+
+        The two share one solve with the base factor (the update needs
+        ``A0^{-1} U`` for its capacitance), so this costs one solve less
+        than :meth:`solve` followed by :meth:`update`; the numbers are the
+        same.
+
+        Parameters
+        ----------
+        U, W : ndarray, shape (n,) or (n, r)
+
+        Returns
+        -------
+        ndarray, shape (n, r)
+            ``A^{-1} U`` before the update.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If the current matrix (before the update) is singular.
+        """
+        Uc, Wc = self._as_columns(U, "U"), self._as_columns(W, "W")
+        self._check_nonsingular()
+        x = self._lu.solve(Uc)
+        R = self._R
+        out = x
+        if R:
+            s = sla.lu_solve(self._C_lu, self._W[:, :R].T @ x, check_finite=False)
+            out = x - self._Z[:, :R] @ s
+        self.update(Uc, Wc, _base_solve=x)
+        return out
 
     def solve(self, b) -> np.ndarray:
         """Solve ``A x = b``.
@@ -437,12 +473,16 @@ class LowRankLU:
         self._W[:, R:R + r] = W
         self._R = R + r
 
-    def _sync(self) -> None:
-        """Extend ``Z`` and the capacitance ``C`` to all ``R`` columns."""
+    def _sync(self, base_solve=None) -> None:
+        """Extend ``Z`` and the capacitance ``C`` to all ``R`` columns
+        (``base_solve``: ``A0^{-1}`` of the new columns, when known)."""
         k, R = self._nz, self._R
         if k == R:
             return
-        Znew = self._lu.solve(self._U[:, k:R])
+        if base_solve is not None and base_solve.shape[1] == R - k:
+            Znew = base_solve
+        else:
+            Znew = self._lu.solve(self._U[:, k:R])
         self._Z[:, k:R] = Znew
         Wold, Wnew = self._W[:, :k], self._W[:, k:R]
         C = np.empty((R, R))

@@ -263,18 +263,17 @@ class RateSolver:
         self._closed, self._effective, self._pins, self.rattler = new, effective, pins, rattler
         if cols_u:
             self._last_lcp = None
-            U, W = np.hstack(cols_u), np.hstack(cols_w)
-            self._update_cache(U, W)
-            self.lu.update(U, W)
+            self._update(np.hstack(cols_u), np.hstack(cols_w))
 
-    def _update_cache(self, U: np.ndarray, W: np.ndarray) -> None:
-        """Carry the cached solves across ``H_e <- H_e + U W^T`` (Woodbury).
+    def _update(self, U: np.ndarray, W: np.ndarray) -> None:
+        """``H_e <- H_e + U W^T``, the cached solves carried across (Woodbury).
 
         ``x' = x - (H_e^{-1} U) (I + W^T H_e^{-1} U)^{-1} W^T x`` costs r
-        solves instead of one per cached column.  Only the columns used since
-        the previous update are carried (the sliding contacts, mostly), so
-        the cache stays small.  The reference mode
-        (``refactor``) and an update that makes the capacitance nearly
+        solves instead of one per cached column, and those r solves are the
+        ones the factor's own update needs (:meth:`LowRankLU.solve_and_update`).
+        Only the columns used since the previous update are carried (the
+        sliding contacts, mostly), so the cache stays small.  The reference
+        mode (``refactor``) and an update that makes the capacitance nearly
         singular drop the cache instead.
         """
         keys = self._z.used_keys()  # carry only what was used since
@@ -283,8 +282,9 @@ class RateSolver:
             # has no solves to carry: the next update may well undo it)
             self._ve = None
             self._z.clear()
+            self.lu.update(U, W)
             return
-        Zu = self.lu.solve(U)
+        Zu = self.lu.solve_and_update(U, W)
         C = np.eye(U.shape[1]) + W.T @ Zu
         if np.linalg.cond(C) > 1e8:
             self._ve = None
@@ -399,8 +399,10 @@ class RateSolver:
         """``v`` for slip rates ``xi`` of variables (a, s)."""
         v = direction * self.v_elastic()  # a new array
         if a.size:
-            cols = self.zs(a)
-            v += self._z.block[:, cols] @ (s * self.model.kt[a] * xi)
+            cols = self.zs(a)  # then one product with the block's leading columns
+            coef = np.zeros(len(self._z.col))
+            np.add.at(coef, cols, s * self.model.kt[a] * xi)
+            v += self._z.block[:, :coef.size] @ coef
         return v
 
     def slip_rates(self, a: np.ndarray, s: np.ndarray, direction: float) -> np.ndarray:

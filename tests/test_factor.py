@@ -117,6 +117,26 @@ def test_woodbury_agrees_with_refactor(kind, n, scale):
         assert rel(fw.solve_transpose(b), fr.solve_transpose(b)) < 1e-12
 
 
+@pytest.mark.parametrize("mode", ["woodbury", "refactor"])
+def test_solve_and_update_is_solve_then_update(mode):
+    """One shared base solve gives the same numbers as solve() then update():
+    the returned A^{-1} U of the matrix before, and the same factor after."""
+    rng = np.random.default_rng(5)
+    A0 = random_matrix(120, rng)
+    f, g = LowRankLU(A0, mode=mode, max_rank=9), LowRankLU(A0, mode=mode, max_rank=9)
+    for U, W, dense, ref in update_sequence(A0, 15, rng, 30.0):
+        before = g.solve(U)
+        g.update(U, W)
+        got = f.solve_and_update(U, W)
+        assert np.array_equal(got, before)
+        b = rng.standard_normal(120)
+        assert np.array_equal(f.solve(b), g.solve(b))
+        assert rel(f.solve(b), ref(b)) < 1e-10
+    assert f.rank == g.rank and f.n_refactors == g.n_refactors
+    if mode == "woodbury":
+        assert f.n_refactors > 0  # the rank limit was crossed on the way
+
+
 def test_sparse_inputs_accepted():
     rng = np.random.default_rng(3)
     A0 = random_matrix(60, rng)
