@@ -380,6 +380,8 @@ def _lemke_ratio_row(T, col, basic, tol):
     z0_rows = tied[basic[tied] == 2 * k]
     if z0_rows.size:
         return int(z0_rows[0])
+    if tied.size == 1:
+        return int(tied[0])  # no tie: what the lexicographic test would return
     R = np.column_stack([T[tied, -1], T[tied, :k]]) / d[tied, None]
     return _lex_min_row(R, tied, tol)
 
