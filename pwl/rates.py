@@ -29,7 +29,9 @@ rotation; the forces do not depend on the choice.
 The shortcuts of this module give the very floating-point numbers of the
 plain computation (tests/test_rates.py checks them bit for bit): ``q`` and
 ``M`` come from the rows ``a`` of ``cn^T``, ``ct^T`` only (:class:`_CsrRows`,
-the same sums in the same order as scipy's sparse products), the slip-rate
+the same sums in the same order as scipy's sparse products) and are kept for
+every variable seen since ``H_e`` last changed (:class:`_LcpCache`: each
+entry belongs to one variable pair), the slip-rate
 capacitance is screened by a Frobenius bound before its SVD
 (:func:`_surely_regular`, the same decision) and the last carry is kept.
 """
@@ -100,11 +102,6 @@ def _surely_regular(M: np.ndarray, pivot: float) -> bool:
         bound = np.sqrt((M * M).sum() * (inv * inv).sum())
     return bool(np.isfinite(bound) and bound * pivot < _BOUND_MARGIN)
 
-
-#: lcp_data forms the rows a only when k times the number of contacts reaches
-#: this (a choice of route by cost, measured at 400 and 1600 disks; both
-#: routes give the same numbers).
-_ROWS_MIN_WORK = 40_000
 
 #: A Frobenius condition bound decides the slip-rate capacitance regular only
 #: below this fraction of ``1 / pivot``: the margin covers the rounding of the
@@ -212,6 +209,58 @@ class _SolveBlock:
         self.used = set()
 
 
+class _LcpCache:
+    """``q`` (direction +1) and ``M`` of the friction LCP over every variable
+    (contact, branch) asked for since ``H_e`` last changed.
+
+    ``M`` is only ever sliced, so a status flip or a new near-critical
+    contact costs the rows and columns of the new variables, not a new
+    k x k matrix.  Arrays have spare room: the first ``n`` entries are in
+    use.  Beyond ``MAX_VARIABLES`` it starts afresh (memory stays bounded).
+    """
+
+    MAX_VARIABLES = 2048
+
+    def __init__(self):
+        self.clear()
+
+    def clear(self) -> None:
+        self.index: dict[tuple, int] = {}
+        self.a, self.s = np.zeros(0, dtype=int), np.zeros(0)
+        self.q, self.M = np.zeros(0), np.zeros((0, 0))
+
+    def take(self, a: np.ndarray, s: np.ndarray, block) -> list:
+        """Positions of the variables (a, s), the new ones computed with
+        ``block(rows_a, rows_s, cols_a, cols_s) -> (q_rows, B)``."""
+        pairs = list(zip(a.tolist(), s.tolist()))
+        new = [p for p in dict.fromkeys(pairs) if p not in self.index]
+        if new:
+            if len(self.index) + len(new) > self.MAX_VARIABLES:
+                self.clear()
+                new = list(dict.fromkeys(pairs))
+            self._extend(new, block)
+        return [self.index[p] for p in pairs]
+
+    def _extend(self, new: list, block) -> None:
+        n0, n1 = len(self.index), len(self.index) + len(new)
+        na = np.array([p[0] for p in new], dtype=int)
+        ns = np.array([p[1] for p in new], dtype=float)
+        if n1 > self.q.size:
+            cap = max(2 * self.q.size, n1, 64)
+            q, M, a, s = np.zeros(cap), np.zeros((cap, cap)), np.zeros(cap, dtype=int), np.zeros(cap)
+            q[:n0], M[:n0, :n0], a[:n0], s[:n0] = self.q[:n0], self.M[:n0, :n0], self.a[:n0], self.s[:n0]
+            self.q, self.M, self.a, self.s = q, M, a, s
+        self.a[n0:n1], self.s[n0:n1] = na, ns
+        q_new, B = block(na, ns, self.a[:n1], self.s[:n1])  # new rows, all columns
+        self.q[n0:n1] = q_new
+        self.M[n0:n1, :n1] = -B
+        diag = np.arange(n0, n1)
+        self.M[diag, diag] = 1.0 - B[diag - n0, diag]
+        if n0:
+            self.M[:n0, n0:n1] = -block(self.a[:n0], self.s[:n0], na, ns)[1]  # old rows, new columns
+        self.index.update((p, n0 + k) for k, p in enumerate(new))
+
+
 class RateSolver:
     """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
 
@@ -228,7 +277,7 @@ class RateSolver:
                             max_condition=max_condition)
         self._ve = None
         self._z = _SolveBlock(model.dofs.n_dof)
-        self._last_lcp = None  # (direction, {(a, s): index}, q, M) of the last lcp_data
+        self._lcp = _LcpCache()
         self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
         self._carried = None  # (key, result) of the last carry
 
@@ -262,7 +311,7 @@ class RateSolver:
             cols_u.append(e); cols_w.append(sign * m.pin_stiffness * e)
         self._closed, self._effective, self._pins, self.rattler = new, effective, pins, rattler
         if cols_u:
-            self._last_lcp = None
+            self._lcp.clear()
             self._update(np.hstack(cols_u), np.hstack(cols_w))
 
     def _update(self, U: np.ndarray, W: np.ndarray) -> None:
@@ -329,41 +378,38 @@ class RateSolver:
     def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
         """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s).
 
-        Two routes to the same numbers: the full products with the stacked
-        solves, cheaper for few variables or contacts, and the rows ``a``
-        only (:meth:`_lcp_rows`) beyond ``_ROWS_MIN_WORK`` (k times the
-        number of contacts).
+        Taken from the LCP cache (:class:`_LcpCache`), which computes only
+        the rows and columns of variables it has not seen since ``H_e`` last
+        changed (:meth:`_lcp_block`, the rows route).  Each entry is a sum
+        over one variable pair that does not depend on the other variables,
+        so the numbers are those of a fresh computation by either route,
+        :meth:`_lcp_full` or :meth:`_lcp_rows` (tests/test_rates.py).
         """
-        hit = self._last_lcp_slice(a, s, direction)
-        if hit is not None:
-            return hit
-        if a.size * self.model.n_contacts < _ROWS_MIN_WORK:
-            q, M = self._lcp_full(a, s, direction)
-        else:
-            q, M = self._lcp_rows(a, s, direction)
-        self._last_lcp = (direction, {(b, sb): k for k, (b, sb) in enumerate(zip(a.tolist(), s.tolist()))},
-                          q, M)
-        return q, M
+        if a.size == 0:
+            return np.zeros(0), np.eye(0)
+        self._z.used.update(a.tolist())  # their solves are carried across the next update
+        take = self._lcp.take(a, s, self._lcp_block)
+        return direction * self._lcp.q[take], self._lcp.M[np.ix_(take, take)]
 
-    def _last_lcp_slice(self, a: np.ndarray, s: np.ndarray, direction: float):
-        """``q``, ``M`` for variables that the last :meth:`lcp_data` call had
-        (same ``H_e``, same direction): its entries, or None.
-
-        Each entry of ``q`` and ``M`` is a sum over one variable pair that
-        does not depend on the other variables, so the slice holds the very
-        numbers a new call would compute (the accepted assignment's sliding
-        subset, asked for by :meth:`rates` right after the LCP).
-        """
-        if self._last_lcp is None or self._last_lcp[0] != direction:
-            return None
-        index = self._last_lcp[1]
-        take = [index.get(key) for key in zip(a.tolist(), s.tolist())]
-        if None in take:
-            return None
-        return self._last_lcp[2][take], self._last_lcp[3][np.ix_(take, take)]
+    def _lcp_block(self, ra: np.ndarray, rs: np.ndarray, ca: np.ndarray, cs: np.ndarray):
+        """``q`` of the row variables (direction +1) and ``(P_r . z_c) s_c Kt_c``,
+        shape (len(ra), len(ca)), the part of ``M`` off its identity, from
+        the rows ``ra`` only (as :meth:`_lcp_rows`)."""
+        m = self.model
+        dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(ra), self._rows_t.nonzero_cols(ra)]))
+        G = np.empty((ca.size + 1, dofs.size))  # row j: z_{ca_j} at dofs; last row: ve
+        cols = self.zs(ca)
+        G[:-1] = self._z.block[np.ix_(dofs, cols)].T
+        G[-1] = self.v_elastic()[dofs]
+        nT = self._rows_n.product_t(ra, G, dofs)
+        tT = self._rows_t.product_t(ra, G, dofs)
+        ratio = m.mu[ra] * m.kn[ra] / m.kt[ra]
+        q = -(nT[-1] * ratio + tT[-1] * rs)
+        return q, (nT[:-1].T * ratio[:, None] + tT[:-1].T * rs[:, None]) * (cs * m.kt[ca])[None, :]
 
     def _lcp_full(self, a: np.ndarray, s: np.ndarray, direction: float):
-        """:meth:`lcp_data` from the full products ``cn^T Z``, ``ct^T Z`` (Z: n_dof x k)."""
+        """:meth:`lcp_data` afresh from the full products ``cn^T Z``, ``ct^T Z``
+        (Z: n_dof x k): the plain route, the reference of tests/test_rates.py."""
         ve = direction * self.v_elastic()
         q = -self.p_dot(a, s, ve)
         if a.size == 0:
@@ -373,7 +419,7 @@ class RateSolver:
         return q, np.eye(a.size) - self.p_dot(a, s, Z) * (s * self.model.kt[a])[None, :]
 
     def _lcp_rows(self, a: np.ndarray, s: np.ndarray, direction: float):
-        """:meth:`lcp_data` from the rows ``a`` only.
+        """:meth:`lcp_data` afresh from the rows ``a`` only (:meth:`_lcp_block`).
 
         ``M`` needs the solves ``z_b`` only at the dofs of the contacts a:
         they are gathered there, ``v_e`` with them (an array of about
@@ -381,19 +427,8 @@ class RateSolver:
         """
         if a.size == 0:
             return np.zeros(0), np.eye(0)
-        ve = direction * self.v_elastic()
-        m = self.model
-        dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(a), self._rows_t.nonzero_cols(a)]))
-        G = np.empty((a.size + 1, dofs.size))  # row j: z_{a_j} at dofs; last row: ve
-        cols = self.zs(a)
-        G[:-1] = self._z.block[np.ix_(dofs, cols)].T
-        G[-1] = ve[dofs]
-        nT = self._rows_n.product_t(a, G, dofs)  # nT[j, i] = (cn^T G_j)_{a_i}
-        tT = self._rows_t.product_t(a, G, dofs)
-        ratio = m.mu[a] * m.kn[a] / m.kt[a]
-        q = -(nT[-1] * ratio + tT[-1] * s)
-        M = np.eye(a.size) - (nT[:-1].T * ratio[:, None] + tT[:-1].T * s[:, None]) * (s * m.kt[a])[None, :]
-        return q, M
+        q, B = self._lcp_block(a, s, a, s)
+        return direction * q, np.eye(a.size) - B
 
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
         """``v`` for slip rates ``xi`` of variables (a, s)."""

@@ -55,29 +55,42 @@ def test_lcp_data_equals_the_stacked_full_products(model, solver):
         assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
 
 
-def test_lcp_data_of_a_subset_is_the_fresh_computation(model):
-    """The subset of the last call's variables is sliced from it (rates after an
-    accepted assignment): the same numbers as a solver that never saw the
-    superset, and a change of H_e or of the direction computes afresh."""
+def test_the_lcp_cache_gives_the_numbers_of_a_fresh_computation(model):
+    """lcp_data keeps q and M of every variable asked for since H_e changed and
+    computes only new rows and columns: a subset, a superset with new
+    variables in any order and the other direction all equal a fresh
+    solver's full-product and rows routes bit for bit, and a change of H_e
+    starts afresh."""
     status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
-    rs, fresh = RateSolver(model, status), RateSolver(model, status)
-    a = np.flatnonzero(model.frictional & (model.dn0 < 0))[:30]
-    a = np.concatenate([a, a[:6]])
+    rs = RateSolver(model, status)
+    fr = np.flatnonzero(model.frictional & (model.dn0 < 0))
+    a = np.concatenate([fr[:30], fr[:6]])
     s = np.where(np.arange(a.size) < 30, 1.0, -1.0)
-    rs.lcp_data(a, s, 1.0)
+
+    def fresh(aa, ss, direction):
+        other = RateSolver(model, status)
+        return other._lcp_full(aa, ss, direction), other._lcp_rows(aa, ss, direction)
+
+    def same(got, aa, ss, direction):
+        for q, M in fresh(aa, ss, direction):
+            assert np.array_equal(got[0], q) and np.array_equal(got[1], M)
+
+    same(rs.lcp_data(a, s, 1.0), a, s, 1.0)
     pick = np.array([29, 3, 31, 0, 17])  # out of order, both branches of one contact
-    q, M = rs.lcp_data(a[pick], s[pick], 1.0)
-    q0, M0 = fresh.lcp_data(a[pick], s[pick], 1.0)
-    assert np.array_equal(q, q0) and np.array_equal(M, M0)
-    assert rs._last_lcp_slice(a[pick], s[pick], -1.0) is None  # the other direction
-    assert rs._last_lcp_slice(a[pick], -s[pick], 1.0) is None  # a branch it never had
-    b = int(a[0])
-    rs.set_closed([b], [False])
-    fresh.set_closed([b], [False])
-    assert rs._last_lcp_slice(a[pick], s[pick], 1.0) is None  # H_e changed
-    q, M = rs.lcp_data(a[pick], s[pick], 1.0)
-    q0, M0 = fresh.lcp_data(a[pick], s[pick], 1.0)
-    assert np.array_equal(q, q0) and np.array_equal(M, M0)
+    same(rs.lcp_data(a[pick], s[pick], 1.0), a[pick], s[pick], 1.0)
+    same(rs.lcp_data(a[pick], s[pick], -1.0), a[pick], s[pick], -1.0)
+    grown = np.concatenate([fr[40:45], a[pick], fr[31:33]])  # new variables before and after old ones
+    sg = np.concatenate([-np.ones(5), s[pick], np.ones(2)])
+    same(rs.lcp_data(grown, sg, -1.0), grown, sg, -1.0)
+    assert len(rs._lcp.index) == 36 + 7
+    change = ([int(fr[0])], [False])
+    rs.set_closed(*change)
+    assert len(rs._lcp.index) == 0  # H_e changed
+    got = rs.lcp_data(grown, sg, 1.0)  # against this solver's own routes (its solves were carried)
+    for q, M in (rs._lcp_full(grown, sg, 1.0), rs._lcp_rows(grown, sg, 1.0)):
+        assert np.array_equal(got[0], q) and np.array_equal(got[1], M)
+    before = fresh(grown, sg, 1.0)[0]
+    assert np.abs(got[1] - before[1]).max() > 1e-6  # the change of H_e shows
 
 
 def test_the_frobenius_screen_never_contradicts_the_condition_number():
