@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import blas
 from scipy.optimize import nnls
 
 import warnings
@@ -162,7 +163,7 @@ class _SolveBlock:
 
     ``block[:, col[a]]`` holds ``z_a`` (Fortran order, so each is
     contiguous); ``block`` has spare columns, the first ``k`` are in use.
-    ``used`` records the contacts asked for since the last :meth:`reset`:
+    ``used`` records the contacts asked for since the last :meth:`keep`:
     an update of ``H_e`` carries those and drops the rest.
     """
 
@@ -191,22 +192,20 @@ class _SolveBlock:
         return [self.col[b] for b in a]
 
     def used_keys(self) -> list:
-        """The cached contacts used since the last reset, in column order."""
+        """The cached contacts used since the last :meth:`keep`, in column order."""
         return [b for b in self.col if b in self.used]
 
-    def take(self, keys: list, extra=None) -> np.ndarray:
-        """The solves of ``keys`` (and ``extra`` as a last column), a new (n, k) array."""
-        X = np.empty((self.n, len(keys) + (extra is not None)), order="F")
-        X[:, :len(keys)] = self.block[:, [self.col[b] for b in keys]]
-        if extra is not None:
-            X[:, -1] = extra
-        return X
-
-    def reset(self, keys: list, X: np.ndarray) -> None:
-        """Keep only ``keys``, their solves the first columns of ``X``."""
-        self.block = X
-        self.col = {b: n for n, b in enumerate(keys)}
+    def keep(self, keys: list) -> np.ndarray:
+        """Keep only ``keys`` (cached contacts, in column order) and return
+        their solves, the block's leading columns, a Fortran-contiguous view
+        to update in place (the block is compacted only when some columns
+        go)."""
+        idx = [self.col[b] for b in keys]
+        if idx != list(range(len(self.col))):
+            self.block = np.asfortranarray(self.block[:, idx])
+            self.col = {b: n for n, b in enumerate(keys)}
         self.used = set()
+        return self.block[:, :len(keys)]
 
 
 class _LcpCache:
@@ -339,11 +338,16 @@ class RateSolver:
             self._ve = None
             self._z.clear()
             return
-        X = self._z.take(keys, extra=self._ve)
-        X -= Zu @ np.linalg.solve(C, W.T @ X)
+        rows = np.flatnonzero(np.any(W != 0.0, axis=1))  # W^T x needs x at W's few rows only
+        Wr = W[rows]
         if self._ve is not None:
-            self._ve = X[:, -1].copy()
-        self._z.reset(keys, X)
+            self._ve = self._ve - Zu @ np.linalg.solve(C, Wr.T @ self._ve[rows])
+        X = self._z.keep(keys)
+        if X.shape[1]:  # X -= Zu S in place (the block is n_dof x k; no temporary of its size)
+            S = np.linalg.solve(C, Wr.T @ X[rows])
+            out = blas.dgemm(-1.0, Zu, S, beta=1.0, c=X, overwrite_c=True)
+            if not np.shares_memory(out, X):  # (dgemm copies a c it cannot overwrite)
+                X[...] = out
 
     # -- cached solves -------------------------------------------------------
     def v_elastic(self) -> np.ndarray:

@@ -93,6 +93,34 @@ def test_the_lcp_cache_gives_the_numbers_of_a_fresh_computation(model):
     assert np.abs(got[1] - before[1]).max() > 1e-6  # the change of H_e shows
 
 
+def test_carried_solves_equal_fresh_solves_after_updates(model):
+    """The cached solves v_e and z_a carried across rank updates of H_e (in
+    place, some columns dropped on the way) against a solver factored
+    afresh for the same closed set."""
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    rs = RateSolver(model, status)
+    closed = np.flatnonzero(model.dn0 < 0)
+    rng = np.random.default_rng(3)
+    asked = closed[:40]
+    rs.v_elastic()
+    rs.zs(asked)
+    for step in range(6):
+        flip = rng.choice(closed, size=2, replace=False)
+        rs.set_closed(flip, [False, True] if step % 2 else [False, False])
+        if step == 2:
+            rs.zs(asked[::2])  # only these are used before the next update: the rest is dropped
+        elif step != 3:
+            rs.zs(asked)
+    now = np.where(rs._closed, Status.STICK, Status.OPEN).astype(np.int8)
+    fresh = RateSolver(model, now)
+    assert rs.lu.rank > 0
+    scale = np.abs(fresh.v_elastic()).max()
+    assert np.abs(rs.v_elastic() - fresh.v_elastic()).max() <= 1e-10 * scale
+    for b in rs._z.col:
+        zf = fresh.z(int(b))
+        assert np.abs(rs.z(int(b)) - zf).max() <= 1e-10 * max(np.abs(zf).max(), 1e-300)
+
+
 def test_the_frobenius_screen_never_contradicts_the_condition_number():
     rng = np.random.default_rng(1)
     pivot = 1e-10
