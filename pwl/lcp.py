@@ -75,7 +75,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 __all__ = ["LCPResult", "solve_lcp", "is_solution", "all_solutions",
            "SINGULAR_RCOND", "ALL_SOLUTIONS_MAX_K"]
@@ -340,11 +340,17 @@ def _principal_pivoting(q, M, start, tol, max_pivots):
 # ----------------------------------------------------------------------------
 
 def _pivot(T, row, col):
-    """Gauss-Jordan pivot of tableau T (k, n) on entry (row, col), in place."""
+    """Gauss-Jordan pivot of tableau T (k, n), C-contiguous, on entry (row, col), in place.
+
+    The rank-one elimination is one BLAS ``dger`` on ``T.T`` (Fortran
+    order), which writes into ``T`` without an outer-product temporary.
+    """
     T[row] /= T[row, col]
     factors = T[:, col].copy()
     factors[row] = 0.0
-    T -= np.outer(factors, T[row])
+    out = blas.dger(-1.0, T[row].copy(), factors, a=T.T, overwrite_a=True)
+    if not np.shares_memory(out, T):  # (dger copies an a it cannot overwrite)
+        T[...] = out.T
 
 
 def _lex_min_row(R, rows, tol):
