@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contacts import Status
+from .contacts import OPEN, SLIP, STICK
 from .events import Forces
 from .lcp import solve_lcp
 from .model import Model
@@ -116,7 +116,7 @@ def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
     fric : ndarray of int, branch : ndarray of float, apex : ndarray of int
     """
     crit = tol.critical * model.force_scale
-    closed = status != Status.OPEN
+    closed = status != OPEN
     kinds = {}
     for a, kind in triggers:
         kinds.setdefault(a, set()).add(kind)
@@ -125,11 +125,11 @@ def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
     apex |= ~closed & (model.kn * f.dn <= crit)
     apex[trig_open] = True
     fs_plus, fs_minus = model.mu * f.fn + f.ft, model.mu * f.fn - f.ft
-    near = (np.minimum(fs_plus, fs_minus) <= crit) | (status == Status.SLIP)
+    near = (np.minimum(fs_plus, fs_minus) <= crit) | (status == SLIP)
     for a, k in kinds.items():
         near[a] |= bool(k & {"slip_plus", "slip_minus"})
     fric = np.flatnonzero(closed & model.frictional & near & ~apex)
-    branch = np.where(status[fric] == Status.SLIP, sgn[fric],
+    branch = np.where(status[fric] == SLIP, sgn[fric],
                       np.where(fs_plus[fric] <= fs_minus[fric], 1.0, -1.0))
     return fric, branch, np.flatnonzero(apex)
 
@@ -199,7 +199,7 @@ def _local(model: Model, status: np.ndarray, apex: np.ndarray) -> np.ndarray:
     its contacts never enter H_e and their statuses change no rate.  Each is
     decided on its own (:func:`_decide_local`) instead of being enumerated.
     """
-    closed = status != Status.OPEN
+    closed = status != OPEN
     closed[apex] = True
     _, _, rattler = model.structure(closed)
     i, j = model.packing.contacts_i[apex], model.packing.contacts_j[apex]
@@ -215,7 +215,7 @@ def _decide_local(model, rs, v, vn, status, apex, apex_closed, local, vscale):
     """
     ac = apex_closed.copy()
     ac[local] = vn[apex[local]] <= vscale
-    closed_after = status != Status.OPEN
+    closed_after = status != OPEN
     for _ in range(MAX_CARRY_ROUNDS):
         closed_after[apex] = ac
         v_moved = rs.carry(v, closed_after & ~rs.effective)
@@ -235,7 +235,7 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     """
     a, s = _variables(model, fric, branch, apex, apex_closed, rs.effective)
     q, M = rs.lcp_data(a, s, direction)
-    start = (status[a] == Status.SLIP) & (sgn[a] == s)
+    start = (status[a] == SLIP) & (sgn[a] == s)
     res = solve_lcp(q, M, start, tol=tol.rate, max_pivots=tol.max_pivots,
                     enumerate_max=tol.enumerate_max)
     if not res.solved:
@@ -251,7 +251,7 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
         rs.set_closed(apex[local], apex_closed[local])  # no change of H_e (see _local)
     # rattlers move with the contacts that carry them; a carried contact itself is
     # judged with its rattler held still (it needs a closing tendency)
-    closed_after = status != Status.OPEN
+    closed_after = status != OPEN
     closed_after[apex] = apex_closed
     carried = closed_after & ~rs.effective
     v_moved = rs.carry(v, carried) if carried.any() else v
@@ -266,9 +266,9 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     if not ok.all():
         return None, res, ~ok
     new_status, new_sgn = status.copy(), sgn.copy()
-    new_status[np.concatenate([fric, apex[apex_closed]]).astype(int)] = Status.STICK
-    new_status[apex[~apex_closed]] = Status.OPEN
-    new_status[a[slide]] = Status.SLIP
+    new_status[np.concatenate([fric, apex[apex_closed]]).astype(int)] = STICK
+    new_status[apex[~apex_closed]] = OPEN
+    new_status[a[slide]] = SLIP
     new_sgn[a[slide]] = s[slide]
     return (new_status, new_sgn), res, None
 
@@ -281,7 +281,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     when no consistent set exists).
     """
     fric, branch, apex = critical_sets(model, f, status, sgn, triggers, tol)
-    closed_now = status[apex] != Status.OPEN
+    closed_now = status[apex] != OPEN
     natural = closed_now.copy()
     trig = dict(triggers)
     for k, a in enumerate(apex):
@@ -316,7 +316,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
 
 def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
     """One normal assignment: decouple dynamic rattlers, then the friction LCP."""
-    lost = (status != Status.OPEN) & ~rs.effective
+    lost = (status != OPEN) & ~rs.effective
     lost[apex] = False
     if lost.any():
         return None, None, "a loaded contact would be decoupled from a new rattler", None

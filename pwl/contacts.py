@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["Status", "Wall", "WALL_NAMES", "wall_code", "find_rattlers", "find_rattlers_fast"]
+__all__ = ["Status", "OPEN", "STICK", "SLIP", "Wall", "WALL_NAMES", "wall_code", "find_rattlers", "find_rattlers_fast"]
 
 
 class Status(IntEnum):
@@ -46,6 +46,14 @@ class Status(IntEnum):
     OPEN = 0
     STICK = 1
     SLIP = 2
+
+
+#: The statuses as plain ints, for comparisons with and assignments to
+#: status arrays in the solver's inner loop: numpy probes an IntEnum
+#: member's class for its array protocols, and on Python 3.11 every probe
+#: is a call of EnumType.__getattr__, so ``status == Status.OPEN`` takes
+#: 15 us on 3000 contacts against 1.9 us for ``status == OPEN``.
+OPEN, STICK, SLIP = int(Status.OPEN), int(Status.STICK), int(Status.SLIP)
 
 
 class Wall(IntEnum):

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contacts import Status
+from .contacts import OPEN, STICK
 from .model import Model
 from .rates import Rates
 from .tolerances import Tolerances
@@ -51,7 +51,7 @@ class Forces:
 
 def forces(model: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, rates: Rates) -> Forces:
     """Forces (Eq. 3) of the state and their rates in the piece."""
-    closed = status != Status.OPEN
+    closed = status != OPEN
     dn = model.dn0 + model.cnT @ u
     fn = np.where(closed, -model.kn * dn, 0.0)
     ft = np.where(closed, -model.kt * dt, 0.0)
@@ -71,8 +71,8 @@ def _root(value, rate, floor):
 def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
                     tol: Tolerances) -> dict:
     """Steps to each candidate status change, a dict ``kind -> (M,) array``."""
-    stick = (status == Status.STICK) & model.frictional
-    closed = status != Status.OPEN
+    stick = (status == STICK) & model.frictional
+    closed = status != OPEN
     fs_plus, fs_minus = model.mu * f.fn + f.ft, model.mu * f.fn - f.ft
     d_plus, d_minus = model.mu * f.dfn + f.dft, model.mu * f.dfn - f.dft
     fscale = tol.rate * max(np.abs(f.dfn[closed]).mean() if closed.any() else 0.0, 1e-300)

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .contacts import Status, Wall
+from .contacts import OPEN, SLIP, Wall
 from .geometry import tangents
 
 __all__ = ["DofMap", "contact_matrix", "stiffness_diagonal", "status_matrix",
@@ -145,8 +145,8 @@ def status_matrix(status: np.ndarray, sgn_dt: np.ndarray, mu: np.ndarray, kn: np
         sliding, zero for open contacts.
     """
     m = status.size
-    closed = status != Status.OPEN
-    slip = status == Status.SLIP
+    closed = status != OPEN
+    slip = status == SLIP
     a = np.arange(m)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(slip, -mu * kn / np.where(kt > 0, kt, 1.0) * sgn_dt, 0.0)

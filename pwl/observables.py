@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contacts import Status
+from .contacts import OPEN, SLIP
 from .model import Model
 from .rates import Rates
 from .tolerances import DEFAULT, Tolerances
@@ -43,7 +43,7 @@ def dgamma(model: Model, v: np.ndarray) -> float:
 
 
 def elastic_energy(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray) -> float:
-    closed = status != Status.OPEN
+    closed = status != OPEN
     return float(0.5 * np.sum(model.kn[closed] * dn[closed] ** 2 + model.kt[closed] * dt[closed] ** 2))
 
 
@@ -54,7 +54,7 @@ def equilibrium_residual(model: Model, dn: np.ndarray, dt: np.ndarray, status: n
     Under strain control the top wall's force is the reaction, so its row
     is balanced by definition and only the other dofs count.
     """
-    closed = status != Status.OPEN
+    closed = status != OPEN
     f = model.contact_force(dn, dt, closed)
     return float(np.abs(f - model.applied_force(dn, dt, closed, load)).max() / model.force_scale)
 
@@ -87,7 +87,7 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
     ndarray of int
         Sorted disk indices.
     """
-    closed = status != Status.OPEN
+    closed = status != OPEN
     fn = -model.kn * (model.dn0 + model.cnT @ u)
     loaded_contact = closed & (np.abs(fn) > tol.critical * model.force_scale)
     rattler = model.structure(closed)[2]
@@ -103,7 +103,7 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
 
 def vksv(model: Model, rates: Rates, status: np.ndarray) -> float:
     """``V*^T K S V*`` of a piece (Eq. 27), V* per unit gamma."""
-    closed = status != Status.OPEN
+    closed = status != OPEN
     per_tau2 = np.sum(model.kn[closed] * rates.vn[closed] ** 2 + model.kt[closed] * rates.vt[closed] * rates.ddt[closed])
     return float(per_tau2 / dgamma(model, rates.v) ** 2)
 
@@ -119,7 +119,7 @@ def stiffness(model: Model, rates: Rates, status: np.ndarray | None = None) -> f
         return float("nan")
     if not model.strain_controlled:
         return float(rates.direction / dg)
-    closed = status != Status.OPEN
+    closed = status != OPEN
     dforce = model.cn @ np.where(closed, model.kn * rates.vn, 0.0) + \
         model.ct @ np.where(closed, model.kt * rates.ddt, 0.0)
     return float(-dforce[model.dofs.top] / model.lx0 / dg)
@@ -136,7 +136,7 @@ def piece_work(model: Model, rates: Rates, f0: np.ndarray, f1: np.ndarray, step:
 def piece_dissipation(model: Model, rates: Rates, status: np.ndarray, sgn: np.ndarray,
                       dt0: np.ndarray, step: float) -> float:
     """Slip dissipation ``int Kt |Dt| Vs dtau`` over a piece (exact: |Dt| is linear)."""
-    slip = status == Status.SLIP
+    slip = status == SLIP
     if not slip.any():
         return 0.0
     m = model

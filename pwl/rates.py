@@ -46,7 +46,7 @@ from scipy.optimize import nnls
 
 import warnings
 
-from .contacts import Status
+from .contacts import OPEN, SLIP, STICK
 from .errors import DegeneracyWarning
 from .factor import LowRankLU
 from .model import Model
@@ -269,7 +269,7 @@ class RateSolver:
         self.mode = mode
         self.pivot = pivot
         self.where = (-1, float("nan"))  # (event, load) for warnings, set by the solver
-        self._closed = status != Status.OPEN
+        self._closed = status != OPEN
         self._effective, pinned, self.rattler = model.structure(self._closed)
         self._pins = set(pinned.tolist())
         self.lu = LowRankLU(model.elastic_stiffness(self._closed), mode=mode, max_rank=max_rank,
@@ -487,19 +487,19 @@ class RateSolver:
     def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
         """Rates of the piece with the given statuses."""
         m = self.model
-        a = np.flatnonzero(status == Status.SLIP)
+        a = np.flatnonzero(status == SLIP)
         s = sgn[a]
         xi = self.slip_rates(a, s, direction)
         v = self.velocities(a, s, xi, direction)
-        carried = (status != Status.OPEN) & ~self._effective
+        carried = (status != OPEN) & ~self._effective
         if carried.any():
             v = self.carry(v, carried)
         vn, vt = m.cnT @ v, m.ctT @ v
-        ddt = np.where((status == Status.STICK) & ~carried, vt, 0.0)
+        ddt = np.where((status == STICK) & ~carried, vt, 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             slip_ddt = -m.mu * m.kn / np.where(m.kt > 0, m.kt, 1.0) * sgn * vn
-        ddt = np.where(status == Status.SLIP, slip_ddt, ddt)
-        ddt = np.where(m.frictional | (status == Status.OPEN), ddt, 0.0)
+        ddt = np.where(status == SLIP, slip_ddt, ddt)
+        ddt = np.where(m.frictional | (status == OPEN), ddt, 0.0)
         return Rates(v=v, vn=vn, vt=vt, ddt=ddt, direction=direction)
 
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .consistency import resolve
-from .contacts import Status, WALL_NAMES
+from .contacts import OPEN, SLIP, STICK, Status, WALL_NAMES
 from .errors import PwlInputError, SolverError
 from .events import candidate_steps, forces, next_event
 from .model import Model
@@ -98,7 +98,7 @@ class State:
 
 
 def initial_state(model: Model, protocol: Protocol) -> State:
-    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    status = np.where(model.dn0 < 0, STICK, OPEN).astype(np.int8)
     return State(dsig=float(protocol.points[0]), segment=0, u=np.zeros(model.dofs.n_dof),
                  dt=model.dt0.copy(), status=status, sgn=np.where(model.dt0 < 0, -1.0, 1.0))
 
@@ -156,11 +156,11 @@ class _Context:
     def stress(self, s: State) -> float:
         """dsig of a state (its load under stress control, the top reaction under strain control)."""
         m = self.model
-        return m.stress(m.dn0 + m.cnT @ s.u, s.dt, s.status != Status.OPEN, s.dsig)
+        return m.stress(m.dn0 + m.cnT @ s.u, s.dt, s.status != OPEN, s.dsig)
 
     def applied(self, s: State) -> np.ndarray:
         m = self.model
-        return m.applied_force(m.dn0 + m.cnT @ s.u, s.dt, s.status != Status.OPEN, s.dsig)
+        return m.applied_force(m.dn0 + m.cnT @ s.u, s.dt, s.status != OPEN, s.dsig)
 
     def totals(self) -> dict:
         """Run totals a checkpoint carries so a resumed run's summary is complete."""
@@ -193,7 +193,7 @@ class _Context:
 
 def _snap_sliding(model: Model, dn, dt, status, sgn):
     """Put every sliding contact exactly on the Coulomb cone: ``Dt = sgn mu Fn / Kt``."""
-    slip = status == Status.SLIP
+    slip = status == SLIP
     out = dt.copy()
     out[slip] = sgn[slip] * model.mu[slip] * (-model.kn[slip] * dn[slip]) / model.kt[slip]
     return out
@@ -216,9 +216,9 @@ def _advance(ctx: _Context, s: State, rates: Rates, step: float, target: float |
 def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
     m, st = ctx.model, s0.status
     dn0, dn1 = m.dn0 + m.cnT @ s0.u, m.dn0 + m.cnT @ s1.u
-    closed = st != Status.OPEN
+    closed = st != OPEN
     fr = closed & m.frictional
-    slip = st == Status.SLIP
+    slip = st == SLIP
     fn, ft = -m.kn * dn1, -m.kt * s1.dt
     res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig)
     ctx.max_residual = max(ctx.max_residual, res)
@@ -231,8 +231,8 @@ def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
         "t0": ctx.protocol.t_of(s0.segment, s0.dsig), "t1": ctx.protocol.t_of(s0.segment, s1.dsig),
         "k": stiffness(m, rates, st), "vksv": vksv(m, rates, st),
         "gv": float(-m.lx0 * rates.v[m.dofs.top] / dg),
-        "n_stick": int((st == Status.STICK).sum()), "n_sliding": int(slip.sum()),
-        "n_open": int((st == Status.OPEN).sum()), "ms": float(slip.sum() / max(fr.sum(), 1)),
+        "n_stick": int((st == STICK).sum()), "n_sliding": int(slip.sum()),
+        "n_open": int((st == OPEN).sum()), "ms": float(slip.sum() / max(fr.sum(), 1)),
         "elastic_energy0": elastic_energy(m, dn0, s0.dt, st),
         "elastic_energy1": elastic_energy(m, dn1, s1.dt, st),
         "dissipated": s1.dissipated, "work": s1.work, "residual": res,
@@ -243,14 +243,14 @@ def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
     }
 
 
-_KIND = {(Status.STICK, Status.SLIP): "stick_to_slip", (Status.SLIP, Status.STICK): "slip_to_stick",
-         (Status.SLIP, Status.SLIP): "slip_reversal"}
+_KIND = {(STICK, SLIP): "stick_to_slip", (SLIP, STICK): "slip_to_stick",
+         (SLIP, SLIP): "slip_reversal"}
 
 
 def _change_kind(old: int, new: int) -> str:
-    if new == Status.OPEN:
+    if new == OPEN:
         return "open"
-    if old == Status.OPEN:
+    if old == OPEN:
         return "close"
     return _KIND[(Status(old), Status(new))]
 
@@ -266,7 +266,7 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
     """One log row per status change at this event (DESIGN.md section 7)."""
     m = ctx.model
     changed = np.flatnonzero((s_old.status != s_new.status) |
-                             ((s_new.status == Status.SLIP) & (s_old.sgn != s_new.sgn)))
+                             ((s_new.status == SLIP) & (s_old.sgn != s_new.sgn)))
     dg_pre = dgamma(m, pre.v)
     k_pre, k_post = stiffness(m, pre, s_old.status), stiffness(m, post, s_new.status)
     dk_exact = vksv(m, post, s_new.status) - vksv(m, pre, s_old.status)
@@ -274,7 +274,7 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
     rows = []
     for a in changed:
         kind = _change_kind(int(s_old.status[a]), int(s_new.status[a]))
-        sgn = s_new.sgn[a] if s_new.status[a] == Status.SLIP else s_old.sgn[a]
+        sgn = s_new.sgn[a] if s_new.status[a] == SLIP else s_old.sgn[a]
         vn, vt = pre.vn[a] / dg_pre, pre.vt[a] / dg_pre
         row = _base_row(ctx, s_new, kind, _cause(int(a), kind, ev, ev.turning), res, k_pre, k_post)
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
@@ -300,7 +300,7 @@ def _base_row(ctx, s: State, kind: str, cause: str, res, k_pre, k_post) -> dict:
             "gamma": gamma(m, s.u),
             "t": ctx.protocol.t_of(min(s.segment, ctx.protocol.n_segments - 1), s.dsig),
             "contact": -1, "k_before": k_pre, "k_after": k_post,
-            "n_sliding": int((st == Status.SLIP).sum()), "n_closed": int((st != Status.OPEN).sum()),
+            "n_sliding": int((st == SLIP).sum()), "n_closed": int((st != OPEN).sum()),
             "method": res.method if res is not None else "", "pivots": res.pivots if res is not None else 0,
             "n_critical": int(res.critical.size) if res is not None else 0,
             "assignments": res.assignments if res is not None else 0}
@@ -320,7 +320,7 @@ def _snap_triggers(ctx, s: State, ev) -> State:
 def _apply(ctx, s: State, res) -> State:
     """Take the consistent statuses: reset springs of opened/closed contacts, snap sliders."""
     m = ctx.model
-    was_open, now_open = s.status == Status.OPEN, res.status == Status.OPEN
+    was_open, now_open = s.status == OPEN, res.status == OPEN
     dt = np.where(was_open != now_open, 0.0, s.dt)
     dn = m.dn0 + m.cnT @ s.u
     dt = _snap_sliding(m, dn, dt, res.status, res.sgn)
@@ -406,7 +406,7 @@ def _jump_rows(ctx, old: State, new: State, jump) -> list:
                         None, float("nan"), float("nan"))
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
                    status=Status(int(new.status[a])).name.lower(), sgn_dt=float(new.sgn[a]),
-                   fn=float(-m.kn[a] * dn[a]) if new.status[a] != Status.OPEN else 0.0,
+                   fn=float(-m.kn[a] * dn[a]) if new.status[a] != OPEN else 0.0,
                    ft=float(-m.kt[a] * new.dt[a]))
         rows.append(row)
     return rows
