@@ -152,6 +152,18 @@ class _Context:
         self.seconds_before = 0.0
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
+        self._vksv_memo: list = []  # [(rates, status, value)], the last two
+
+    def vksv(self, rates: Rates, status: np.ndarray) -> float:
+        """:func:`~pwl.observables.vksv` of a piece, kept for the last two
+        (rates, status) objects: a piece's value is asked for by its piece
+        row, by the change rows of the events at both of its ends."""
+        for r, st, value in self._vksv_memo:
+            if r is rates and st is status:
+                return value
+        value = vksv(self.model, rates, status)
+        self._vksv_memo = [(rates, status, value)] + self._vksv_memo[:1]
+        return value
 
     def stress(self, s: State) -> float:
         """dsig of a state (its load under stress control, the top reaction under strain control)."""
@@ -229,7 +241,7 @@ def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
         "load0": s0.dsig, "load1": s1.dsig,
         "gamma0": gamma(m, s0.u), "gamma1": gamma(m, s1.u),
         "t0": ctx.protocol.t_of(s0.segment, s0.dsig), "t1": ctx.protocol.t_of(s0.segment, s1.dsig),
-        "k": stiffness(m, rates, st), "vksv": vksv(m, rates, st),
+        "k": stiffness(m, rates, st), "vksv": ctx.vksv(rates, st),
         "gv": float(-m.lx0 * rates.v[m.dofs.top] / dg),
         "n_stick": int((st == STICK).sum()), "n_sliding": int(slip.sum()),
         "n_open": int((st == OPEN).sum()), "ms": float(slip.sum() / max(fr.sum(), 1)),
@@ -269,7 +281,7 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
                              ((s_new.status == SLIP) & (s_old.sgn != s_new.sgn)))
     dg_pre = dgamma(m, pre.v)
     k_pre, k_post = stiffness(m, pre, s_old.status), stiffness(m, post, s_new.status)
-    dk_exact = vksv(m, post, s_new.status) - vksv(m, pre, s_old.status)
+    dk_exact = ctx.vksv(post, s_new.status) - ctx.vksv(pre, s_old.status)
     dn = m.dn0 + m.cnT @ s_new.u
     rows = []
     for a in changed:
