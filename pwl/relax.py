@@ -86,9 +86,10 @@ class Jump:
 def _linear_system(m: Model, status, sgn, dn, dt_base, du_pin=None):
     """A du = b for fixed statuses: forces are affine in du.
 
-    Pinned dofs (dynamic rattlers, free rotations) are held at ``du_pin``
-    (0 when not given): their rows are decoupled, so ``f0`` carries
-    ``-pin * du_pin`` there.
+    Pinned dofs (dynamic rattlers, rotations without an effective closed
+    frictional contact and, in the polish, those without a sticking one,
+    :func:`_free_rotations`) are held at ``du_pin`` (0 when not given):
+    their rows are decoupled, so ``f0`` carries ``-pin * du_pin`` there.
     """
     closed = status != Status.OPEN
     eff, pins, _ = m.structure(closed)
@@ -104,6 +105,8 @@ def _linear_system(m: Model, status, sgn, dn, dt_base, du_pin=None):
                                      + np.where(slip, -sgn * m.mu * m.kn * dn, 0.0))
     d = np.zeros(m.dofs.n_dof)
     d[pins] = m.pin_stiffness
+    if du_pin is not None:
+        d[_free_rotations(m, stick)] = m.pin_stiffness
     A = sp.csr_matrix(A + sp.diags(d))
     if du_pin is not None:
         f0 = f0 - d * du_pin
@@ -114,6 +117,41 @@ def _linear_system(m: Model, status, sgn, dn, dt_base, du_pin=None):
         A = sp.diags(keep) @ A + sp.diags(e)
         f0 = f0 * keep
     return sp.csc_matrix(A), f0, st
+
+
+def _free_rotations(m: Model, stick: np.ndarray) -> np.ndarray:
+    """Rotation dofs of the disks with no sticking contact (shape (k,), int).
+
+    A sliding contact's force ``Ft = -sgn mu Fn`` does not depend on the
+    disk's rotation, so a disk whose closed contacts all slide has a zero
+    column in the system of :func:`_linear_system`: any rotation gives the
+    same forces.  The polish after the Tresca route (``du_pin`` given) holds
+    it at the Tresca iterate's, which minimised the friction potential; it
+    was singular there before (the 6400-disk packing of seed 1 at +0.182 P0
+    under one BLAS thread: a disk on two closed contacts at zero force, both
+    sliding).  Where the sliding contacts leave a torque on the disk no
+    rotation balances it and the system has no solution: the polish checks
+    that (:func:`_rotations_held`).  The iteration from the path's statuses
+    keeps its fallback to the Tresca route on a singular system.
+    """
+    has = np.zeros(m.dofs.n_dof, dtype=bool)
+    r = m.rotation_dof[stick].ravel()
+    has[r[r >= 0]] = True
+    rot = m.dofs.disk_dof[m.dofs.disk_dof >= 0] + 2
+    return rot[~has[rot]]
+
+
+def _rotations_held(m: Model, st_eff, du, du_pin) -> bool:
+    """True when the free rotations of the polish (:func:`_free_rotations`)
+    stayed where they were held: the pin's force ``pin (du - du_pin)`` is
+    the torque the disk's sliding contacts leave unbalanced, and a solution
+    of the singular system exists only where it is zero (to ``POLISHABLE``
+    of the mean force)."""
+    rot = _free_rotations(m, (st_eff == Status.STICK) & m.frictional)
+    if rot.size == 0:
+        return True
+    torque = m.pin_stiffness * np.abs(du[rot] - du_pin[rot]).max()
+    return bool(torque <= POLISHABLE * m.force_scale)
 
 
 def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
@@ -190,6 +228,8 @@ def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
             du = spla.splu(A).solve(f_ext - f0)
         except RuntimeError:
             return None
+        if du_pin is not None and not _rotations_held(m, st_eff, du, du_pin):
+            return None  # a free rotation's torque is not balanced: singular, as before
         dn1 = dn0 + m.cnT @ du
         dt_trial = dt_base + m.ctT @ du
         new, new_sg = _update_statuses(m, st_eff, sg, dn1, dt_trial)

@@ -114,3 +114,53 @@ def test_the_end_state_seats_its_rattlers(packing50, rattler_tree):
     assert np.array_equal(dn1, m.dn0 + m.cnT @ du1) and np.array_equal(dt1, m.ctT @ du1)
     structure = np.setdiff1d(np.arange(m.dofs.n_dof), pinned)
     assert np.array_equal(du1[structure], du[structure])
+
+
+def test_the_polish_holds_a_disk_whose_contacts_all_slide(packing50):
+    """A disk whose closed contacts all slide has a free rotation in the
+    linear system of the active-set iteration (Ft = -sgn mu Fn does not
+    depend on it): singular as it stands.  The polish holds the rotation at
+    du_pin: where the singular system has solutions du_true + t e_rot, it
+    returns the one at the held t, whatever that is (an exact identity);
+    where the sliding forces leave a torque, none exists and the check
+    refuses it."""
+    import scipy.sparse.linalg as spla
+    model = build_model(packing50)
+    p = packing50
+    closed = model.dn0 < 0
+    status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
+    i, j = p.contacts_i, p.contacts_j
+    rattler = model.structure(closed)[2]
+    disk = next(d for d in range(p.n_disks) if not rattler[d]
+                and (closed & model.frictional & ((i == d) | (j == d))).sum() >= 3
+                and not (closed & ~model.frictional & ((i == d) | (j == d))).any())
+    status[closed & ((i == disk) | (j == disk))] = Status.SLIP
+    sgn = np.ones(model.n_contacts)
+    dn, dt = model.dn0, np.zeros(model.n_contacts)
+    rot = model.dofs.disk_dof[disk] + 2
+    stick = (status == Status.STICK) & model.frictional
+    assert rot in relax_module._free_rotations(model, stick)
+    A0, f00, _ = relax_module._linear_system(model, status, sgn, dn, dt)
+    with pytest.raises(RuntimeError):
+        spla.splu(A0)  # the free rotation's column is zero
+    # a right-hand side with solutions: du_true (zero at every pinned dof) plus any rotation
+    pinned = np.flatnonzero(np.isin(np.arange(model.dofs.n_dof), model.structure(closed)[1])
+                            | (np.arange(model.dofs.n_dof) == rot))
+    du_true = 1e-3 * model.length_scale * np.random.default_rng(4).standard_normal(model.dofs.n_dof)
+    du_true[pinned] = 0.0
+    f_ext = f00 + A0 @ du_true
+    for held in (0.0, 1e-3 * model.length_scale):
+        du_pin = np.zeros(model.dofs.n_dof)
+        du_pin[rot] = held
+        A, f0, st = relax_module._linear_system(model, status, sgn, dn, dt, du_pin=du_pin)
+        du = spla.splu(A).solve(f_ext - f0)
+        expect = du_true.copy()
+        expect[rot] = held
+        assert np.abs(du - expect).max() <= 1e-9 * np.abs(du_true).max()
+        assert relax_module._rotations_held(model, st, du, du_pin)
+    # a generic load: the sliding contacts' torque is not balanced, the rotation moves off
+    f_ext = model.external_force(model.stress(dn, dt, closed, 0.01 * p.pressure))
+    du_pin = np.zeros(model.dofs.n_dof)
+    A, f0, st = relax_module._linear_system(model, status, sgn, dn, dt, du_pin=du_pin)
+    du = spla.splu(A).solve(f_ext - f0)
+    assert not relax_module._rotations_held(model, st, du, du_pin)
