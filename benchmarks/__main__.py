@@ -33,6 +33,13 @@ memory is its own:
   ``failure`` is the run's failure message (empty if none: a failed run's
   window is not a whole cycle, and the table says so).
 
+The JSON (``-o``) holds ``rows`` (one per size, the table's columns by
+name), ``amplitude``, ``cycles_run``, ``python``, ``pwl`` and ``blas``: each
+BLAS library of the process (API, kernel architecture, thread count,
+version), since the times and the round-off depend on them (set
+``OPENBLAS_NUM_THREADS`` for the subprocesses; the README's numbers say
+which they used).
+
 A run that exceeds ``--timeout`` seconds is recorded as ``"timeout"`` with
 the time limit, not waited for.  Benchmarks are not tests: the test suite
 runs this module once at a tiny size (tests/test_benchmarks.py) to check its
@@ -201,6 +208,15 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def blas_info() -> list:
+    """The BLAS libraries of this process: API, kernels and thread count
+    (the subprocesses inherit ``OPENBLAS_NUM_THREADS``; results and round-off
+    depend on both, see the README's Speed section)."""
+    from threadpoolctl import threadpool_info
+    return [{k: lib.get(k) for k in ("internal_api", "architecture", "num_threads", "version")}
+            for lib in threadpool_info() if lib.get("user_api") == "blas"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 400])
@@ -224,10 +240,12 @@ def main(argv=None) -> int:
             per_mode.append(_subprocess_row(n, mode, args.repeat, args.cache, args.timeout))
         rows.append(combine(per_mode))
     print(table(rows))
+    print("BLAS: " + ", ".join(f"{b['internal_api']} {b['architecture']} x{b['num_threads']}" for b in blas_info()))
     if args.output:
         with open(args.output, "w") as fh:
             json.dump({"rows": rows, "amplitude": AMPLITUDE, "cycles_run": CYCLES,
-                       "python": platform.python_version(), "pwl": pwl.__version__}, fh, indent=1)
+                       "python": platform.python_version(), "pwl": pwl.__version__,
+                       "blas": blas_info()}, fh, indent=1)
     return 0
 
 

@@ -18,7 +18,9 @@ bench = pytest.importorskip("benchmarks.__main__")
 def test_one_cycle_row_and_cache(tmp_path):
     out = tmp_path / "bench.json"
     assert bench.main(["--sizes", "20", "--repeat", "1", "--cache", str(tmp_path / "c"), "-o", str(out)]) == 0
-    row = json.loads(out.read_text())["rows"][0]
+    doc = json.loads(out.read_text())
+    row = doc["rows"][0]
+    assert doc["blas"] and all(b["num_threads"] >= 1 for b in doc["blas"])
     p = pwl.prepare(20, seed=1)  # prepared here, as the benchmark does (not the stored one)
     # the cached packing is the prepared one
     assert bench.load_packing(tmp_path / "c" / "packing_20_seed1.json").positions.tolist() == p.positions.tolist()
