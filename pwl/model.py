@@ -166,13 +166,22 @@ class Model:
         effective = closed & ~touches
         d = self.dofs.disk_dof[rat]
         pinned = set((np.concatenate([d, d + 1, d + 2])).tolist())
-        live = effective & self.frictional
+        pinned.update(self.free_rotations(effective & self.frictional).tolist())
+        return effective, np.array(sorted(pinned), dtype=np.int64), rat
+
+    def free_rotations(self, holding: np.ndarray) -> np.ndarray:
+        """Rotation dofs of the disks that no contact of ``holding`` touches.
+
+        ``holding`` (bool, shape (M,)) marks the contacts that restrain a
+        rotation: the effective closed frictional ones for H_e, the sticking
+        ones in a relaxation's systems (:func:`pwl.relax._linear_system`).
+        Returns an int array, in disk order.
+        """
         has = np.zeros(self.dofs.n_dof, dtype=bool)
-        r = self.rotation_dof[live].ravel()
+        r = self.rotation_dof[holding].ravel()
         has[r[r >= 0]] = True
         rot = self.dofs.disk_dof[self.dofs.disk_dof >= 0] + 2
-        pinned.update(rot[~has[rot]].tolist())
-        return effective, np.array(sorted(pinned), dtype=np.int64), rat
+        return rot[~has[rot]]
 
     def elastic_stiffness(self, closed: np.ndarray) -> sp.csc_matrix:
         """H_e = c K c^T over the effective closed contacts, all sticking, plus pins."""

@@ -120,7 +120,7 @@ def _linear_system(m: Model, status, sgn, dn, dt_base, du_pin=None):
 
 
 def _free_rotations(m: Model, stick: np.ndarray) -> np.ndarray:
-    """Rotation dofs of the disks with no sticking contact (shape (k,), int).
+    """Rotation dofs of the disks with no sticking contact (:meth:`pwl.model.Model.free_rotations`).
 
     A sliding contact's force ``Ft = -sgn mu Fn`` does not depend on the
     disk's rotation, so a disk whose closed contacts all slide has a zero
@@ -134,11 +134,7 @@ def _free_rotations(m: Model, stick: np.ndarray) -> np.ndarray:
     that (:func:`_rotations_held`).  The iteration from the path's statuses
     keeps its fallback to the Tresca route on a singular system.
     """
-    has = np.zeros(m.dofs.n_dof, dtype=bool)
-    r = m.rotation_dof[stick].ravel()
-    has[r[r >= 0]] = True
-    rot = m.dofs.disk_dof[m.dofs.disk_dof >= 0] + 2
-    return rot[~has[rot]]
+    return m.free_rotations(stick)
 
 
 def _rotations_held(m: Model, st_eff, du, du_pin) -> bool:
