@@ -204,13 +204,45 @@ def _seated(m: Model, u, du, status, dn0, dt_base):
     tolerance (``POLISHABLE`` in force).  A rattler carries no load, so it is
     translated (:func:`pwl.rates.carry` on positions) until the gaps of its
     closed contacts, and of its contacts within ``POLISHABLE`` of zero force,
-    are zero to rounding.  Returns ``(du, dn1, dt_trial)`` of the seated state.
+    are zero to rounding.
+
+    Seating can push a rattler into an open contact (a disk sandwiched
+    between two neighbours, seated on one of them: 25 disks, seed 7, at
+    -0.153 P0).  Such a contact, apart before the seat and overlapping by
+    more than ``POLISHABLE`` after it, is closed (sticking) and seated on
+    too, a few rounds (``MAX_SEAT_ROUNDS``).  (An open contact already in
+    overlap is the iteration's to close, not the seat's: a converged
+    iteration leaves none.)  The contacts of the disks that were rattlers
+    start their tangential springs at the seated state (``Dt = 0``): they
+    carry no force, and if the closed contacts make such a disk part of the
+    structure, it joins it unloaded.
+
+    Returns
+    -------
+    du, dn1, dt_trial : ndarray
+        The seated state's increment, gaps and trial tangential displacements.
+    status : ndarray of int8, shape (M,)
+        The end statuses with the seated-on contacts closed (a copy).
     """
+    status = status.copy()
     closed = status != Status.OPEN
     effective, _, rattler = m.structure(closed)
-    near = np.abs(m.kn * (dn0 + m.cnT @ du)) <= POLISHABLE * m.force_scale
-    du = carry(m, rattler, u + du, (closed & ~effective) | near, offset=m.dn0) - u
-    return du, dn0 + m.cnT @ du, dt_base + m.ctT @ du
+    i, j = m.packing.contacts_i, m.packing.contacts_j
+    on_rattler = rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+    fn = -m.kn * (dn0 + m.cnT @ du)
+    near = np.abs(fn) <= POLISHABLE * m.force_scale
+    apart = fn <= POLISHABLE * m.force_scale  # not in overlap before the seat
+    seat = (closed & ~effective) | near
+    du = carry(m, rattler, u + du, seat, offset=m.dn0) - u
+    for _ in range(MAX_SEAT_ROUNDS):
+        hit = on_rattler & apart & ~seat & (-m.kn * (dn0 + m.cnT @ du) > POLISHABLE * m.force_scale)
+        if not hit.any():
+            break
+        seat |= hit
+        status[hit] = Status.STICK
+        du = carry(m, rattler, u + du, seat, offset=m.dn0) - u
+    dt_trial = np.where(on_rattler, 0.0, dt_base + m.ctT @ du)
+    return du, dn0 + m.cnT @ du, dt_trial, status
 
 
 def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
@@ -234,7 +266,7 @@ def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
         cur = np.where(carried, st, st_eff)
         changed = np.flatnonzero((new != cur) | ((new == Status.SLIP) & (new_sg != sg)))
         if changed.size == 0:
-            du, dn1, dt_trial = _seated(m, u, du, new, dn0, dt_base)
+            du, dn1, dt_trial, new = _seated(m, u, du, new, dn0, dt_base)
             return _jump(m, u, du, status, new, new_sg, dn1, dt_trial, load, applied0, dt, it)
         if single:  # least-index single updates after a cycle of the full updates
             keep = np.ones(new.size, dtype=bool)
@@ -417,6 +449,7 @@ def _line_search(slope, t_max: float):
 
 
 NEWTON_REGULARISATION = 1e-12  # relative to the mean Kn: fixes the flat directions (rattlers)
+MAX_SEAT_ROUNDS = 4  # rounds of _seated: a seated rattler pushed into an open contact
 POLISHABLE = 1e-9  # gradient, relative to the mean contact force, that the polish can finish from
 DIVERGED = 10.0  # displacements beyond this many mean radii: the linearised model has no minimum
 

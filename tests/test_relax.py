@@ -109,11 +109,69 @@ def test_the_end_state_seats_its_rattlers(packing50, rattler_tree):
     u = np.zeros(m.dofs.n_dof)
     before = m.dn0 + m.cnT @ du
     assert np.abs(before[tree]).min() > 0.0
-    du1, dn1, dt1 = relax_module._seated(m, u, du, status, m.dn0, np.zeros(m.n_contacts))
-    assert np.abs(m.kn * dn1)[carried].max() <= 1e-12 * m.force_scale
-    assert np.array_equal(dn1, m.dn0 + m.cnT @ du1) and np.array_equal(dt1, m.ctT @ du1)
+    du1, dn1, dt1, st1 = relax_module._seated(m, u, du, status, m.dn0, np.zeros(m.n_contacts))
+    seated = carried | (st1 != status)  # the carried contacts, and any it had to close
+    assert np.array_equal(st1[closed], status[closed])
+    assert np.abs(m.kn * dn1)[seated].max() <= 1e-12 * m.force_scale
+    i, j = m.packing.contacts_i, m.packing.contacts_j
+    on_rattler = rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+    assert np.array_equal(dn1, m.dn0 + m.cnT @ du1)
+    assert np.array_equal(dt1, np.where(on_rattler, 0.0, m.ctT @ du1))  # no force on a rattler
     structure = np.setdiff1d(np.arange(m.dofs.n_dof), pinned)
     assert np.array_equal(du1[structure], du[structure])
+
+
+def test_a_rattler_seated_into_an_open_contact_is_seated_on_both(packing50):
+    """A disk x on one closed contact a, with an open contact b just apart:
+    seated on a alone it would be pushed into b (25 disks, seed 7, -0.153 P0).
+    The seat closes b and shuts both gaps: x's translation is then the
+    solution of the 2 x 2 system of the two normals' rows (numpy.linalg.solve);
+    on a alone it is a's closed form, which the setup uses to pick a and b."""
+    m = build_model(packing50)
+    p = m.packing
+    i, j = p.contacts_i, p.contacts_j
+    closed0 = m.dn0 < 0
+    pol = relax_module.POLISHABLE * m.force_scale
+
+    def rows(c, d):  # contact c's normal row at disk d's translations
+        return m.cnT[c][:, m.dofs.disk_dof[d] + np.arange(2)].toarray().ravel()
+
+    def other(c, d):
+        return int(j[c] if i[c] == d else i[c])
+
+    def setup():
+        for x in range(p.n_disks):
+            mine = np.flatnonzero(closed0 & ((i == x) | (j == x)) & (j >= 0))
+            for a in mine:
+                for b in mine[mine != a]:
+                    closed = closed0 & (i != x) & (j != x)
+                    closed[a] = True  # x hangs on a; b is left open
+                    rattler = m.structure(closed)[2]
+                    if not rattler[x] or rattler[[other(a, x), other(b, x)]].any():
+                        continue
+                    # move b's other disk along b's normal until b is apart by twice
+                    # POLISHABLE in force (a contact nearer is seated on as it is)
+                    du = np.zeros(m.dofs.n_dof)
+                    r = rows(b, other(b, x))
+                    gap = 2 * pol / m.kn[b]
+                    du[m.dofs.disk_dof[other(b, x)] + np.arange(2)] = (gap - m.dn0[b]) * r / (r @ r)
+                    ra = rows(a, x)
+                    w = -m.dn0[a] * ra / (ra @ ra)  # seated on a alone
+                    if -m.kn[b] * (rows(b, x) @ w) > 10 * pol:  # ... it would be in b
+                        return x, a, b, closed, du
+        raise AssertionError("no disk that its seat on one contact pushes into another")
+
+    x, a, b, closed, du = setup()
+    status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
+    u = np.zeros(m.dofs.n_dof)
+    np.testing.assert_allclose(-m.kn[b] * (m.dn0 + m.cnT @ du)[b], -2 * pol)  # b apart
+    du1, dn1, dt1, st1 = relax_module._seated(m, u, du, status, m.dn0, np.zeros(m.n_contacts))
+    assert np.flatnonzero(st1 != status).tolist() == [b] and st1[b] == Status.STICK
+    t = m.dofs.disk_dof[x] + np.arange(2)
+    gaps = (m.dn0 + m.cnT @ du)[[a, b]]
+    w = np.linalg.solve(np.vstack([rows(a, x), rows(b, x)]), -gaps)
+    np.testing.assert_allclose(du1[t], w, rtol=1e-10)
+    assert np.abs(m.kn * dn1)[[a, b]].max() <= 1e-12 * m.force_scale
 
 
 def test_the_polish_holds_a_disk_whose_contacts_all_slide(packing50):
