@@ -27,6 +27,20 @@ Contract
   a frictionless run, mu = 0 or Kt = 0, has no stable two-contact disk).
   Treated as part of the structure, its two zero forces would only wander
   by rounding across Fn = 0 and stall the path (30 disks, seed 1, mu = 0).
+  With the contact normals and friction coefficients given (the solver's
+  model does), the same holds for two frictional contacts whose chord
+  leaves a friction cone: two forces balance on a disk only along the
+  chord of their points, at ``(pi - phi)/2`` from each normal (``phi`` the
+  central angle between the points), so the disk carries load only if
+  ``tan((pi - phi)/2) <= mu`` at both (``phi >= 126.9`` degrees for mu = 0.5).
+  Such a disk kept in the structure had two zero-force contacts whose
+  statuses the 6400-disk relaxations could not settle (seed 1, the
+  active-set polish cycling between its two contacts at +0.011 P0 after
+  the first cycle).  Preparation (:mod:`pwl.prepare`, :mod:`pwl.equilibrate`)
+  keeps the plain rule, so prepared packings do not change.
+  (DESIGN.md section 1 defines rattlers as disks with fewer than two
+  closed contacts; for the frictional problem that is too few, by the two
+  two-contact cases above, and pwl departs from it there.)
 """
 from __future__ import annotations
 
@@ -74,8 +88,29 @@ def wall_code(name: str) -> int:
     return _CODE_OF[name]
 
 
+def _chord_holds(e_a: np.ndarray, e_b: np.ndarray, mu_min: np.ndarray) -> np.ndarray:
+    """Whether two contacts of one disk can carry load alone (shape of mu_min).
+
+    ``e_a``, ``e_b`` (k, 2) point from the disk's centre to the two contact
+    points.  Two forces in equilibrium on a disk are equal and opposite
+    along the chord joining their points, which makes the angle
+    ``(pi - phi) / 2`` with each normal (``phi`` the central angle between
+    the points): within both friction cones iff ``tan((pi - phi)/2) <=
+    mu_min``, i.e. ``cos phi <= -(1 - mu^2) / (1 + mu^2)``.  Outside, the
+    disk carries no load (its contact forces can only be zero).
+    """
+    cos_phi = np.einsum("ij,ij->i", e_a, e_b)
+    return cos_phi <= -(1.0 - mu_min ** 2) / (1.0 + mu_min ** 2)
+
+
+def _to_contact(normals: np.ndarray, i: np.ndarray, disk) -> np.ndarray:
+    """Unit vectors from a contact's disk ``disk`` to the contact point (normals from j to i)."""
+    return np.where((np.asarray(i) == disk)[..., None], -normals, normals)
+
+
 def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray,
-                  frictional: np.ndarray | None = None) -> np.ndarray:
+                  frictional: np.ndarray | None = None, normals: np.ndarray | None = None,
+                  mu: np.ndarray | None = None) -> np.ndarray:
     """Flag rattlers by iterative pruning of the load-bearing contact graph.
 
     Parameters
@@ -89,13 +124,17 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
     frictional : ndarray of bool, shape (M,), optional
         Whether each contact has friction (all, when not given).  A disk
         held by exactly two contacts needs both to be frictional.
+    normals, mu : ndarray, shapes (M, 2) and (M,), optional
+        Unit normals (from j to i) and friction coefficients.  When given, a
+        disk held by exactly two contacts also needs the chord between them
+        inside both friction cones (:func:`_chord_holds`).
 
     Returns
     -------
     rattler : ndarray of bool, shape (N,)
         True for disks with fewer than two load-bearing contacts with
-        non-rattlers (or exactly two, not both frictional) once all
-        rattlers are pruned.
+        non-rattlers (or exactly two, not both frictional, or whose chord
+        leaves a friction cone) once all rattlers are pruned.
     """
     fr = np.ones(len(i), dtype=bool) if frictional is None else np.asarray(frictional, dtype=bool)
     g = nx.Graph()  # a pair of bodies has at most one contact
@@ -104,12 +143,21 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
     # has degree >= 2 whatever touches it.
     walls = [("wall", int(w)) for w in Wall]
     nx.add_cycle(g, walls, frictional=True)
-    for a, b, f in zip(i[loaded], j[loaded], fr[loaded]):
-        g.add_edge(int(a), ("wall", int(b)) if b < 0 else int(b), frictional=bool(f))
+    for c in np.flatnonzero(loaded):
+        a, b = int(i[c]), int(j[c])
+        g.add_edge(a, ("wall", b) if b < 0 else b, frictional=bool(fr[c]), contact=int(c))
 
     def holds(d):
-        edges = g.edges(d, data="frictional")
-        return len(edges) >= 3 or (len(edges) == 2 and all(f for _, _, f in edges))
+        edges = list(g.edges(d, data=True))
+        if len(edges) != 2:
+            return len(edges) >= 3
+        if not all(data["frictional"] for _, _, data in edges):
+            return False
+        if normals is None:
+            return True
+        ca, cb = (data["contact"] for _, _, data in edges)
+        e = [_to_contact(normals[c], i[c], d) for c in (ca, cb)]
+        return bool(_chord_holds(e[0][None], e[1][None], np.array([min(mu[ca], mu[cb])]))[0])
 
     while True:
         drop = [d for d in g if isinstance(d, int) and not holds(d)]
@@ -123,14 +171,18 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
 
 
 def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray,
-                       frictional: np.ndarray | None = None) -> np.ndarray:
+                       frictional: np.ndarray | None = None, normals: np.ndarray | None = None,
+                       mu: np.ndarray | None = None) -> np.ndarray:
     """Same criterion as :func:`find_rattlers`, with numpy peeling and scipy csgraph.
 
     The solver calls this at every open/close; the networkx version is the
     reference the tests compare it with.
     """
     fr = np.ones(len(i), dtype=bool) if frictional is None else np.asarray(frictional, dtype=bool)
+    loaded = np.asarray(loaded, dtype=bool)
     i, j, fr = np.asarray(i)[loaded], np.asarray(j)[loaded], fr[loaded]
+    if normals is not None:
+        normals, mu = np.asarray(normals)[loaded], np.asarray(mu)[loaded]
     a = i
     b = np.where(j >= 0, j, n_disks)  # every wall is one anchored node n_disks
     alive = np.ones(n_disks + 1, dtype=bool)
@@ -139,7 +191,10 @@ def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.nd
         deg = np.bincount(a[edge], minlength=n_disks + 1) + np.bincount(b[edge], minlength=n_disks + 1)
         fe = edge & fr
         fdeg = np.bincount(a[fe], minlength=n_disks + 1) + np.bincount(b[fe], minlength=n_disks + 1)
-        holds = (deg >= 3) | ((deg == 2) & (fdeg == 2))
+        pair = (deg == 2) & (fdeg == 2)
+        if normals is not None:
+            pair[:n_disks] &= _pairs_hold(n_disks, a, b, edge, pair, normals, mu)
+        holds = (deg >= 3) | pair
         drop = alive[:n_disks] & ~holds[:n_disks]
         if not drop.any():
             break
@@ -148,3 +203,23 @@ def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.nd
     g = sp.coo_matrix((np.ones(int(edge.sum())), (a[edge], b[edge])), shape=(n_disks + 1,) * 2)
     _, label = connected_components(g, directed=False)
     return ~(alive[:n_disks] & (label[:n_disks] == label[n_disks]))
+
+
+def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
+    """:func:`_chord_holds` for every disk with exactly two live frictional
+    contacts (``pair``); True elsewhere (shape (N,))."""
+    out = np.ones(n_disks, dtype=bool)
+    ends = np.concatenate([a[edge], b[edge]])  # a disk and one of its live contacts, per row
+    rows = np.concatenate([np.flatnonzero(edge)] * 2)
+    side_i = np.concatenate([np.ones(int(edge.sum()), bool), np.zeros(int(edge.sum()), bool)])
+    keep = (ends < n_disks) & pair[np.minimum(ends, n_disks)]
+    ends, rows, side_i = ends[keep], rows[keep], side_i[keep]
+    if ends.size == 0:
+        return out
+    order = np.argsort(ends, kind="stable")
+    ends, rows, side_i = ends[order], rows[order], side_i[order]
+    e = np.where(side_i[:, None], -normals[rows], normals[rows])  # toward the contact point
+    first, second = slice(0, None, 2), slice(1, None, 2)  # two rows per disk, adjacent
+    out[ends[first]] = _chord_holds(e[first], e[second], np.minimum(mu[rows[first]], mu[rows[second]]))
+    return out
+

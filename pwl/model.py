@@ -74,6 +74,10 @@ class Model:
         Mean normal force of the closed contacts of the reference state.
     length_scale : float
         Mean radius.
+    control : {"stress", "strain"}
+    normals : ndarray, shape (M, 2), optional
+        Unit contact normals (from j to i) of the reference configuration:
+        the structure's two-contact rule needs them (:meth:`structure`).
     """
 
     packing: Packing
@@ -96,6 +100,7 @@ class Model:
     force_scale: float
     length_scale: float
     control: str = "stress"
+    normals: np.ndarray | None = None
 
     @property
     def n_contacts(self) -> int:
@@ -134,7 +139,8 @@ class Model:
         most calls: an event asks for one closed set several times.
 
         Disks that the closed set leaves without load (fewer than two closed
-        contacts with the wall-anchored network, or two not both frictional,
+        contacts with the wall-anchored network, or two not both frictional
+        or whose chord leaves a friction cone,
         :func:`~pwl.contacts.find_rattlers_fast`)
         become *dynamic rattlers*: all three of their dofs are pinned and
         their contacts are decoupled (treated as open in H_e).  Rotation dofs
@@ -160,7 +166,8 @@ class Model:
 
     def _structure(self, closed: np.ndarray):
         p = self.packing
-        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, self.frictional)
+        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, self.frictional,
+                                 self.normals, self.mu)
         i, j = p.contacts_i, p.contacts_j
         touches = rat[i] | ((j >= 0) & rat[np.maximum(j, 0)])
         effective = closed & ~touches
@@ -258,4 +265,4 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
                  dt0=np.where(closed, p.dt, 0.0), rotation_dof=_rotation_dofs(dofs, i, j),
                  lx0=p.box.lx, ly0=p.box.ly, pressure=p.pressure, gdot=gdot,
                  force_scale=float((-kn[closed] * p.dn[closed]).mean()),
-                 length_scale=float(p.radii.mean()), control=control)
+                 length_scale=float(p.radii.mean()), control=control, normals=normals)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contacts import OPEN, SLIP
+from .contacts import OPEN, SLIP, find_rattlers_fast
 from .model import Model
 from .rates import Rates
 from .tolerances import DEFAULT, Tolerances
@@ -74,6 +74,13 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
     fixed by statics.  The event solver follows one such path (its rule is
     in :mod:`pwl.consistency`); another valid solver can follow another.
 
+    The rattlers here are those of the plain rule (no chord test,
+    :func:`~pwl.contacts.find_rattlers_fast` without normals): a disk on
+    two zero-force frictional contacts whose chord leaves a friction cone
+    is a dynamic rattler of the structure, carried by the solver's
+    convention (:func:`pwl.rates.carry`), and which of its two contacts
+    stay shut is no more fixed by statics; it counts as unloaded.
+
     Parameters
     ----------
     model : Model
@@ -90,7 +97,8 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
     closed = status != OPEN
     fn = -model.kn * (model.dn0 + model.cnT @ u)
     loaded_contact = closed & (np.abs(fn) > tol.critical * model.force_scale)
-    rattler = model.structure(closed)[2]
+    p = model.packing
+    rattler = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, model.frictional)
     n = model.packing.n_disks
     touched = np.zeros(n, dtype=bool)
     loaded = np.zeros(n, dtype=bool)

@@ -86,8 +86,8 @@ any kink of the exact path its interpolant is off by ``O(step)`` as well.
 Known limits (full cycles 0 -> A -> -A -> 0, A = 0.2 P0, same seeds, 50
 steps per segment): 17 of 20 agree (sliding counts and gamma to h / P0 of
 its scale).  Seed 8 has an instability and a failure, which the event
-solver logs and the reference cannot follow.  Seeds 6 and 7 part, and
-seed 13 parted until the rule for two-contact disks below, on
+solver logs and the reference cannot follow.  Seeds 6 and 13 part, and
+seed 7 parted until the chord rule for two-contact disks below, on
 *zero-force disks*, which neither solver treats as rattlers (two of their
 contacts stay shut, so they stay in the wall-anchored 2-core and
 :func:`pwl.rates.carry` is not involved).  When such a disk loses its
@@ -156,18 +156,33 @@ at -0.091 P0) and agrees beyond it as well.  Measured:
   Opening 4 leaves the disk on 5 and the frictionless wall contact 6,
   which hold no load (:mod:`pwl.contacts`): since such a disk counts as a
   rattler, the solver's consistency step opens 6 instead (a pivot), as the
-  reference does, and the two agree over the whole cycle at 50, 100 and
-  200 steps (tests/test_reference.py);
+  reference does, and the two agreed over the whole cycle at 50, 100 and
+  200 steps.  Since a disk on two frictional contacts whose chord leaves a
+  friction cone counts as a rattler too (:mod:`pwl.contacts`), disk 1 on
+  4 and 5 is one: the solver carries it with both shut at zero force, the
+  reference's tether opens 4, and Ms differs by that one closed contact
+  from -0.152 to -0.168 P0 (50 steps; sliding counts and gamma agree);
 * seed 7: at -0.19651 P0 four contacts change at once (34 sticks as 46
   slides, and 22 and 45, at zero force on disk 21, swap); the iteration
   does not settle there and the enumeration (:func:`_enumerate`) does.
   It keeps 22 sliding and 45 stuck (as few changes as possible; the
   solver's LCP swaps them).  Gamma is within the bound (2.7e-3, 3.7e-4,
-  3.4e-4 of its scale at 50, 100, 200 steps), but from about -0.19 P0
-  on the counts differ at 8, 41, 121 grid loads, on the zero-force disks
+  3.4e-4 of its scale at 50, 100, 200 steps).  From about -0.19 P0 on
+  the counts differed at 8, 41, 121 grid loads, on the zero-force disks
   21 (contacts 22, 45, 55) and 11 (4, 27, 40; the tether lets it wander
   at zero force, with 4 and 27 sliding, where the solver keeps 27 stuck
-  and 40 shut).
+  and 40 shut), until disk 21 on 22 and 45 counted as a rattler (the
+  chord rule): the two paths now agree over the whole cycle.  The event
+  solver meets disk 21's loss of load (-0.153 P0) as an instability that
+  releases no energy (9e-11 of the initial elastic energy): no assignment of the
+  three apex contacts is consistent with the carried rattler's rates, and
+  the relaxation finds the continuation at once.
+
+Remeasured with the chord rule on twenty 25-disk packings prepared on
+this machine (one BLAS thread, ``OPENBLAS_CORETYPE=Haswell``, so not all
+the same as the stored ones above): 18 of 20 agree over the full cycle
+at 50 steps (seed 13 parts, seed 8 fails), against 17 of 20 without it
+(seeds 3 and 7 part, seed 8 fails).
 """
 from __future__ import annotations
 

@@ -35,10 +35,23 @@ def dense_rates(model, status, sgn, direction, C=None):
 
 
 def violations(model, state, direction, C=None, rel=1e-8):
-    """Consistency violations of a state's statuses, as a list of (what, contacts)."""
+    """Consistency violations of a state's statuses, as a list of (what, contacts).
+
+    A closed contact touching a dynamic rattler is left out of the rate
+    conditions: the dense solve holds the rattler still (its dofs pinned),
+    while the solver carries it along its closed contacts (``rates.carry``)
+    and keeps a contact closed that the carried rattler runs into
+    (``consistency._decide_local``), so its held-still rate says nothing
+    about it; its friction status is not part of H_e either.  Open contacts
+    are checked with the rattler held still, as the solver first decides
+    them, and the contact law at every closed contact.
+    """
     m, s = model, state
     vn, vt, ddt, _ = dense_rates(m, s.status, s.sgn, direction, C)
     closed = s.status != Status.OPEN
+    _, _, rattler = m.structure(closed)
+    i, j = m.packing.contacts_i, m.packing.contacts_j
+    structural = ~(rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)]))
     dn = m.dn0 + m.cnT @ s.u
     fn, ft = -m.kn * dn, -m.kt * s.dt
     dfn, dft = -m.kn * vn, -m.kt * ddt
@@ -46,16 +59,16 @@ def violations(model, state, direction, C=None, rel=1e-8):
     rate_f = rel * np.abs(dfn[closed]).mean()
     rate_v = rel * np.abs(vn).mean()
     out = []
-    slip = s.status == Status.SLIP
+    slip = (s.status == Status.SLIP) & structural
     vs = m.mu * m.kn / np.where(m.kt > 0, m.kt, 1) * vn + s.sgn * vt
     if (vs[slip] < -rate_v).any():
         out.append(("sliding with Vs < 0", np.flatnonzero(slip & (vs < -rate_v))))
-    stick = (s.status == Status.STICK) & m.frictional
+    stick = (s.status == Status.STICK) & m.frictional & structural
     for sg in (1.0, -1.0):
         bad = stick & (m.mu * fn + sg * ft < crit) & (m.mu * dfn + sg * dft < -rate_f)
         if bad.any():
             out.append((f"sticking at Fs=0 with dFs<0 (branch {sg:+.0f})", np.flatnonzero(bad)))
-    bad = closed & (fn < crit) & (dfn < -rate_f)
+    bad = closed & structural & (fn < crit) & (dfn < -rate_f)
     if bad.any():
         out.append(("closed at Fn=0 with dFn<0", np.flatnonzero(bad)))
     bad = ~closed & (m.kn * dn < crit) & (vn < -rate_v)

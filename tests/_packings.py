@@ -8,7 +8,7 @@ between CPUs (Haswell and SkylakeX kernels give different packings of 25
 disks already).  The solver itself is not sensitive: on one packing the two
 kernels give the same events, with loads within 1e-13 P0.  But many tests
 check what happens on a given seed (a reversal that keeps a slider, the
-branch point of seed 13, an instability of 100 disks, seed 3), so the suite
+branch point of seed 13, the instabilities of 25 disks, seed 7), so the suite
 loads its packings from ``tests/packings/`` instead of preparing them.
 Tests of :func:`pwl.prepare` itself, and property tests over drawn seeds,
 still prepare.

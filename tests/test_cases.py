@@ -8,7 +8,7 @@
     alone, resolved by a joint change of several apex contacts.
 
 Cases (1), (2) and (4) occur in ordinary generated packings (the seeds
-below were found by scanning 50-disk packings); every event of those runs
+below were found by scanning 25- to 100-disk packings); every event of those runs
 is also checked against the dense Eq. 17 route in test_solver.py's helper.
 """
 from dataclasses import replace
@@ -73,8 +73,8 @@ def seed5():
 
 
 @pytest.fixture(scope="module")
-def seed100_3():
-    return _recorded_run(prepared(100, seed=3), cycles=2)
+def seed25_7():
+    return _recorded_run(prepared(25, seed=7), cycles=2)
 
 
 def test_case1_single_flips_cycle_but_a_consistent_set_exists(seed5):
@@ -159,9 +159,16 @@ def test_case3_all_sliding_disk_has_a_free_rotation(packing50):
     np.testing.assert_allclose(KS @ C.T @ rates.v, KS @ C.T @ w, atol=1e-8 * scale)
 
 
-def test_case4_joint_normal_change_or_instability(seed100_3):
-    """A 100-disk packing (seed 3) has both outcomes of case (4) within two cycles."""
-    result, _, resolutions, bad, _ = seed100_3
+def test_case4_joint_normal_change_or_instability(seed25_7):
+    """A 25-disk packing (seed 7) has both outcomes of case (4) within two cycles.
+
+    (It was 100 disks, seed 3, until a disk on two frictional contacts whose
+    chord leaves a friction cone counted as a rattler: that packing's
+    instability went with it.  Seed 7 has four instabilities, two of them
+    jumps, at -0.089 and -0.131 P0, releasing 7.3e-3 and 3.6e-3 of the
+    initial elastic energy; the other two, where disk 21 loses its load,
+    release less than 3e-9 of it.)"""
+    result, _, resolutions, bad, _ = seed25_7
     assert bad == []
     joint = [r for r in resolutions if r.solved and r.flips >= 2]
     assert joint, "expected an event solved only by changing several apex contacts together"
@@ -193,3 +200,4 @@ def test_400_disk_seed5_passes_its_instabilities():
         assert result.summary["instabilities"] >= 1
         report = verify_run(d)
         assert report.ok, report.first_failure
+

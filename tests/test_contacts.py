@@ -147,3 +147,35 @@ def test_fast_rattlers_agree_with_networkx():
         np.testing.assert_array_equal(find_rattlers_fast(n, ii, jj, loaded, frictional),
                                       find_rattlers(n, ii, jj, loaded, frictional),
                                       err_msg=f"trial {trial}, with frictionless contacts")
+        angle = rng.uniform(0, 2 * np.pi, ii.size)
+        normals = np.column_stack([np.cos(angle), np.sin(angle)])
+        mu = np.where(frictional, rng.choice([0.1, 0.5, 1.0], ii.size), 0.0)
+        np.testing.assert_array_equal(find_rattlers_fast(n, ii, jj, loaded, frictional, normals, mu),
+                                      find_rattlers(n, ii, jj, loaded, frictional, normals, mu),
+                                      err_msg=f"trial {trial}, with the chord rule")
+
+
+def test_two_contacts_hold_a_disk_only_if_their_chord_is_inside_both_cones():
+    """Disk 0 sits on disk 1 (contact a, normal from 1 to 0 at angle theta_a)
+    and touches disk 2 (contact b).  Two forces on a disk balance only along
+    the chord of their points, at (pi - phi)/2 from each normal (phi the
+    central angle): held iff that is within atan(mu) of both normals."""
+    from pwl.contacts import find_rattlers, find_rattlers_fast
+    mu = 0.5
+    limit = np.pi - 2 * np.arctan(mu)  # smallest central angle that holds: 126.87 degrees
+    # disks 1 and 2 each touch three walls (held whatever disk 0 does); disk 0 rests on both
+    i = np.array([1, 1, 1, 2, 2, 2, 0, 0])
+    j = np.array([L, B, R, L, B, R, 1, 2])
+    loaded = np.ones(8, dtype=bool)
+    frictional = np.ones(8, dtype=bool)
+    walls = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])  # from the wall to the disk
+    for phi, held in [(limit + 0.01, True), (limit - 0.01, False), (np.pi, True), (np.pi / 2, False)]:
+        normals = np.vstack([walls, walls, np.zeros((2, 2))])
+        # the points of contacts 6 and 7 on disk 0 at -pi/2 -+ phi/2: normals (from j to i) opposite
+        for c, ang in ((6, -np.pi / 2 - phi / 2), (7, -np.pi / 2 + phi / 2)):
+            normals[c] = -np.array([np.cos(ang), np.sin(ang)])
+        mus = np.full(8, mu)
+        for find in (find_rattlers, find_rattlers_fast):
+            flags = find(3, i, j, loaded, frictional, normals, mus)
+            assert bool(flags[0]) is (not held), (find.__name__, np.degrees(phi))
+            assert not flags[1:].any()

@@ -39,8 +39,8 @@ docstring of :mod:`pwl.reference` (17 of the 20 agree; seed 7 settles only
 with the enumeration of its critical contacts, and its gamma agrees, but
 its sliding counts differ on zero-force disks, like seed 6; on seeds 6, 7
 and 13 the paths agree up to the first branch point, where such a disk
-loses its load and the quasi-static path stops being unique; on 6 and 7
-they part after it, on 13 no longer:
+loses its load and the quasi-static path stops being unique; on 6 and 13
+they part after it, on 7 no longer:
 ``test_reference_full_cycle_up_to_the_branch_point``).
 """
 import numpy as np
@@ -283,7 +283,7 @@ def _agree_before_the_branch(packing, protocol, c, branch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, disk, load, parts", [(6, 11, -0.191, True), (13, 1, -0.112, False)])
+@pytest.mark.parametrize("seed, disk, load, parts", [(6, 11, -0.191, True), (13, 1, -0.112, True)])
 def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load, parts):
     """Seeds 6 and 13: a disk loses its load, and the path may branch there
     (known limits in the docstring of pwl.reference, where the disk and the
@@ -293,8 +293,13 @@ def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load, parts):
     needed; where they part, the reference's path is a solution too: every
     step is in equilibrium with the contact laws (its residual, below
     1e-10).  On seed 13 they parted by one sliding count until a disk held by
-    two contacts of which one is frictionless (a wall) counted as a rattler;
-    now they take the same branch at every step size."""
+    two contacts of which one is frictionless (a wall) counted as a rattler,
+    then took the same branch at every step size; since a disk on two
+    frictional contacts whose chord leaves a friction cone counts as a
+    rattler too (pwl.contacts), they part again after it, in Ms: the event
+    solver carries disk 1 on both its contacts (contact 4, to disk 3, shut at
+    zero force) where the reference's tether opens contact 4, one closed
+    contact fewer (-0.152 to -0.168 P0 at 50 steps)."""
     from pwl.protocol import sine
     packing = prepared(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
@@ -320,8 +325,11 @@ def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeyp
     with it gamma is within the O(h) bound at every step size (measured
     2.7e-3, 3.7e-4, 3.4e-4 of the scale at 50/100/200 steps).  The sliding
     counts agree up to the branch point, where disk 21 loses its load
-    (-0.153 P0), and differ after it on the zero-force disks 11 and 21
-    (known limits in the docstring of :mod:`pwl.reference`).
+    (-0.153 P0).  They differed after it on the zero-force disks 11 and 21
+    (known limits in the docstring of :mod:`pwl.reference`) until a disk on
+    two frictional contacts whose chord leaves a friction cone counted as a
+    rattler (pwl.contacts): disk 21 is one after the branch point, and the
+    two paths now agree after it too, at every step size.
     """
     import pwl.reference as ref_mod
     from pwl.errors import SolverError
@@ -336,7 +344,7 @@ def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeyp
         c = _compare(packing, protocol, result, n)
         assert c["grid_err"] <= c["h"] / packing.pressure * c["scale"], (n, c["grid_err"])
         parted.append(_agree_before_the_branch(packing, protocol, c, branch))
-    assert any(parted)
+    assert not any(parted)
 
     def no_enumeration(*args):
         raise SolverError("enumeration disabled")

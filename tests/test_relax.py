@@ -1,7 +1,7 @@
 """The relaxation of pwl.relax and the solver's instability path.
 
-Genuine instabilities are rare at A = 0.2 P0 (one 100-disk packing of the
-scans has one, tested in test_cases.py), so the path is also exercised in
+Genuine instabilities are rare at A = 0.2 P0 (one 25-disk packing of the
+scans has two, tested in test_cases.py), so the path is also exercised in
 two independent ways here:
 
 * relax() from a state made inadmissible by weakening friction must land on

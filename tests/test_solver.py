@@ -54,9 +54,9 @@ def run50(packing50):
 
 @pytest.fixture(scope="module")
 def run100():
-    """100 disks, seed 1: its first reversal keeps one contact sliding."""
-    p = prepared(100, 1)
-    return _checked_run(p, sine(0.2 * p.pressure, 1))
+    """100 disks, seed 3: its fourth reversal (t = 1.75) keeps one contact sliding."""
+    p = prepared(100, 3)
+    return _checked_run(p, sine(0.2 * p.pressure, 2))
 
 
 @pytest.mark.parametrize("n,seed", [(50, 3), (100, 2)])
@@ -121,7 +121,7 @@ def test_reversal_keeps_only_necessary_sliders(run50, run100):
         assert found == []
         assert len(reversals) >= 2
         kept += _sliders_after_reversals(model, reversals)
-    # 100/seed 1 keeps a slider at its first reversal, so the check above ran
+    # 100/seed 3 keeps a slider at its fourth reversal, so the check above ran
     assert max(kept) > 0
 
 
