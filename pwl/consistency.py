@@ -11,7 +11,8 @@ open).  :func:`resolve` finds statuses for them such that
 * a sticking one has ``dFs >= 0`` on its critical branch(es),
 * a closed apex contact has ``dFn >= 0``, an open one a non-closing gap
   (a closed contact on a dynamic rattler carries the rattler: it needs a
-  closing tendency with the rattler held still),
+  closing tendency with the rattler held still, or the rattler, carried by
+  its other contacts, must run into it: :func:`_run_into`),
 
 i.e. it solves the linear complementarity problem of DESIGN.md section 4.
 Friction is the LCP ``w = q + M xi`` of :mod:`pwl.rates`, solved by single
@@ -263,6 +264,7 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
         # rattler held still, or the carried rattler runs into it (a pushed chain of rattlers
         # meeting a disk that moves away: held still, that contact would open)
         ok |= local & apex_closed
+    ok |= _run_into(model, rs, v, carried, apex, ~ok & apex_closed & carried[apex], vscale)
     if not ok.all():
         return None, res, ~ok
     new_status, new_sgn = status.copy(), sgn.copy()
@@ -271,6 +273,29 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     new_status[a[slide]] = SLIP
     new_sgn[a[slide]] = s[slide]
     return (new_status, new_sgn), res, None
+
+
+def _run_into(model, rs, v, carried, apex, pushed, vscale) -> np.ndarray:
+    """Which of the closed carried apex contacts ``pushed`` (shape of apex) the
+    rattler, carried by the other carried contacts, runs into.
+
+    The rule of :func:`_decide_local` for the apex contacts that are
+    enumerated: a carried contact whose gap opens with its rattler held
+    still is still consistent closed when the rattler, pushed by the others,
+    closes it (a disk squeezed between a pusher and a neighbour that moves
+    away more slowly).  Without it, a disk that loses its load onto two
+    contacts whose chord leaves a friction cone (a rattler from then on,
+    :mod:`pwl.contacts`) had no consistent assignment, and the solver logged
+    an instability that released no energy (25 disks, seed 7, -0.153 P0).
+    """
+    out = np.zeros(apex.size, dtype=bool)
+    if not pushed.any():
+        return out
+    others = carried.copy()
+    others[apex[pushed]] = False
+    v_push = rs.carry(v, others) if others.any() else v
+    out[pushed] = (model.cnT @ v_push)[apex[pushed]] < -vscale
+    return out
 
 
 def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np.ndarray,

@@ -172,11 +172,10 @@ at -0.091 P0) and agrees beyond it as well.  Measured:
   21 (contacts 22, 45, 55) and 11 (4, 27, 40; the tether lets it wander
   at zero force, with 4 and 27 sliding, where the solver keeps 27 stuck
   and 40 shut), until disk 21 on 22 and 45 counted as a rattler (the
-  chord rule): the two paths now agree over the whole cycle.  The event
-  solver meets disk 21's loss of load (-0.153 P0) as an instability that
-  releases no energy (9e-11 of the initial elastic energy): no assignment of the
-  three apex contacts is consistent with the carried rattler's rates, and
-  the relaxation finds the continuation at once.
+  chord rule): the two paths now agree over the whole cycle.  At disk
+  21's loss of load (-0.153 P0) the event solver keeps 22 and 45 shut and
+  carries the rattler on both (45 opens with it held still, but the
+  rattler pushed by 22 runs into it: :func:`pwl.consistency._run_into`).
 
 Remeasured with the chord rule on twenty 25-disk packings prepared on
 this machine (one BLAS thread, ``OPENBLAS_CORETYPE=Haswell``, so not all

@@ -164,10 +164,9 @@ def test_case4_joint_normal_change_or_instability(seed25_7):
 
     (It was 100 disks, seed 3, until a disk on two frictional contacts whose
     chord leaves a friction cone counted as a rattler: that packing's
-    instability went with it.  Seed 7 has four instabilities, two of them
-    jumps, at -0.089 and -0.131 P0, releasing 7.3e-3 and 3.6e-3 of the
-    initial elastic energy; the other two, where disk 21 loses its load,
-    release less than 3e-9 of it.)"""
+    instability went with it.  Seed 7 has two, at -0.089 and -0.131 P0 on
+    the second cycle, releasing 7.3e-3 and 3.6e-3 of the initial elastic
+    energy.)"""
     result, _, resolutions, bad, _ = seed25_7
     assert bad == []
     joint = [r for r in resolutions if r.solved and r.flips >= 2]
@@ -201,3 +200,43 @@ def test_400_disk_seed5_passes_its_instabilities():
         report = verify_run(d)
         assert report.ok, report.first_failure
 
+
+def test_a_disk_unloaded_onto_two_contacts_outside_the_cones_is_carried(seed25_7):
+    """25 disks, seed 7: at -0.153 P0 disk 21 loses its load onto two
+    frictional contacts whose chord leaves a friction cone, a rattler from
+    then on (pwl.contacts).  The event is solved, not an instability: one of
+    the two contacts opens with the rattler held still, but the rattler,
+    carried by the other, runs into it (consistency._run_into).  Checked by
+    a dense route: the held-still rates of Eq. 17 (tests/_dense.py), and the
+    rattler's translation that keeps both gaps shut, by numpy.linalg.solve on
+    the two normals' rows; with it no open contact of the disk closes."""
+    from pwl.contacts import find_rattlers_fast
+    result, _, _, _, states = seed25_7
+    p = prepared(25, seed=7)
+    m = build_model(p)
+    i, j = p.contacts_i, p.contacts_j
+    proto = sine(0.2 * p.pressure, 2)
+    for n in sorted(states):
+        s = states[n]
+        closed = s.status != Status.OPEN
+        chord = m.structure(closed)[2] & ~find_rattlers_fast(p.n_disks, i, j, closed, m.frictional)
+        if chord.any() and not s.finished:
+            break
+    else:
+        raise AssertionError("no disk made a rattler by the chord rule")
+    (d,) = np.flatnonzero(chord)
+    mine = (i == d) | (j == d)
+    two = np.flatnonzero(mine & closed)
+    assert two.size == 2 and m.frictional[two].all()
+    # the event that made it one was solved: no instability up to it
+    assert not [e for e in result.events if e["kind"] == "instability" and e["event"] <= n]
+    vn, _, _, _ = dense_rates(m, s.status, s.sgn, proto.direction(s.segment))
+    assert (vn[two] > 0).any()  # held still, one of them would open
+    t = m.dofs.disk_dof[d] + np.arange(2)
+    rows = m.cnT[two][:, t].toarray()
+    w = np.linalg.solve(rows, -vn[two])
+    moved = vn + m.cnT[:, t] @ w
+    np.testing.assert_allclose(moved[two], 0.0, atol=1e-12 * np.abs(vn).max())
+    gap = m.kn * (m.dn0 + m.cnT @ s.u) <= 1e-9 * m.force_scale
+    touching_open = np.flatnonzero(mine & ~closed & gap)
+    assert (moved[touching_open] >= -1e-12 * np.abs(vn).max()).all()
