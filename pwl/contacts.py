@@ -207,15 +207,22 @@ def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.nd
 
 def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
     """:func:`_chord_holds` for every disk with exactly two live frictional
-    contacts (``pair``); True elsewhere (shape (N,))."""
+    contacts (``pair``, shape (N + 1,), the last node the walls); True
+    elsewhere (shape (N,))."""
     out = np.ones(n_disks, dtype=bool)
-    ends = np.concatenate([a[edge], b[edge]])  # a disk and one of its live contacts, per row
-    rows = np.concatenate([np.flatnonzero(edge)] * 2)
-    side_i = np.concatenate([np.ones(int(edge.sum()), bool), np.zeros(int(edge.sum()), bool)])
-    keep = (ends < n_disks) & pair[np.minimum(ends, n_disks)]
-    ends, rows, side_i = ends[keep], rows[keep], side_i[keep]
-    if ends.size == 0:
+    on_i = np.flatnonzero(edge & pair[a])  # a is always a disk
+    on_j = np.flatnonzero(edge & pair[b] & (b < n_disks))
+    if on_i.size + on_j.size == 0:
         return out
+    ends = np.concatenate([a[on_i], b[on_j]])  # a pair disk and one of its two contacts, per row
+    rows = np.concatenate([on_i, on_j])
+    toward = np.concatenate([-normals[on_i], normals[on_j]])  # from the disk to the contact point
+    order = np.argsort(ends, kind="stable")
+    ends, rows, toward = ends[order], rows[order], toward[order]
+    first, second = slice(0, None, 2), slice(1, None, 2)  # two rows per disk, adjacent
+    out[ends[first]] = _chord_holds(toward[first], toward[second],
+                                    np.minimum(mu[rows[first]], mu[rows[second]]))
+    return out
     order = np.argsort(ends, kind="stable")
     ends, rows, side_i = ends[order], rows[order], side_i[order]
     e = np.where(side_i[:, None], -normals[rows], normals[rows])  # toward the contact point
