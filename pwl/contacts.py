@@ -223,10 +223,3 @@ def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
     out[ends[first]] = _chord_holds(toward[first], toward[second],
                                     np.minimum(mu[rows[first]], mu[rows[second]]))
     return out
-    order = np.argsort(ends, kind="stable")
-    ends, rows, side_i = ends[order], rows[order], side_i[order]
-    e = np.where(side_i[:, None], -normals[rows], normals[rows])  # toward the contact point
-    first, second = slice(0, None, 2), slice(1, None, 2)  # two rows per disk, adjacent
-    out[ends[first]] = _chord_holds(e[first], e[second], np.minimum(mu[rows[first]], mu[rows[second]]))
-    return out
-
