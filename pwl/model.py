@@ -75,6 +75,8 @@ class Model:
     length_scale : float
         Mean radius.
     control : {"stress", "strain"}
+        What the protocol prescribes: the stress difference, or the top
+        wall's strain.
     normals : ndarray, shape (M, 2), optional
         Unit contact normals (from j to i) of the reference configuration:
         the structure's two-contact rule needs them (:meth:`structure`).

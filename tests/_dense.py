@@ -41,7 +41,7 @@ def violations(model, state, direction, C=None, rel=1e-8):
     conditions: the dense solve holds the rattler still (its dofs pinned),
     while the solver carries it along its closed contacts (``rates.carry``)
     and keeps a contact closed that the carried rattler runs into
-    (``consistency._decide_local``), so its held-still rate says nothing
+    (``consistency._decide_local``, ``consistency._run_into``), so its held-still rate says nothing
     about it; its friction status is not part of H_e either.  Open contacts
     are checked with the rattler held still, as the solver first decides
     them, and the contact law at every closed contact.
