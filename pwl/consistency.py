@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contacts import OPEN, SLIP, STICK
+from .contacts import OPEN, SLIP, STICK, touching
 from .events import Forces
 from .lcp import solve_lcp
 from .model import Model
@@ -204,7 +204,7 @@ def _local(model: Model, status: np.ndarray, apex: np.ndarray) -> np.ndarray:
     closed[apex] = True
     _, _, rattler = model.structure(closed)
     i, j = model.packing.contacts_i[apex], model.packing.contacts_j[apex]
-    return rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+    return touching(rattler, i, j)
 
 
 def _decide_local(model, rs, v, vn, status, apex, apex_closed, local, vscale):

@@ -51,7 +51,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["Status", "OPEN", "STICK", "SLIP", "Wall", "WALL_NAMES", "wall_code", "find_rattlers", "find_rattlers_fast"]
+__all__ = ["Status", "OPEN", "STICK", "SLIP", "Wall", "WALL_NAMES", "wall_code", "find_rattlers", "find_rattlers_fast",
+           "touching"]
 
 
 class Status(IntEnum):
@@ -86,6 +87,23 @@ _CODE_OF = {name: int(code) for code, name in WALL_NAMES.items()}
 def wall_code(name: str) -> int:
     """Return the integer code of a wall name ("left", "right", "bottom", "top")."""
     return _CODE_OF[name]
+
+
+def touching(flags: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Contacts with a flagged disk at either end (walls, ``j < 0``, are never flagged).
+
+    Parameters
+    ----------
+    flags : ndarray of bool, shape (N,)
+        Per disk (e.g. the rattlers).
+    i, j : ndarray of int, shape (M,)
+        The contacts' bodies.
+
+    Returns
+    -------
+    ndarray of bool, shape (M,)
+    """
+    return flags[i] | ((j >= 0) & flags[np.maximum(j, 0)])
 
 
 def _chord_holds(e_a: np.ndarray, e_b: np.ndarray, mu_min: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .contacts import find_rattlers_fast
+from .contacts import find_rattlers_fast, touching
 from .errors import PwlInputError
 from .geometry import contact_geometry
 from .matrices import DofMap, contact_matrix
@@ -171,8 +171,7 @@ class Model:
         rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, self.frictional,
                                  self.normals, self.mu)
         i, j = p.contacts_i, p.contacts_j
-        touches = rat[i] | ((j >= 0) & rat[np.maximum(j, 0)])
-        effective = closed & ~touches
+        effective = closed & ~touching(rat, i, j)
         d = self.dofs.disk_dof[rat]
         pinned = set((np.concatenate([d, d + 1, d + 2])).tolist())
         pinned.update(self.free_rotations(effective & self.frictional).tolist())
@@ -239,8 +238,7 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
     p = packing
     i, j = p.contacts_i, p.contacts_j
     closed = p.dn < 0
-    touches_rattler = p.rattler[i] | ((j >= 0) & p.rattler[np.maximum(j, 0)])
-    bad = np.flatnonzero(closed & touches_rattler)
+    bad = np.flatnonzero(closed & touching(p.rattler, i, j))
     if bad.size:
         raise PwlInputError(f"contacts[{bad[0]}]", "a closed contact touches a rattler",
                             "re-run pwl prepare, or unflag the disk as rattler")

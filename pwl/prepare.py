@@ -71,7 +71,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
-from .contacts import Wall, find_rattlers
+from .contacts import Wall, find_rattlers, touching
 from .errors import PwlInputError, SolverError
 from .geometry import contact_geometry, potential_contacts
 from .packing import Box, Material, Packing
@@ -326,7 +326,7 @@ def _polish_steps(x, bx, radii, opts, tol: Tolerances, max_iter, wall_consistent
     for _ in range(max_iter):
         i, j = _closed_set(x, radii, bx, 0.0)
         rattler = find_rattlers(radii.size, i, j, np.ones(i.size, bool))
-        live = ~rattler[i] & ((j < 0) | ~rattler[np.maximum(j, 0)])
+        live = ~touching(rattler, i, j)
         i, j = i[live], j[live]
         rel = _relative_residual(x, radii, bx, i, j, opts.kn, opts.pressure, rattler)
         if rel <= tol.prepare_residual and rel > 0.5 * prev:
@@ -392,7 +392,7 @@ def _free_rattlers(positions, radii, box, rattler, max_sweeps=20):
     x = positions.copy()
     for _ in range(max_sweeps):
         i, j = _closed_set(x, radii, box, 0.0)
-        involved = rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+        involved = touching(rattler, i, j)
         if not involved.any():
             return x
         normals, dn = contact_geometry(x, radii, box, i[involved], j[involved])

@@ -192,7 +192,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .contacts import Status
+from .contacts import Status, touching
 from .errors import SolverError
 from .model import Model, build_model
 from .packing import Packing
@@ -378,8 +378,7 @@ def _gripping(model: Model, closed: np.ndarray) -> np.ndarray:
     """
     _, _, rattler = model.structure(closed)
     i, j = model.packing.contacts_i, model.packing.contacts_j
-    touches = rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
-    return closed & model.frictional & ~touches
+    return closed & model.frictional & ~touching(rattler, i, j)
 
 
 def _trial_status(model: Model, dn, dt, du, tie):

@@ -45,7 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .contacts import Status
+from .contacts import Status, touching
 from .model import Model
 from .observables import elastic_energy
 from .rates import carry
@@ -228,7 +228,7 @@ def _seated(m: Model, u, du, status, dn0, dt_base):
     closed = status != Status.OPEN
     effective, _, rattler = m.structure(closed)
     i, j = m.packing.contacts_i, m.packing.contacts_j
-    on_rattler = rattler[i] | ((j >= 0) & rattler[np.maximum(j, 0)])
+    on_rattler = touching(rattler, i, j)
     fn = -m.kn * (dn0 + m.cnT @ du)
     near = np.abs(fn) <= POLISHABLE * m.force_scale
     apart = fn <= POLISHABLE * m.force_scale  # not in overlap before the seat

@@ -179,3 +179,13 @@ def test_two_contacts_hold_a_disk_only_if_their_chord_is_inside_both_cones():
             flags = find(3, i, j, loaded, frictional, normals, mus)
             assert bool(flags[0]) is (not held), (find.__name__, np.degrees(phi))
             assert not flags[1:].any()
+
+
+def test_touching_by_hand():
+    """Contacts 0-1, 1-2, 2-left wall, 0-bottom wall; disk 1 flagged: the two contacts of disk 1."""
+    from pwl.contacts import touching
+    i = np.array([0, 1, 2, 0])
+    j = np.array([1, 2, L, B])
+    assert touching(np.array([False, True, False]), i, j).tolist() == [True, True, False, False]
+    # a flagged disk 0 (index 0, the one np.maximum(j, 0) maps walls to) does not flag the wall contact 2
+    assert touching(np.array([True, False, False]), i, j).tolist() == [True, False, False, True]
