@@ -33,7 +33,8 @@ the same sums in the same order as scipy's sparse products) and are kept for
 every variable seen since ``H_e`` last changed (:class:`_LcpCache`: each
 entry belongs to one variable pair), the slip-rate
 capacitance is screened by a Frobenius bound before its SVD
-(:func:`_surely_regular`, the same decision) and the last carry is kept.
+(:func:`_surely_regular`, the same decision) and the last carry is kept,
+with the last few carry maps (:class:`Carry`, built once per carried set).
 """
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ from .errors import DegeneracyWarning
 from .factor import LowRankLU
 from .model import Model
 
-__all__ = ["Rates", "RateSolver", "carry"]
+__all__ = ["Carry", "Rates", "RateSolver", "carry"]
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,10 @@ def _surely_regular(M: np.ndarray, pivot: float) -> bool:
         bound = np.sqrt((M * M).sum() * (inv * inv).sum())
     return bool(np.isfinite(bound) and bound * pivot < _BOUND_MARGIN)
 
+
+#: :meth:`RateSolver.carry` keeps this many carry maps (:class:`Carry`): in
+#: a 400-disk cycle, four in five carries reuse one of the last eight.
+_CARRY_OPERATORS = 8
 
 #: A Frobenius condition bound decides the slip-rate capacitance regular only
 #: below this fraction of ``1 / pivot``: the margin covers the rounding of the
@@ -279,6 +284,7 @@ class RateSolver:
         self._lcp = _LcpCache()
         self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
         self._carried = None  # (key, result) of the last carry
+        self._carry_ops: dict[tuple, Carry] = {}  # the last few carry maps, oldest first
 
     # -- H_e updates ---------------------------------------------------------
     @property
@@ -477,11 +483,19 @@ class RateSolver:
 
         The last result is kept and returned again (a copy) for the same v,
         carried set and rattlers: the consistency step asks for it twice per
-        try (:func:`pwl.consistency._decide_local`, then the rate test).
+        try (:func:`pwl.consistency._decide_local`, then the rate test).  The
+        last ``_CARRY_OPERATORS`` maps (:class:`Carry`, one per carried set
+        and rattlers) are kept too: the assignments of one consistency step,
+        and the events that follow, mostly carry the same sets.
         """
-        key = (v.tobytes(), carried.tobytes(), self.rattler.tobytes())
+        which = (carried.tobytes(), self.rattler.tobytes())
+        key = (v.tobytes(),) + which
         if self._carried is None or self._carried[0] != key:
-            self._carried = (key, carry(self.model, self.rattler, v, carried))
+            op = self._carry_ops.pop(which, None) or Carry(self.model, self.rattler, carried)
+            self._carry_ops[which] = op  # the most recent last
+            while len(self._carry_ops) > _CARRY_OPERATORS:
+                self._carry_ops.pop(next(iter(self._carry_ops)))
+            self._carried = (key, op(v))
         return self._carried[1].copy()
 
     def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
@@ -525,10 +539,11 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
     (Disk by disk, a rattler with three carried contacts, two of them to
     other rattlers, could not be kept on all three.)  A floating cluster, a
     2-core that does not reach the walls, adds its own contacts, which a
-    common translation keeps as they are.  A lone rattler on a single
-    carried contact (most of them) has the 1 x 2 problem's closed form, the
-    translation along the contact normal that shuts the gap; the others
-    call a dense least squares per cluster.
+    common translation keeps as they are.
+
+    The map is linear in ``v`` and ``offset`` and depends only on the
+    rattlers and the carried set: :class:`Carry` builds it once, and
+    :meth:`RateSolver.carry` keeps the last few.
 
     Parameters
     ----------
@@ -538,43 +553,121 @@ def carry(model: Model, rattler: np.ndarray, v: np.ndarray, carried: np.ndarray,
         Closed contacts on rattlers.
     offset : ndarray, shape (M,), optional
     """
-    cols = np.flatnonzero(carried)
-    if cols.size == 0:
-        return v
-    m, v = model, v.copy()
-    i, j = m.packing.contacts_i[cols], m.packing.contacts_j[cols]
-    jj = np.maximum(j, 0)
-    on_i, on_j = rattler[i], (j >= 0) & rattler[jj]
-    label = _clusters(m.packing.n_disks, i[on_i & on_j], jj[on_i & on_j])
-    row_cluster = np.where(on_i, label[i], label[jj])  # both ends of a row share a cluster
-    disks = np.unique(np.concatenate([i[on_i], jj[on_j]]))
-    per_disks = np.bincount(label[disks], minlength=m.packing.n_disks)
-    per_rows = np.bincount(row_cluster, minlength=m.packing.n_disks)
-    lone = (per_rows[row_cluster] == 1) & (per_disks[row_cluster] == 1)
-    row, idx, val = _row_entries(m.cnT, cols)  # row r of these: contact cols[r]'s normal column
-    vn0 = np.bincount(row, weights=val * v[idx], minlength=cols.size)
-    if offset is not None:
-        vn0 += offset[cols]
-    # a lone rattler on one carried contact: the 1 x 2 least squares in closed form,
-    # w = -vn0 b / |b|^2 with b the contact normal's entries at the disk's translations
-    d = m.dofs.disk_dof[np.where(on_i, i, jj)]
-    bx = np.bincount(row, weights=val * (idx == d[row]), minlength=cols.size)[lone]
-    by = np.bincount(row, weights=val * (idx == d[row] + 1), minlength=cols.size)[lone]
-    scale = -vn0[lone] / (bx * bx + by * by)
-    v[d[lone]] += scale * bx
-    v[d[lone] + 1] += scale * by
-    for cluster in np.unique(row_cluster[~lone]):
-        dof = m.dofs.disk_dof[disks[label[disks] == cluster]]
-        group = np.flatnonzero(row_cluster == cluster)
-        B = np.zeros((group.size, 2 * dof.size))
-        for r, g in enumerate(group):
-            at = row == g
-            for k, dd in enumerate(dof):
-                B[r, 2 * k:2 * k + 2] = [val[at & (idx == dd)].sum(), val[at & (idx == dd + 1)].sum()]
-        w = np.linalg.lstsq(B, -vn0[group], rcond=None)[0]
-        for k, dd in enumerate(dof):
-            v[dd:dd + 2] += w[2 * k:2 * k + 2]
-    return v
+    return Carry(model, rattler, carried)(v, offset)
+
+
+class Carry:
+    """The carry of one set of rattlers and carried contacts, as a linear map.
+
+    ``v -> v - G (cn_c^T v + offset_c)``, ``c`` the carried contacts and
+    ``G`` (n_dof x len(c), sparse) the minimum-norm least-squares solution
+    operator of each cluster, placed at its disks' translations
+    (:func:`carry` states the problem).  A lone rattler on one carried
+    contact (most of them) has the 1 x 2 problem's closed form, the
+    translation along the contact normal ``b`` that shuts the gap,
+    ``b / |b|^2``; the other clusters' pseudo-inverses are computed together
+    (:func:`_cluster_pinv`).
+
+    Parameters
+    ----------
+    model : Model
+    rattler : ndarray of bool, shape (N,)
+    carried : ndarray of bool, shape (M,)
+    """
+
+    def __init__(self, model: Model, rattler: np.ndarray, carried: np.ndarray):
+        m = model
+        self.cols = cols = np.flatnonzero(carried)
+        if cols.size == 0:
+            return
+        i, j = m.packing.contacts_i[cols], m.packing.contacts_j[cols]
+        jj = np.maximum(j, 0)
+        on_i, on_j = rattler[i], (j >= 0) & rattler[jj]
+        label = _clusters(m.packing.n_disks, i[on_i & on_j], jj[on_i & on_j])
+        row_cluster = np.where(on_i, label[i], label[jj])  # both ends of a row share a cluster
+        disks = np.unique(np.concatenate([i[on_i], jj[on_j]]))
+        per_disks = np.bincount(label[disks], minlength=m.packing.n_disks)
+        per_rows = np.bincount(row_cluster, minlength=m.packing.n_disks)
+        lone = (per_rows[row_cluster] == 1) & (per_disks[row_cluster] == 1)
+        self.entries = row, idx, val = _row_entries(m.cnT, cols)  # row r: contact cols[r]'s normal
+        d = m.dofs.disk_dof[np.where(on_i, i, jj)]
+        bx = np.bincount(row, weights=val * (idx == d[row]), minlength=cols.size)[lone]
+        by = np.bincount(row, weights=val * (idx == d[row] + 1), minlength=cols.size)[lone]
+        norm2 = bx * bx + by * by
+        at = np.flatnonzero(lone)
+        parts = [(d[lone], at, bx / norm2), (d[lone] + 1, at, by / norm2)]
+        if not lone.all():
+            parts.append(_cluster_pinv(m, disks, label, row_cluster, ~lone, self.entries))
+        g_dof, g_row, g_val = (np.concatenate(p) for p in zip(*parts))
+        self.G = sp.csr_matrix((g_val, (g_dof, g_row)), shape=(m.dofs.n_dof, cols.size))
+
+    def __call__(self, v: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
+        """The carried ``v`` (a new array, shape (n_dof,)); ``offset`` shape (M,)."""
+        if self.cols.size == 0:
+            return v
+        row, idx, val = self.entries
+        vn0 = np.bincount(row, weights=val * v[idx], minlength=self.cols.size)
+        if offset is not None:
+            vn0 += offset[self.cols]
+        return v - self.G @ vn0
+
+
+def _cluster_pinv(m: Model, disks: np.ndarray, label: np.ndarray, row_cluster: np.ndarray,
+                  rest: np.ndarray, entries):
+    """Entries (dof, row, value) of the clusters' minimum-norm solution operators.
+
+    The clusters are those of the carried rows ``rest``.  Each cluster's
+    block ``B`` (its rows by its disks' translations) is written into a
+    zero-padded stack of blocks of one shape, and the stack goes through one
+    batched pseudo-inverse: padding a block with zero rows and columns pads
+    its pseudo-inverse the same way.  Clusters are stacked by their shapes
+    rounded up to powers of two, so a large cluster does not pad all the
+    small ones to its size.
+    """
+    row, idx, val = entries
+    rows = np.flatnonzero(rest)
+    clusters, row_c = np.unique(row_cluster[rows], return_inverse=True)
+    cd = disks[np.isin(label[disks], clusters)]  # the clusters' disks (sorted)
+    cd_c = np.searchsorted(clusters, label[cd])
+    order = np.argsort(cd_c, kind="stable")
+    cd, cd_c = cd[order], cd_c[order]
+    cd_pos = np.arange(cd.size) - np.searchsorted(cd_c, cd_c)  # place in its cluster
+    order = np.argsort(row_c, kind="stable")
+    rows, row_c = rows[order], row_c[order]
+    r_pos = np.arange(rows.size) - np.searchsorted(row_c, row_c)
+    dd = m.dofs.disk_dof[cd]
+    col = np.full(m.dofs.n_dof, -1)
+    col[dd], col[dd + 1] = 2 * cd_pos, 2 * cd_pos + 1
+    at_row = np.full(row_cluster.size, -1)
+    at_row[rows] = np.arange(rows.size)
+    e = (at_row[row] >= 0) & (col[idx] >= 0)  # the entries at the clusters' translations
+    e_row, e_col, e_val = at_row[row[e]], col[idx[e]], val[e]
+    shape = np.stack([_pow2(np.bincount(row_c, minlength=clusters.size)),
+                      _pow2(2 * np.bincount(cd_c, minlength=clusters.size))], axis=1)
+    out = []
+    for key in np.unique(shape, axis=0):
+        slot = np.full(clusters.size, -1)
+        group = np.flatnonzero((shape == key).all(axis=1))
+        slot[group] = np.arange(group.size)
+        B = np.zeros((group.size, key[0], key[1]))
+        mine = slot[row_c[e_row]] >= 0
+        np.add.at(B, (slot[row_c[e_row[mine]]], r_pos[e_row[mine]], e_col[mine]), e_val[mine])
+        P = np.linalg.pinv(B)  # (group, key[1], key[0])
+        # every (translation, row) pair of one cluster
+        dk = np.flatnonzero(slot[cd_c] >= 0)
+        rk = np.flatnonzero(slot[row_c] >= 0)
+        same = cd_c[dk][:, None] == row_c[rk][None, :]
+        di, ri = np.nonzero(same)
+        di, ri = dk[di], rk[ri]
+        s = slot[cd_c[di]]
+        for comp in (0, 1):
+            out.append((dd[di] + comp, rows[ri], P[s, 2 * cd_pos[di] + comp, r_pos[ri]]))
+    return tuple(np.concatenate(x) for x in zip(*out))
+
+
+def _pow2(n: np.ndarray) -> np.ndarray:
+    """The least power of two at least ``n`` (elementwise, n >= 1)."""
+    return 1 << np.ceil(np.log2(np.maximum(n, 1))).astype(int)
 
 
 def _row_entries(T: sp.csr_matrix, rows: np.ndarray):

@@ -9,7 +9,7 @@ cluster of rattlers: it must keep every carried gap shut.
 import numpy as np
 import pytest
 
-from pwl.contacts import Status
+from pwl.contacts import Status, touching
 from pwl.model import build_model
 from pwl.rates import RateSolver, _CsrRows, _surely_regular, carry
 
@@ -216,3 +216,82 @@ def test_clusters_by_hand():
     # 0-1, 3-4-5 (given as 5-4 and 4-3), 2 alone
     assert _clusters(6, np.array([0, 5, 4]), np.array([1, 4, 3])).tolist() == [0, 0, 2, 3, 3, 3]
     assert _clusters(3, np.array([], dtype=int), np.array([], dtype=int)).tolist() == [0, 1, 2]
+
+
+def _second_cluster(model, closed, away):
+    """``closed`` with one more cluster of two rattlers u, w, far from the disks
+    ``away``: u hangs off the structure by one contact and w off u by one.
+    Returns (closed, (u, w))."""
+    p = model.packing
+    i, j = p.contacts_i, p.contacts_j
+    for c in np.flatnonzero(closed & (j >= 0)):
+        u, w = int(i[c]), int(j[c])
+        near = {u, w} | {int(d) for a in np.flatnonzero((i == u) | (j == u) | (i == w) | (j == w))
+                         for d in (i[a], j[a])}
+        if near & set(away):
+            continue
+        hold = [a for a in np.flatnonzero(closed & ((i == u) | (j == u))) if a != c]
+        if not hold:
+            continue
+        cut = closed.copy()
+        cut[(i == u) | (j == u) | (i == w) | (j == w)] = False
+        cut[[c, hold[0]]] = True
+        rattler = model.structure(cut)[2]
+        if rattler[[u, w]].all() and rattler[list(away)].all():
+            return cut, (u, w)
+    raise AssertionError("no pair of disks to cut off as a second cluster")
+
+
+def test_carry_of_clusters_of_several_shapes_is_one_least_squares(model, rattler_tree):
+    """Clusters of different sizes (three disks on three rows, two on two) are
+    solved in separate stacks of padded blocks (:func:`pwl.rates._cluster_pinv`);
+    with lone rattlers beside them the result is still the one minimum-norm
+    least squares of all carried gaps, and every gap is shut."""
+    closed, rattler, tree = rattler_tree
+    p = model.packing
+    first = {int(d) for a in tree for d in (p.contacts_i[a], p.contacts_j[a]) if rattler[d]}
+    closed, pair = _second_cluster(model, closed, first)
+    effective, _, rattler = model.structure(closed)
+    carried = closed & ~effective
+    assert rattler[list(first) + list(pair)].all()
+    rng = np.random.default_rng(17)
+    v = rng.standard_normal(model.dofs.n_dof)
+    moved = carry(model, rattler, v, carried)
+    dof = model.dofs.disk_dof
+    trans = np.concatenate([[dof[d], dof[d] + 1] for d in np.flatnonzero(rattler) if dof[d] >= 0])
+    B = model.cnT[carried][:, trans].toarray()
+    w = np.linalg.lstsq(B, -(model.cnT @ v)[carried], rcond=None)[0]
+    expect = v.copy()
+    expect[trans] += w
+    scale = np.abs(v).max()
+    assert np.abs((model.cnT @ v)[carried]).min() > 1e-3 * scale  # there was something to do
+    assert np.abs(moved - expect).max() <= 1e-13 * scale
+    assert np.abs((model.cnT @ moved)[carried]).max() <= 1e-13 * scale
+    offset = rng.standard_normal(p.contacts_i.size)
+    seated = carry(model, rattler, v, carried, offset=offset)  # linear in the offset too
+    assert np.abs((offset + model.cnT @ seated)[carried]).max() <= 1e-12 * max(scale, np.abs(offset).max())
+
+
+def test_the_kept_carry_maps_give_the_carry_of_each_set(model, rattler_tree):
+    """RateSolver.carry keeps the last few carry maps: cycling through more
+    carried sets than it keeps, each answer is the fresh carry of its set."""
+    from pwl.rates import _CARRY_OPERATORS
+    closed, rattler, tree = rattler_tree
+    rs = RateSolver(model, np.where(closed, Status.STICK, Status.OPEN).astype(np.int8))
+    assert np.array_equal(rs.rattler, rattler)
+    p = model.packing
+    on = np.flatnonzero(touching(rattler, p.contacts_i, p.contacts_j))
+    pick = np.random.default_rng(8)
+    sets = []
+    for _ in range(_CARRY_OPERATORS + 3):  # random subsets of the contacts on rattlers
+        s = np.zeros(p.contacts_i.size, dtype=bool)
+        s[pick.choice(on, size=pick.integers(1, on.size), replace=False)] = True
+        sets.append(s)
+    sets = list({s.tobytes(): s for s in sets}.values())
+    assert len(sets) > _CARRY_OPERATORS
+    rng = np.random.default_rng(4)
+    for rounds in range(2):
+        for s in sets + sets[:3][::-1]:
+            v = rng.standard_normal(model.dofs.n_dof)
+            assert np.array_equal(rs.carry(v, s), carry(model, rattler, v, s))
+    assert len(rs._carry_ops) == _CARRY_OPERATORS
