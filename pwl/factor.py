@@ -10,7 +10,9 @@ matrix ``A`` of shape ``(n, n)`` that changes by low-rank updates
 * a sparse LU (``scipy.sparse.linalg.splu``, ``permc_spec="COLAMD"``) of a
   *base* matrix ``A0`` (the matrix at the last refactor), and
 * every correction since then, stacked as dense ``n x R`` arrays ``U``, ``W``
-  so that ``A = A0 + U W^T`` (``R`` is :attr:`LowRankLU.rank`).
+  so that ``A = A0 + U W^T`` (``R`` is :attr:`LowRankLU.rank`), with their
+  nonzero rows gathered apart (:class:`_NonzeroRows`): the products
+  ``W^T x``, ``U^T y`` read those rows only.
 
 Solves use the Woodbury identity, with ``Z = A0^{-1} U`` and the capacitance
 ``C = I + W^T Z`` (``R x R``)::
@@ -157,6 +159,48 @@ def _capacitance_measures(C: np.ndarray) -> tuple[float, float]:
     kappa = hi / lo if lo > 0.0 else float("inf")
     scale = 1.0 + float(np.linalg.norm(C - np.eye(C.shape[0])))
     return kappa, float(s[-1]) / scale
+
+
+def _minus_product(x: np.ndarray, Z: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``x - Z @ s``, in place in ``x`` when ``x`` is Fortran-ordered (no
+    temporary of the size of ``x``: at 6400 disks and four right-hand sides
+    the plain expression costs a quarter of a sparse solve)."""
+    c = x[:, None] if x.ndim == 1 else x
+    if c.flags.f_contiguous and c.shape[1] and c.dtype == np.float64:
+        out = sla.blas.dgemm(-1.0, Z, s.reshape(Z.shape[1], c.shape[1]), beta=1.0, c=c, overwrite_c=True)
+        if np.shares_memory(out, c):
+            return x
+        return out.reshape(x.shape)
+    return x - Z @ s
+
+
+class _NonzeroRows:
+    """The rows of the correction columns (``U`` or ``W``) that hold nonzeros.
+
+    Each correction column has a handful of nonzeros (a contact's normal and
+    tangent, a pin), so ``W^T x`` needs ``x`` at those rows only:
+    :meth:`product_t` gathers them instead of reading the dense ``n x R``
+    block (at 6400 disks, R = 64, that read costs 5 % of a sparse solve).
+    """
+
+    def __init__(self):
+        self.rows = np.zeros(0, dtype=np.intp)
+        self.block = np.zeros((0, 0))  # the correction block at ``rows``, shape (len(rows), R)
+
+    def append(self, X: np.ndarray, R: int) -> None:
+        """Take the columns ``:R`` of ``X`` (n, cap), the last ones new."""
+        k = self.block.shape[1]
+        new = np.flatnonzero(np.any(X[:, k:R] != 0.0, axis=1))
+        rows = np.union1d(self.rows, new)
+        if rows.size != self.rows.size:
+            self.rows = rows
+            self.block = np.ascontiguousarray(X[rows, :R])
+        else:
+            self.block = np.hstack([self.block, X[rows, k:R]])
+
+    def product_t(self, x: np.ndarray, first: int = 0) -> np.ndarray:
+        """``X[:, first:R].T @ x`` for x of shape (n,) or (n, m)."""
+        return self.block[:, first:].T @ x[self.rows]
 
 
 def _grown(buf: np.ndarray, cap: int) -> np.ndarray:
@@ -318,8 +362,8 @@ class LowRankLU:
         R = self._R
         out = x
         if R:
-            s = sla.lu_solve(self._C_lu, self._W[:, :R].T @ x, check_finite=False)
-            out = x - self._Z[:, :R] @ s
+            s = sla.lu_solve(self._C_lu, self._w_rows.product_t(x), check_finite=False)
+            out = _minus_product(x.copy(order="F"), self._Z[:, :R], s)
         self.update(Uc, Wc, _base_solve=x)
         return out
 
@@ -346,8 +390,8 @@ class LowRankLU:
         R = self._R
         if R == 0:
             return x
-        s = sla.lu_solve(self._C_lu, self._W[:, :R].T @ x, check_finite=False)
-        return x - self._Z[:, :R] @ s
+        s = sla.lu_solve(self._C_lu, self._w_rows.product_t(x), check_finite=False)
+        return _minus_product(x, self._Z[:, :R], s)
 
     def solve_transpose(self, b) -> np.ndarray:
         """Solve ``A^T y = b``.
@@ -373,9 +417,9 @@ class LowRankLU:
         if R == 0:
             return y
         self._sync_transpose()
-        s = sla.lu_solve(self._C_lu, self._U[:, :R].T @ y, trans=1,
+        s = sla.lu_solve(self._C_lu, self._u_rows.product_t(y), trans=1,
                          check_finite=False)
-        return y - self._Y[:, :R] @ s
+        return _minus_product(y, self._Y[:, :R], s)
 
     def matrix(self) -> sp.csc_matrix:
         """The current matrix ``A0 + U W^T`` assembled.
@@ -429,6 +473,7 @@ class LowRankLU:
     def _reset_corrections(self) -> None:
         """Drop corrections (keep buffers)."""
         self._R = self._nz = self._ny = 0
+        self._u_rows, self._w_rows = _NonzeroRows(), _NonzeroRows()
         self._C = np.eye(0)
         self._C_lu: tuple[np.ndarray, np.ndarray] | None = None
         self._cond, self._cap_ratio = 1.0, 1.0
@@ -472,6 +517,8 @@ class LowRankLU:
         self._U[:, R:R + r] = U
         self._W[:, R:R + r] = W
         self._R = R + r
+        self._u_rows.append(self._U, R + r)
+        self._w_rows.append(self._W, R + r)
 
     def _sync(self, base_solve=None) -> None:
         """Extend ``Z`` and the capacitance ``C`` to all ``R`` columns
@@ -484,12 +531,12 @@ class LowRankLU:
         else:
             Znew = self._lu.solve(self._U[:, k:R])
         self._Z[:, k:R] = Znew
-        Wold, Wnew = self._W[:, :k], self._W[:, k:R]
+        WtZ = self._w_rows.product_t(Znew)  # (W^T Znew), shape (R, R - k)
         C = np.empty((R, R))
         C[:k, :k] = self._C
-        C[:k, k:] = Wold.T @ Znew
-        C[k:, :k] = Wnew.T @ self._Z[:, :k]
-        C[k:, k:] = np.eye(R - k) + Wnew.T @ Znew
+        C[:, k:] = WtZ
+        C[k:, k:] += np.eye(R - k)
+        C[k:, :k] = self._w_rows.product_t(self._Z[:, :k], first=k)
         self._C, self._nz = C, R
         self._factor_capacitance()
 

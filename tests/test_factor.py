@@ -300,3 +300,49 @@ def test_property_random_sequences(seed, n, max_rank):
     b = rng.standard_normal(n)
     assert rel(f.solve(b), ref(b)) < 1e-10
     assert rel(f.solve_transpose(b), ref(b, 1)) < 1e-10
+
+
+def test_nonzero_rows_product_is_the_dense_product():
+    """W^T x from the correction columns' nonzero rows only equals the dense
+    product, over appends that bring new rows and appends that bring none,
+    for one and several right-hand sides and from a first column on."""
+    from pwl.factor import _NonzeroRows
+    rng = np.random.default_rng(3)
+    n = 80
+    X = np.zeros((n, 12), order="F")
+    rows = _NonzeroRows()
+    R = 0
+    for step in range(6):
+        r = 2
+        if step % 2:  # rows seen already only (the block grows by columns)
+            X[:, R:R + r] = 0.0
+            X[rows.rows[:3], R:R + r] = rng.standard_normal((3, r))
+        else:
+            X[:, R:R + r] = sparse_columns(n, r, rng, 1.0)
+        size = rows.rows.size
+        R += r
+        rows.append(X, R)
+        assert (rows.rows.size == size) == bool(step % 2)
+        for x in (rng.standard_normal(n), rng.standard_normal((n, 3))):
+            assert np.allclose(rows.product_t(x), X[:, :R].T @ x, rtol=1e-14, atol=1e-14)
+            assert np.allclose(rows.product_t(x, first=2), X[:, 2:R].T @ x, rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("order", ["F", "C"])
+def test_minus_product_in_place_or_not(order):
+    """x - Z s: in place for Fortran-ordered x (and vectors), a new array otherwise."""
+    from pwl.factor import _minus_product
+    rng = np.random.default_rng(4)
+    Z = np.asfortranarray(rng.standard_normal((30, 5)))
+    for m in (None, 3):
+        x = rng.standard_normal(30) if m is None else np.array(rng.standard_normal((30, m)), order=order)
+        s = rng.standard_normal(5) if m is None else rng.standard_normal((5, m))
+        expect = x - Z @ s
+        before = x.copy()
+        got = _minus_product(x, Z, s)
+        assert got.shape == expect.shape
+        assert np.abs(got - expect).max() <= 1e-13 * np.abs(expect).max()
+        if m is None or order == "F":
+            assert got is x  # written in place
+        else:
+            assert got is not x and np.array_equal(x, before)
