@@ -19,8 +19,9 @@ memory is its own:
   ``--repeat`` runs);
 * ``seconds_per_event`` is that time over the cycle's events;
 * ``solve_floor_seconds`` is one pair of sparse triangular solves
-  (``splu(...).solve``, the factor's forward and back substitution) with the
-  all-stick stiffness of the prepared packing, the cost floor of an event;
+  (``SuperLU.solve``, the forward and back substitution of the solver's own
+  factorisation, :func:`pwl.factor.sparse_lu`) with the all-stick stiffness
+  of the prepared packing, the cost floor of an event;
   ``per_event_over_floor`` is their ratio;
 * ``peak_rss_mib`` is the subprocess's peak resident memory (packing,
   model, factor and run together);
@@ -57,10 +58,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse.linalg as spla
 
 import pwl
 import pwl.solver as solver_mod
+from pwl.factor import sparse_lu
 from pwl.io.packing_json import load_packing, save_packing
 from pwl.model import build_model
 from pwl.protocol import sine
@@ -125,7 +126,7 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
 def solve_floor(packing, repeat: int) -> float:
     """Seconds of one forward/back substitution with the all-stick factor."""
     model = build_model(packing)
-    lu = spla.splu(model.elastic_stiffness(packing.dn < 0).tocsc(), permc_spec="COLAMD")
+    lu = sparse_lu(model.elastic_stiffness(packing.dn < 0).tocsc())
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
