@@ -43,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .contacts import Status, touching
+from .factor import sparse_lu
 from .model import Model
 from .observables import elastic_energy
 from .rates import carry
@@ -253,7 +253,7 @@ def _active_set(m: Model, base, st, sg, du_pin=None) -> Jump | None:
     for it in range(1, MAX_ITERATIONS + 1):
         A, f0, st_eff = _linear_system(m, st, sg, dn0, dt_base, du_pin)
         try:
-            du = spla.splu(A).solve(f_ext - f0)
+            du = sparse_lu(A).solve(f_ext - f0)
         except RuntimeError:
             return None
         if du_pin is not None and not _rotations_held(m, st_eff, du, du_pin):
@@ -403,7 +403,7 @@ def _hessian_lu(m: Model, comp, stick, keep, reg, factors):
     if factors.get("key") == key:
         return factors["lu"]
     H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
-    lu = spla.splu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg)))
+    lu = sparse_lu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg)))
     factors.update(key=key, lu=lu)
     return lu
 
