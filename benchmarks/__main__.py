@@ -23,6 +23,11 @@ memory is its own:
   factorisation, :func:`pwl.factor.sparse_lu`) with the all-stick stiffness
   of the prepared packing, the cost floor of an event;
   ``per_event_over_floor`` is their ratio;
+* ``cpu_seconds`` is the process time of the same window (best of the
+  runs; the table's ``cpu s`` is Woodbury's): on a shared machine whose
+  wall-clock speed swings (this project's varies 2x from minute to
+  minute) it is the steadier number to compare versions by, and
+  ``refactor_over_woodbury_cpu`` is the ratio of those;
 * ``peak_rss_mib`` is the subprocess's peak resident memory (packing,
   model, factor and run together);
 * ``refactor_over_woodbury`` is the refactor time over the Woodbury time
@@ -95,7 +100,7 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
     ``failure`` (a failed run's window is not a whole cycle).
     """
     proto = sine(AMPLITUDE * packing.pressure, CYCLES)
-    mark = {"t": time.perf_counter(), "events": 0, "relax": 0.0, "jumps": 0}
+    mark = {"t": time.perf_counter(), "cpu": time.process_time(), "events": 0, "relax": 0.0, "jumps": 0}
     spent = {"relax": 0.0, "jumps": 0}
     real_relax = solver_mod.relax
 
@@ -109,8 +114,8 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
 
     def clock(state):
         if state.segment == 0:
-            mark.update(t=time.perf_counter(), events=state.n_events, relax=spent["relax"],
-                        jumps=spent["jumps"])
+            mark.update(t=time.perf_counter(), cpu=time.process_time(), events=state.n_events,
+                        relax=spent["relax"], jumps=spent["jumps"])
 
     solver_mod.relax = timed_relax
     try:
@@ -119,7 +124,7 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
         solver_mod.relax = real_relax
     seconds = time.perf_counter() - mark["t"]
     facts = {"relaxations": spent["jumps"] - mark["jumps"], "relaxation_seconds": spent["relax"] - mark["relax"],
-             "failure": result.summary["failure"]}
+             "failure": result.summary["failure"], "cpu_seconds": time.process_time() - mark["cpu"]}
     return seconds, result.summary["events"] - mark["events"], facts
 
 
@@ -141,7 +146,8 @@ def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
     packing = cached_packing(n, cache)
     runs = [time_cycle(packing, mode) for _ in range(repeat)]
     best = min(runs, key=lambda r: r[0])
-    return {"n_disks": n, "mode": mode, "seconds": best[0], "events": best[1], **best[2],
+    facts = {**best[2], "cpu_seconds": min(r[2]["cpu_seconds"] for r in runs)}
+    return {"n_disks": n, "mode": mode, "seconds": best[0], "events": best[1], **facts,
             "solve_floor_seconds": solve_floor(packing, repeat),
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
@@ -166,6 +172,7 @@ def combine(rows: list[dict]) -> dict:
     out = {"n_disks": rows[0]["n_disks"]}
     for mode, r in by.items():
         out[f"{mode}_seconds"] = r.get("seconds", None)
+        out[f"{mode}_cpu_seconds"] = r.get("cpu_seconds", None)
         out[f"{mode}_timeout"] = r.get("timeout", None)
         out[f"{mode}_peak_rss_mib"] = r.get("peak_rss_mib", None)
     if "seconds" in w:
@@ -177,6 +184,7 @@ def combine(rows: list[dict]) -> dict:
             (w["seconds"] - w["relaxation_seconds"]) / max(w["events"], 1) / w["solve_floor_seconds"])
         if by.get("refactor", {}).get("seconds"):
             out["refactor_over_woodbury"] = by["refactor"]["seconds"] / w["seconds"]
+            out["refactor_over_woodbury_cpu"] = by["refactor"]["cpu_seconds"] / w["cpu_seconds"]
     return out
 
 
@@ -185,14 +193,15 @@ def _cell(value, fmt: str) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = (f"{'N':>6} {'events':>7} {'woodbury s':>11} {'refactor s':>11} {'ms/event':>9} "
+    head = (f"{'N':>6} {'events':>7} {'woodbury s':>11} {'cpu s':>8} {'refactor s':>11} {'ms/event':>9} "
             f"{'floor ms':>9} {'/floor':>7} {'R/W':>5} {'MiB':>7}")
     lines = [head]
     for r in rows:
         spe = r.get("seconds_per_event")
         lines.append(
             f"{r['n_disks']:>6} {_cell(r.get('events'), 'd'):>7} "
-            f"{_cell(r.get('woodbury_seconds'), '.3f'):>11} {_cell(r.get('refactor_seconds'), '.3f'):>11} "
+            f"{_cell(r.get('woodbury_seconds'), '.3f'):>11} {_cell(r.get('woodbury_cpu_seconds'), '.3f'):>8} "
+            f"{_cell(r.get('refactor_seconds'), '.3f'):>11} "
             f"{_cell(None if spe is None else 1e3 * spe, '.2f'):>9} "
             f"{_cell(None if spe is None else 1e3 * r['solve_floor_seconds'], '.3f'):>9} "
             f"{_cell(r.get('per_event_over_floor'), '.0f'):>7} {_cell(r.get('refactor_over_woodbury'), '.2f'):>5} "

@@ -31,6 +31,8 @@ def test_one_cycle_row_and_cache(tmp_path):
     assert row["seconds_per_event"] == pytest.approx(row["woodbury_seconds"] / row["events"])
     assert row["per_event_over_floor"] == pytest.approx(row["seconds_per_event"] / row["solve_floor_seconds"])
     assert row["refactor_over_woodbury"] == pytest.approx(row["refactor_seconds"] / row["woodbury_seconds"])
+    assert row["woodbury_cpu_seconds"] > 0 and row["refactor_cpu_seconds"] > 0
+    assert row["refactor_over_woodbury_cpu"] == pytest.approx(row["refactor_cpu_seconds"] / row["woodbury_cpu_seconds"])
     assert row["woodbury_peak_rss_mib"] > 10
 
 
