@@ -173,6 +173,18 @@ def test_carry_keeps_every_gap_of_a_rattler_cluster_shut(model, rattler_tree):
     assert np.array_equal(moved[untouched], v[untouched])  # rotations and the structure stay
 
 
+def _one_least_squares(model, rattler, v, carried):
+    """The independent route: v plus the minimum-norm least squares of all
+    carried gaps in all rattlers' translations, one dense lstsq."""
+    dof = model.dofs.disk_dof
+    trans = np.concatenate([[dof[d], dof[d] + 1] for d in np.flatnonzero(rattler) if dof[d] >= 0])
+    B = model.cnT[carried][:, trans].toarray()
+    w = np.linalg.lstsq(B, -(model.cnT @ v)[carried], rcond=None)[0]
+    expect = v.copy()
+    expect[trans] += w
+    return expect
+
+
 def test_carry_is_one_least_squares_over_all_rattlers(model, rattler_tree):
     """The per-cluster solves (closed form for a lone rattler on one contact,
     dense least squares otherwise) against one minimum-norm least squares of
@@ -189,12 +201,7 @@ def test_carry_is_one_least_squares_over_all_rattlers(model, rattler_tree):
     rng = np.random.default_rng(11)
     v = rng.standard_normal(model.dofs.n_dof)
     moved = carry(model, rattler, v, carried)
-    dof = model.dofs.disk_dof
-    trans = np.concatenate([[dof[d], dof[d] + 1] for d in np.flatnonzero(rattler) if dof[d] >= 0])
-    B = model.cnT[carried][:, trans].toarray()
-    w = np.linalg.lstsq(B, -(model.cnT @ v)[carried], rcond=None)[0]
-    expect = v.copy()
-    expect[trans] += w
+    expect = _one_least_squares(model, rattler, v, carried)
     assert (carried & ~np.isin(np.arange(p.contacts_i.size), lone)).sum() >= 3
     assert np.abs(moved - expect).max() <= 1e-13 * np.abs(v).max()
     assert np.abs((model.cnT @ moved)[carried]).max() <= 1e-13 * np.abs(v).max()
@@ -257,12 +264,7 @@ def test_carry_of_clusters_of_several_shapes_is_one_least_squares(model, rattler
     rng = np.random.default_rng(17)
     v = rng.standard_normal(model.dofs.n_dof)
     moved = carry(model, rattler, v, carried)
-    dof = model.dofs.disk_dof
-    trans = np.concatenate([[dof[d], dof[d] + 1] for d in np.flatnonzero(rattler) if dof[d] >= 0])
-    B = model.cnT[carried][:, trans].toarray()
-    w = np.linalg.lstsq(B, -(model.cnT @ v)[carried], rcond=None)[0]
-    expect = v.copy()
-    expect[trans] += w
+    expect = _one_least_squares(model, rattler, v, carried)
     scale = np.abs(v).max()
     assert np.abs((model.cnT @ v)[carried]).min() > 1e-3 * scale  # there was something to do
     assert np.abs(moved - expect).max() <= 1e-13 * scale
