@@ -45,7 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .contacts import Status, touching
-from .factor import sparse_lu
+from .factor import LowRankLU, sparse_lu
 from .model import Model
 from .observables import elastic_energy
 from .rates import carry
@@ -397,14 +397,38 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors):
 
 
 def _hessian_lu(m: Model, comp, stick, keep, reg, factors):
-    """LU of the regularised generalised Hessian for the stiff sets (comp, stick),
-    kept in ``factors`` (a dict, the caller's for one Tresca route) while they repeat."""
+    """Factor of the regularised generalised Hessian for the stiff sets (comp, stick),
+    kept in ``factors`` (a dict, the caller's for one Tresca route).
+
+    The sets of one Newton step differ from the last step's in a few
+    contacts (1-40 of thousands), so the factor of the last Hessian is
+    updated by one rank-one term per changed contact
+    (:class:`~pwl.factor.LowRankLU`, which refactors by its own rule: a
+    total rank beyond ``HESSIAN_RANK`` or an ill-conditioned capacitance, as
+    when a contact stiffens a flat direction).  An update costs about one
+    sparse solve per changed contact and a factorisation 15-30 solves
+    (1600-6400 disks), so more than ``HESSIAN_UPDATE`` changes at once, and
+    the first step, factorise afresh.  The same sets return the same
+    factor.
+    """
     key = (comp.tobytes(), stick.tobytes())
     if factors.get("key") == key:
         return factors["lu"]
+    lu = factors.get("lu")
+    if lu is not None:
+        dc = np.flatnonzero(comp != factors["comp"])
+        ds = np.flatnonzero(stick != factors["stick"])
+        if dc.size + ds.size <= HESSIAN_UPDATE:
+            U = keep @ np.hstack([m.cn[:, dc].toarray(), m.ct[:, ds].toarray()])
+            k = np.concatenate([np.where(comp[dc], m.kn[dc], -m.kn[dc]),
+                                np.where(stick[ds], m.kt[ds], -m.kt[ds])])
+            lu.update(U, U * k)
+            if not lu.singular:
+                factors.update(key=key, comp=comp.copy(), stick=stick.copy())
+                return lu
     H = m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT
-    lu = sparse_lu(sp.csc_matrix(keep @ H @ keep + sp.diags(reg)))
-    factors.update(key=key, lu=lu)
+    lu = LowRankLU(sp.csc_matrix(keep @ H @ keep + sp.diags(reg)), max_rank=HESSIAN_RANK, singular_rtol=0.0)
+    factors.update(key=key, lu=lu, comp=comp.copy(), stick=stick.copy())
     return lu
 
 
@@ -449,6 +473,8 @@ def _line_search(slope, t_max: float):
 
 
 NEWTON_REGULARISATION = 1e-12  # relative to the mean Kn: fixes the flat directions (rattlers)
+HESSIAN_RANK = 64  # total rank of the Newton Hessian's updates before it is factorised afresh
+HESSIAN_UPDATE = 16  # at most this many changed contacts are an update of the Newton Hessian
 MAX_SEAT_ROUNDS = 4  # rounds of _seated: a seated rattler pushed into an open contact
 POLISHABLE = 1e-9  # gradient, relative to the mean contact force, that the polish can finish from
 DIVERGED = 10.0  # displacements beyond this many mean radii: the linearised model has no minimum

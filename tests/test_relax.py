@@ -222,3 +222,35 @@ def test_the_polish_holds_a_disk_whose_contacts_all_slide(packing50):
     A, f0, st = relax_module._linear_system(model, status, sgn, dn, dt, du_pin=du_pin)
     du = spla.splu(A).solve(f_ext - f0)
     assert not relax_module._rotations_held(model, st, du, du_pin)
+
+
+def test_the_updated_newton_factor_solves_the_fresh_hessian(packing50):
+    """_hessian_lu carries its factor across changes of the stiff sets by rank-one
+    updates: after each change (a few contacts, then more than an update takes,
+    then back) it factors the Hessian assembled afresh from the sets, and
+    solves it as accurately as a fresh sparse LU does."""
+    import scipy.sparse as sp
+    from pwl.factor import sparse_lu
+    m = build_model(packing50)
+    free = np.ones(m.dofs.n_dof, dtype=bool)
+    keep = sp.diags(free.astype(float))
+    reg = np.where(free, relax_module.NEWTON_REGULARISATION * m.kn.mean(), 1.0)
+    rng = np.random.default_rng(6)
+    comp, stick = m.dn0 < 0, (m.dn0 < 0) & m.frictional
+    factors, ids = {}, []
+    for flips in (0, 1, 3, 7, relax_module.HESSIAN_UPDATE + 5, 2, 0):
+        for sets in (comp, stick):
+            sets[rng.choice(sets.size, size=flips, replace=False)] ^= True
+        lu = relax_module._hessian_lu(m, comp, stick, keep, reg, factors)
+        ids.append(id(lu))
+        H = (m.cn @ sp.diags(np.where(comp, m.kn, 0.0)) @ m.cnT
+             + m.ct @ sp.diags(np.where(stick, m.kt, 0.0)) @ m.ctT + sp.diags(reg))
+        # the factored matrix is this Hessian, and its solve has a backward error
+        # at rounding, as a fresh factorisation's (the flat directions, regularised
+        # at 1e-12, make the forward error of either up to 1e-5 of |x|)
+        assert abs(lu.matrix() - H).max() <= 1e-14 * abs(H).max()
+        b = rng.standard_normal(m.dofs.n_dof)
+        for x in (lu.solve(b), sparse_lu(sp.csc_matrix(H)).solve(b)):
+            assert np.abs(H @ x - b).max() <= 1e-14 * abs(H).max() * np.abs(x).max()
+    # updates keep the factor; a change beyond HESSIAN_UPDATE contacts factorises afresh
+    assert ids[1] == ids[2] == ids[3] == ids[0] and ids[4] != ids[3] and ids[5] == ids[4] == ids[6]
