@@ -250,10 +250,12 @@ def _second_cluster(model, closed, away):
 
 
 def test_carry_of_clusters_of_several_shapes_is_one_least_squares(model, rattler_tree):
-    """Clusters of different sizes (three disks on three rows, two on two) are
-    solved in separate stacks of padded blocks (:func:`pwl.rates._cluster_pinv`);
-    with lone rattlers beside them the result is still the one minimum-norm
-    least squares of all carried gaps, and every gap is shut."""
+    """Clusters of different sizes are solved in separate stacks of padded
+    blocks (:func:`pwl.rates._cluster_pinv`): here the three-disk tree and
+    the clusters that cutting off a second pair of disks leaves (padded
+    shapes 2 x 2, 4 x 8 and 32 x 32 on packing50).  With lone rattlers
+    beside them the result is still the one minimum-norm least squares of
+    all carried gaps, and every gap is shut."""
     closed, rattler, tree = rattler_tree
     p = model.packing
     first = {int(d) for a in tree for d in (p.contacts_i[a], p.contacts_j[a]) if rattler[d]}
