@@ -653,15 +653,17 @@ def _cluster_pinv(m: Model, disks: np.ndarray, label: np.ndarray, row_cluster: n
         mine = slot[row_c[e_row]] >= 0
         np.add.at(B, (slot[row_c[e_row[mine]]], r_pos[e_row[mine]], e_col[mine]), e_val[mine])
         P = np.linalg.pinv(B)  # (group, key[1], key[0])
-        # every (translation, row) pair of one cluster
+        # every (disk, row) pair of one cluster, read off the padded grid (its size is B's)
+        disk_at = np.full((group.size, key[1] // 2), -1)
         dk = np.flatnonzero(slot[cd_c] >= 0)
+        disk_at[slot[cd_c[dk]], cd_pos[dk]] = dk
+        row_at = np.full((group.size, key[0]), -1)
         rk = np.flatnonzero(slot[row_c] >= 0)
-        same = cd_c[dk][:, None] == row_c[rk][None, :]
-        di, ri = np.nonzero(same)
-        di, ri = dk[di], rk[ri]
-        s = slot[cd_c[di]]
+        row_at[slot[row_c[rk]], r_pos[rk]] = rk
+        s, p, r = np.nonzero((disk_at[:, :, None] >= 0) & (row_at[:, None, :] >= 0))
+        di, ri = disk_at[s, p], row_at[s, r]
         for comp in (0, 1):
-            out.append((dd[di] + comp, rows[ri], P[s, 2 * cd_pos[di] + comp, r_pos[ri]]))
+            out.append((dd[di] + comp, rows[ri], P[s, 2 * p + comp, r]))
     return tuple(np.concatenate(x) for x in zip(*out))
 
 
