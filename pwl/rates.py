@@ -459,24 +459,28 @@ class RateSolver:
         if a.size == 0:
             return np.zeros(0)
         q, M = self.lcp_data(a, s, direction)
+        return self._solve_slip(M, -q)
+
+    def _solve_slip(self, M: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``M xi = b``, shape (k,), for the slip rates (see :meth:`slip_rates`)."""
         if _surely_regular(M, self.pivot):
-            return np.linalg.solve(M, -q)  # what the test below decides too, without its SVD
+            return np.linalg.solve(M, b)  # what the test below decides too, without its SVD
         try:
             cond = np.linalg.cond(M)
         except np.linalg.LinAlgError:
             cond = np.inf
         if cond * self.pivot < 1.0:
-            return np.linalg.solve(M, -q)
+            return np.linalg.solve(M, b)
         warnings.warn(DegeneracyWarning("singular slip-rate capacitance (a free rotation): "
                                         "non-negative slip rates taken", *self.where, 1.0 / cond),
-                      stacklevel=2)
+                      stacklevel=3)
         # the slip rates of a free rotation are not unique; the forces are.  The
         # minimum-norm point can slide a contact backwards (xi < 0, Vs < 0), so a
         # non-negative solution is taken (the LCP that chose these sliders has one)
-        xi, residual = nnls(M, -q)
-        if residual <= self.pivot * max(1.0, float(np.abs(q).max())):
+        xi, residual = nnls(M, b)
+        if residual <= self.pivot * max(1.0, float(np.abs(b).max())):
             return xi
-        return np.linalg.lstsq(M, -q, rcond=1e-12)[0]
+        return np.linalg.lstsq(M, b, rcond=1e-12)[0]
 
     def carry(self, v: np.ndarray, carried: np.ndarray) -> np.ndarray:
         """Translate the dynamic rattlers with the contacts that push them (:func:`carry`).
@@ -500,11 +504,51 @@ class RateSolver:
 
     def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
         """Rates of the piece with the given statuses."""
-        m = self.model
         a = np.flatnonzero(status == SLIP)
         s = sgn[a]
         xi = self.slip_rates(a, s, direction)
-        v = self.velocities(a, s, xi, direction)
+        return self._rates_of(self.velocities(a, s, xi, direction), status, sgn, direction)
+
+    def response(self, status: np.ndarray, sgn: np.ndarray, force: np.ndarray) -> Rates:
+        """The piece's linear response to a force increment at a fixed load.
+
+        ``v`` solves the rate problem with ``force`` in place of
+        ``dir * gdot``: ``H_e v = force + sum_b s_b Kt_b ct_b xi_b`` with
+        the sliders' ``Vs = P . v`` balanced as in :meth:`slip_rates` (the
+        sliding set is kept, whatever the signs of ``xi``), so the contact
+        forces change by ``force`` and every slider stays on its cone to
+        first order.  ``force`` is taken as zero on the pinned dofs (dynamic
+        rattlers and free rotations carry no force) and, under strain
+        control, on the prescribed top wall (its row is the reaction).
+
+        Parameters
+        ----------
+        status, sgn : ndarray, shape (M,)
+            The statuses of the factor's closed set and the sliders' ``sgn Dt``.
+        force : ndarray, shape (n_dof,)
+
+        Returns
+        -------
+        Rates
+            The response (``direction`` 0): displacement ``v``, ``vn``,
+            ``vt`` and the spring changes ``ddt``, per unit of ``force``.
+        """
+        m = self.model
+        f = np.array(force, dtype=float)
+        f[sorted(self._pins)] = 0.0
+        if m.strain_controlled:
+            f[m.dofs.top] = 0.0
+        v = self.lu.solve(f)
+        a = np.flatnonzero(status == SLIP)
+        if a.size:
+            s = sgn[a]
+            xi = self._solve_slip(self.lcp_data(a, s, 1.0)[1], self.p_dot(a, s, v))  # -q = P . H_e^-1 f
+            v = v + self.lu.solve(m.ct[:, a] @ (s * m.kt[a] * xi))
+        return self._rates_of(v, status, sgn, 0.0)
+
+    def _rates_of(self, v: np.ndarray, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
+        """Rates from the velocities of the effective structure: the rattlers carried, ``ddt``."""
+        m = self.model
         carried = (status != OPEN) & ~self._effective
         if carried.any():
             v = self.carry(v, carried)

@@ -57,6 +57,19 @@ class Tolerances:
         this: a free rotation (issue 3, case 3).  Non-negative slip rates
         (NNLS) are then taken and a DegeneracyWarning names the event, the load
         and ``1 / cond(M)``.
+    rebalance : float
+        When the statuses an event takes change the contact force on a dof
+        by more than this times the mean contact force (a slider snapped
+        onto its cone, a contact opened, each within ``critical`` of its
+        threshold), the solver removes that force by the piece's own linear
+        response at the same load, and logs a ``rebalance`` row
+        (:func:`pwl.solver._rebalance`).  Without it a few such snaps on one
+        disk (after a relaxation, hundreds of contacts are critical) add up
+        past ``equilibrium``, which equals ``critical``.  It sits below the
+        round-off residual of a prepared packing (about 2e-11), so the
+        round-off of ordinary events (up to 7e-12 in the test packings and
+        at 1600 disks) leaves the path alone, and rebalances come after
+        relaxations, where they are needed.
     jump_step : float
         After a genuine instability the load is pushed by this times ``P0``
         before the relaxation to the new equilibrium (:mod:`pwl.relax`).
@@ -84,6 +97,7 @@ class Tolerances:
     rate: float = 1e-10
     event_tie: float = 1e-12
     pivot: float = 1e-10
+    rebalance: float = 1e-11
     jump_step: float = 1e-9
     refactor_rank: int = 64
     refactor_condition: float = 1e8

@@ -89,3 +89,22 @@ def main() -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def spread_sliders(model, status):
+    """Frictional closed contacts to make slide, at most one per disk, and
+    only between disks (or a disk and a wall) with three or more closed
+    frictional contacts each, so that sliding them opens no mechanism (a
+    free rotation, a disk on two contacts): shape (k,) contact indices."""
+    import numpy as np
+
+    p, used, out = model.packing, set(), []
+    rough = np.flatnonzero(model.frictional & (status != 0))
+    ends = np.concatenate([p.contacts_i[rough], p.contacts_j[rough][p.contacts_j[rough] >= 0]])
+    count = np.bincount(ends, minlength=p.n_disks)
+    for a in rough:
+        disks = [int(b) for b in (p.contacts_i[a], p.contacts_j[a]) if b >= 0]  # walls are negative
+        if not used & set(disks) and min(count[disks]) >= 3:
+            out.append(a)
+            used |= set(disks)
+    return np.array(out, dtype=int)

@@ -9,9 +9,12 @@ cluster of rattlers: it must keep every carried gap shut.
 import numpy as np
 import pytest
 
+from _packings import spread_sliders
+
 from pwl.contacts import Status, touching
 from pwl.model import build_model
 from pwl.rates import RateSolver, _CsrRows, _surely_regular, carry
+from pwl.tolerances import DEFAULT
 
 
 @pytest.fixture(scope="module")
@@ -299,3 +302,38 @@ def test_the_kept_carry_maps_give_the_carry_of_each_set(model, rattler_tree):
             v = rng.standard_normal(model.dofs.n_dof)
             assert np.array_equal(rs.carry(v, s), carry(model, rattler, v, s))
     assert len(rs._carry_ops) == _CARRY_OPERATORS
+
+
+@pytest.mark.parametrize("control", ["stress", "strain"])
+def test_the_response_changes_the_contact_forces_by_the_force(packing50, control):
+    """``RateSolver.response`` against the model's own matrices: the change
+    of ``c K D`` that its ``vn`` and ``ddt`` make is the force asked for, on
+    every dof but the pinned ones (and the prescribed top wall), with one
+    frictional contact per disk sliding, in both directions (their springs
+    follow the cone).  The force is of the size of the contact forces
+    themselves (a snap leaves ``critical`` times less); what is left must be
+    below ``rebalance`` times the force scale, which is what a rebalance
+    promises."""
+    model = build_model(packing50, control)
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    fr = spread_sliders(model, status)
+    status[fr] = Status.SLIP
+    sgn = np.ones(model.n_contacts)
+    sgn[fr[::2]] = -1.0
+    rs = RateSolver(model, status)
+    rng = np.random.default_rng(7)
+    f = rng.standard_normal(model.dofs.n_dof) * model.force_scale
+    r = rs.response(status, sgn, f)
+    closed = status != Status.OPEN
+    df = model.cn @ np.where(closed, model.kn * r.vn, 0.0) + model.ct @ np.where(closed, model.kt * r.ddt, 0.0)
+    free = np.ones(model.dofs.n_dof, dtype=bool)
+    free[sorted(rs._pins)] = False
+    if control == "strain":
+        free[model.dofs.top] = False
+        assert r.v[model.dofs.top] == 0.0
+    assert np.abs(df - f)[free].max() <= DEFAULT.rebalance * model.force_scale
+    assert np.abs(f[free]).max() > 1e2 * DEFAULT.rebalance * model.force_scale  # (there was something)
+    ratio = model.mu[fr] * model.kn[fr] / model.kt[fr]
+    assert np.allclose(r.ddt[fr], -ratio * sgn[fr] * r.vn[fr], rtol=0, atol=0)  # on the cone
+    vs = ratio * r.vn[fr] + sgn[fr] * r.vt[fr]
+    assert np.abs(vs).max() > 0  # the sliders slip in the response (it is not all-stick)
