@@ -13,8 +13,10 @@ calls :func:`_solve`, the one private solver.  The loop, in the order of
    dissipation exactly along the piece, and log the piece;
 4. **status/factor update** — at the event make every critical status
    consistent (:mod:`pwl.consistency`; open/close are rank-2 updates of the
-   factor), compute the next piece's rates and log one row per status
-   change with the paper's Eq. 30 beside the exact stiffness change.
+   factor), remove the force the new statuses added if it is more than
+   round-off (:func:`_rebalance`), compute the next piece's rates and log
+   one row per status change with the paper's Eq. 30 beside the exact
+   stiffness change.
 
 Every step either advances the load or resolves an event; a run of more
 than ``MAX_STALL`` consecutive events at the same load is an error naming
@@ -339,6 +341,43 @@ def _apply(ctx, s: State, res) -> State:
     return replace(s, status=res.status.astype(np.int8), sgn=res.sgn, dt=dt)
 
 
+def _rebalance(ctx, before: State, after: State):
+    """Remove the force the event's new statuses added; ``(state, rows)``.
+
+    Taking the consistent statuses moves contact forces by up to
+    ``Tolerances.critical`` (:func:`_apply`: a slider snapped onto its cone,
+    an opened contact's last force), and a few such steps on one disk can
+    add up past ``Tolerances.equilibrium``, which is the same number.  When
+    the largest change on a dof exceeds ``Tolerances.rebalance`` times the
+    mean contact force, the piece's own linear response to the opposite
+    force (:meth:`pwl.rates.RateSolver.response`, at the same load and with
+    the same statuses) takes it away, and the sliders are put on their cones
+    again.  The state moves by the order of the change over the stiffness;
+    the move is logged as one event-level ``rebalance`` row at the state
+    before it (as an ``instability`` row is), with the work the walls did
+    and ``released = W - dE`` added to ``dissipated`` (the slip of the
+    sliders, to first order), so the pieces and the energy balance chain
+    through it (``pwl verify``).
+    """
+    m = ctx.model
+    dn = m.dn0 + m.cnT @ after.u
+    df = m.contact_force(dn, after.dt, after.status != OPEN) - m.contact_force(dn, before.dt, before.status != OPEN)
+    if m.strain_controlled:
+        df[m.dofs.top] = 0.0  # the reaction of the prescribed wall
+    if not np.abs(df).max() > ctx.tol.rebalance * m.force_scale:
+        return after, []
+    fix = ctx.rs.response(after.status, after.sgn, -df)
+    u1 = after.u + fix.v
+    dt1 = _snap_sliding(m, m.dn0 + m.cnT @ u1, after.dt + fix.ddt, after.status, after.sgn)
+    s1 = replace(after, u=u1, dt=dt1)
+    work = float(0.5 * (ctx.applied(after) + ctx.applied(s1)) @ fix.v)
+    e0 = elastic_energy(m, dn, after.dt, after.status)
+    released = work - (elastic_energy(m, m.dn0 + m.cnT @ u1, dt1, after.status) - e0)
+    row = _base_row(ctx, after, "rebalance", "snap", None, float("nan"), float("nan"))
+    row.update(released=released)
+    return replace(s1, work=after.work + work, dissipated=after.dissipated + released), [row]
+
+
 def _next(ctx: _Context, s: State, rates: Rates):
     """Step 2: the exact travelled load to the next event."""
     m = ctx.model
@@ -365,9 +404,9 @@ def _event(ctx: _Context, s: State, pre: Rates, ev):
     jump_rows = []
     if not res.solved:
         s, res, jump_rows = _jump(ctx, s, pre, res, direction)
-    s_new = _apply(ctx, s, res)
+    s_new, fix_rows = _rebalance(ctx, s, _apply(ctx, s, res))
     post = ctx.rs.rates(s_new.status, s_new.sgn, direction)
-    rows = jump_rows + _change_rows(ctx, s, s_new, pre, post, ev, res)
+    rows = jump_rows + _change_rows(ctx, s, s_new, pre, post, ev, res) + fix_rows
     if ev.turning:
         rows.insert(0, _base_row(ctx, s_new, "reversal", "reversal", res, stiffness(m, pre, s.status),
                                  stiffness(m, post, s_new.status)))

@@ -39,9 +39,10 @@ statuses; the logs are read back as text.  The checks, in this order:
     the first piece and ``elastic_energy1`` of the checkpoint's last piece
     within :data:`ENERGY_MATCH` (relative); the checkpoint's ``work`` and
     ``dissipated`` equal that piece's, bit for bit, unless a jump (an
-    ``instability`` row) came between them: then ``E_ck = E1 + dW - dD``
-    and ``dD`` is the ``released`` energy logged.  The balance counts a
-    jump's released energy as dissipated, as the solver does.
+    ``instability`` row) or a ``rebalance`` came between them: then
+    ``E_ck = E1 + dW - dD`` and ``dD`` is the ``released`` energy logged.
+    The balance counts their released energy as dissipated, as the solver
+    does.
 ``eq30``
     Every ``stick_to_slip`` row has ``dk_eq30 = -Kt vt vs sgn_dt`` (Eq. 30,
     ``Kt`` of the model for the row's contact) and every row with a ``vs``
@@ -53,8 +54,9 @@ statuses; the logs are read back as text.  The checks, in this order:
     every row has that many fields, its ``index`` is its row number, every
     numeric field parses, the required ones are present; the pieces chain
     (``dsig1``, ``gamma1`` of row k equal ``dsig0``, ``gamma0`` of row k+1
-    bit for bit, except where an ``instability`` row logged at that
-    ``dsig, gamma`` says the packing jumped), segments and event numbers never decrease, kinds and
+    bit for bit, except where an ``instability`` or ``rebalance`` row
+    logged at that ``dsig, gamma`` says the packing moved at a fixed
+    load), segments and event numbers never decrease, kinds and
     causes are known, ``contact, i, j`` name the model's contact, and the
     logs hold at least the rows the checkpoint counts.
 
@@ -90,8 +92,12 @@ ENERGY_MATCH = 1e-12
 ROW_MATCH = 1e-12
 
 EVENT_KINDS = ("stick_to_slip", "slip_to_stick", "slip_reversal", "open", "close", "reversal",
-               "instability", "failure")
-EVENT_CAUSES = ("crossing", "pivot", "reversal", "jump")
+               "instability", "rebalance", "failure")
+
+#: Event-level rows after which the state moved at a fixed load: the pieces
+#: may break there, and their ``released`` counts as dissipated.
+_MOVES = ("instability", "rebalance")
+EVENT_CAUSES = ("crossing", "pivot", "reversal", "jump", "snap")
 
 _FIX = "give the directory written by pwl run -o"
 _DAMAGED = "the run directory is damaged: re-run it, or resume from an intact copy"
@@ -403,23 +409,23 @@ def _check_energy_balance(run: _Run, tol: Tolerances):
 
 
 def _released_since(run: _Run, k: int) -> float:
-    """Sum of ``released`` of the instability rows logged after piece row k, up to the checkpoint."""
+    """Sum of ``released`` of the instability and rebalance rows logged after piece row k, up to the checkpoint."""
     ev, pc = run.events, run.pieces
     end = (_bits(pc.num("dsig1"))[k], _bits(pc.num("gamma1"))[k])
     d, g = _bits(ev.num("dsig")), _bits(ev.num("gamma"))
     n = min(len(ev), int(run.scalars["n_events_rows"]))
     start = next((r for r in range(n) if (d[r], g[r]) == end), n)
     kinds, rel = ev.text("kind"), ev.num("released")
-    return float(sum(rel[r] for r in range(start, n) if kinds[r] == "instability"))
+    return float(sum(rel[r] for r in range(start, n) if kinds[r] in _MOVES))
 
 
 def _checkpoint_energy(run: _Run, e_ck: float, w, d, e1) -> list:
     """The checkpoint's recomputed energy, work and dissipation against its last piece row.
 
-    Between the two only jumps (instability rows) change the state: they add
-    their work to ``work`` and their released energy to ``dissipated``, so
-    ``E_ck = E1 + dW - dD`` and ``dD`` is the sum of the ``released`` logged;
-    without a jump both differences are zero, bit for bit.
+    Between the two only jumps (instability rows) and rebalances change
+    the state: they add their work to ``work`` and their released energy to
+    ``dissipated``, so ``E_ck = E1 + dW - dD`` and ``dD`` is the sum of the
+    ``released`` logged; without them both differences are zero, bit for bit.
     """
     sc, k = run.scalars, _piece_row_at_checkpoint(run)
     if k is None:
@@ -511,17 +517,18 @@ def _bits(x: np.ndarray) -> np.ndarray:
 
 
 def _instability_ends(ev: _Log) -> set:
-    """``(dsig, gamma)`` bit pairs of the logged instabilities (the state the jump left)."""
+    """``(dsig, gamma)`` bit pairs of the logged instabilities and rebalances (the state each left)."""
     kinds = ev.text("kind")
     d, g = _bits(ev.num("dsig")), _bits(ev.num("gamma"))
-    return {(int(d[r]), int(g[r])) for r in range(len(ev)) if kinds[r] == "instability"}
+    return {(int(d[r]), int(g[r])) for r in range(len(ev)) if kinds[r] in _MOVES}
 
 
 def _chain(pc: _Log, ev: _Log) -> list:
     """dsig1/gamma1 of row k equal dsig0/gamma0 of row k+1 bit for bit; segments never decrease.
 
-    The chain may break only where an ``instability`` row was logged at the
-    end of row k (a jump moves the state to a new equilibrium).
+    The chain may break only where an ``instability`` or ``rebalance`` row
+    was logged at the end of row k (a jump moves the state to a new
+    equilibrium, a rebalance removes the force a status change added).
     """
     d1, g1 = _bits(pc.num("dsig1")), _bits(pc.num("gamma1"))
     d0, g0 = _bits(pc.num("dsig0")), _bits(pc.num("gamma0"))

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from _packings import prepared
+from _packings import prepared, spread_sliders
 from pwl.contacts import Status
 from pwl.model import build_model
+from pwl.observables import gamma as gamma_of
 from pwl.protocol import sine, turning_points
 from pwl.runner import resume, run
 from pwl.solver import RunOptions
@@ -237,3 +238,44 @@ def test_gv_links_vksv_and_k_on_every_piece(run50):
     result = run50[0]
     for row in result.pieces:
         assert row["vksv"] == pytest.approx(row["gv"] * row["k"], rel=1e-9)
+
+
+def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
+    """Three sticking contacts of the prepared packing are made to slide, so
+    their springs snap onto the cone (:func:`pwl.solver._apply`'s step, here
+    a force change of the order of the contact forces, far more than the
+    ``critical`` an event allows).  The rebalance must leave the prepared
+    residual (no more than ``rebalance`` added), the sliders on their cones,
+    the load where it was, and log one ``rebalance`` row at the state before
+    it whose ``released`` is what the energies and the walls' work say."""
+    from dataclasses import replace
+
+    from pwl.observables import elastic_energy, equilibrium_residual
+    from pwl.solver import _Context, _rebalance, _snap_sliding, initial_state
+
+    model = build_model(packing50)
+    protocol = sine(0.2 * packing50.pressure, 1)
+    ctx = _Context(model, protocol, RunOptions(), sink=None)
+    s = initial_state(model, protocol)
+    ctx.refresh(s)
+    dn = model.dn0 + model.cnT @ s.u
+    a = spread_sliders(model, s.status)[:3]
+    status, sgn = s.status.copy(), s.sgn.copy()
+    status[a] = Status.SLIP
+    snapped = replace(s, status=status, sgn=sgn, dt=_snap_sliding(model, dn, s.dt, status, sgn))
+    res0 = equilibrium_residual(model, dn, s.dt, s.status, s.dsig)
+    assert equilibrium_residual(model, dn, snapped.dt, status, s.dsig) > 1e3 * DEFAULT.equilibrium
+    fixed, rows = _rebalance(ctx, s, snapped)
+    dn1 = model.dn0 + model.cnT @ fixed.u
+    assert equilibrium_residual(model, dn1, fixed.dt, status, s.dsig) <= res0 + DEFAULT.rebalance
+    fn, ft = -model.kn[a] * dn1[a], -model.kt[a] * fixed.dt[a]
+    assert np.allclose(ft, -sgn[a] * model.mu[a] * fn, rtol=1e-14, atol=0)
+    assert fixed.dsig == s.dsig and not np.array_equal(fixed.u, s.u)
+    assert [r["kind"] for r in rows] == ["rebalance"] and rows[0]["cause"] == "snap"
+    assert rows[0]["gamma"] == gamma_of(model, s.u) and rows[0]["dsig"] == s.dsig
+    du = fixed.u - s.u
+    work = model.external_force(s.dsig) @ du  # the load stays: work = f_ext . du
+    de = elastic_energy(model, dn1, fixed.dt, status) - elastic_energy(model, dn, snapped.dt, status)
+    assert fixed.work - s.work == pytest.approx(work, rel=1e-12)
+    assert rows[0]["released"] == pytest.approx(work - de, rel=1e-9, abs=1e-12 * abs(de))
+    assert fixed.dissipated - s.dissipated == rows[0]["released"]

@@ -5,6 +5,7 @@ works on a copy of its directory and changes exactly one thing.
 """
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ import pwl.runner
 from pwl.cli import main
 from pwl.errors import PwlInputError
 from pwl.solver import RunOptions
+from pwl.tolerances import Tolerances
 from pwl.verify import CHECKS, verify_run
 
 NAMES = [name for name, _ in CHECKS]
@@ -228,6 +230,89 @@ def test_a_killed_run_and_its_resume_verify(packing40, tmp_path):
     sc = json.loads((d / "checkpoint.json").read_text())
     rows = len((d / "pieces.csv").read_text().splitlines()) - 1
     assert 0 < sc["n_piece_rows"] < rows
+    report = verify_run(d)
+    assert report.ok, report.first_failure
+    pwl.runner.resume(d)
+    report = verify_run(d)
+    assert report.ok, report.first_failure
+
+
+@pytest.fixture(scope="module")
+def packing50_5():
+    return prepared(50, seed=5)
+
+
+REBALANCE_ALWAYS = RunOptions(tolerances=Tolerances(rebalance=0.0))
+
+
+def _table(path):
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    return [dict(zip(header, line.split(","))) for line in lines[1:]]
+
+
+@pytest.fixture(scope="module")
+def rebalanced(packing50_5, tmp_path_factory):
+    """A run with ``Tolerances.rebalance = 0``: every event whose new
+    statuses move a force at all is rebalanced (the default leaves round-off
+    alone), 17 events on this packing, 8 of which move ``gamma``."""
+    d = tmp_path_factory.mktemp("verify") / "rebalanced"
+    pwl.runner.run(packing50_5, pwl.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
+                   options=REBALANCE_ALWAYS)
+    return d
+
+
+def test_rebalances_chain_through_the_logs(rebalanced, tmp_path):
+    """A run with rebalance rows verifies; its pieces break exactly there,
+    and without those rows the chain check fails (or, where a rebalance sat
+    between the last piece and the checkpoint, the energy check)."""
+    report = verify_run(rebalanced)
+    assert report.ok, report.first_failure
+    moved = [r for r in _table(rebalanced / "events.csv") if r["kind"] == "rebalance"]
+    assert len(moved) >= 3 and all(r["cause"] == "snap" and r["contact"] == "-1" for r in moved)
+    pr = _table(rebalanced / "pieces.csv")
+    breaks = [k for k in range(len(pr) - 1) if pr[k]["gamma1"] != pr[k + 1]["gamma0"]]
+    ends = {(r["dsig"], r["gamma"]) for r in moved}
+    assert breaks and all((pr[k]["dsig1"], pr[k]["gamma1"]) in ends for k in breaks)
+    d = tmp_path / "run"
+    shutil.copytree(rebalanced, d)
+
+    def drop(header, rows):
+        k = header.index("kind")
+        kept = [r for r in rows if r[k] != "rebalance"]
+        for n, r in enumerate(kept):
+            r[0] = str(n)
+        return kept
+
+    _edit_csv(d / "events.csv", drop)
+    sc = json.loads((d / "checkpoint.json").read_text())
+    sc["n_events_rows"] -= sum(int(r["index"]) < sc["n_events_rows"] for r in moved)
+    (d / "checkpoint.json").write_text(json.dumps(sc))
+    status = {n: ok for n, ok, _ in verify_run(d).checks}
+    assert not status["logs"]
+
+
+def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, rebalanced, tmp_path):
+    """A run killed right after a rebalance that moved ``gamma`` (so its
+    checkpoint's state is the rebalanced one, beyond the last piece row)
+    verifies, and so does its resume."""
+    d = tmp_path / "killed"
+    pr = _table(rebalanced / "pieces.csv")
+    ends = {(pr[k]["dsig1"], pr[k]["gamma1"]) for k in range(len(pr) - 1) if pr[k]["gamma1"] != pr[k + 1]["gamma0"]}
+    first = next(int(r["event"]) for r in _table(rebalanced / "events.csv")
+                 if r["kind"] == "rebalance" and (r["dsig"], r["gamma"]) in ends)
+
+    def progress(state):  # (called before the event's checkpoint)
+        if state.n_events == first + 2:
+            raise _Kill
+
+    with pytest.raises(_Kill):
+        pwl.runner.run(packing50_5, pwl.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
+                       options=replace(REBALANCE_ALWAYS, checkpoint_every=1), progress=progress)
+    sc = json.loads((d / "checkpoint.json").read_text())
+    assert sc["n_events"] == first + 1
+    last = _table(d / "events.csv")[sc["n_events_rows"] - 1]
+    assert last["kind"] == "rebalance" and int(last["event"]) == first
     report = verify_run(d)
     assert report.ok, report.first_failure
     pwl.runner.resume(d)
