@@ -155,6 +155,8 @@ class _Context:
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
         self._vksv_memo: list = []  # [(rates, status, value)], the last two
+        #: the largest |entry| of c: a contact force change moves no dof by more than this times it
+        self.arm = float(max(np.abs(model.cn.data).max(initial=0.0), np.abs(model.ct.data).max(initial=0.0)))
 
     def vksv(self, rates: Rates, status: np.ndarray) -> float:
         """:func:`~pwl.observables.vksv` of a piece, kept for the last two
@@ -359,12 +361,17 @@ def _rebalance(ctx, before: State, after: State):
     sliders, to first order), so the pieces and the energy balance chain
     through it (``pwl verify``).
     """
-    m = ctx.model
+    m, limit = ctx.model, ctx.tol.rebalance * ctx.model.force_scale
     dn = m.dn0 + m.cnT @ after.u
-    df = m.contact_force(dn, after.dt, after.status != OPEN) - m.contact_force(dn, before.dt, before.status != OPEN)
+    c0, c1 = before.status != OPEN, after.status != OPEN
+    dfn = np.where(c1, m.kn * dn, 0.0) - np.where(c0, m.kn * dn, 0.0)
+    dft = np.where(c1, m.kt * after.dt, 0.0) - np.where(c0, m.kt * before.dt, 0.0)
+    if ctx.arm * (np.abs(dfn).sum() + np.abs(dft).sum()) <= limit:
+        return after, []  # no dof can have more (the usual case: round-off)
+    df = m.cn @ dfn + m.ct @ dft
     if m.strain_controlled:
         df[m.dofs.top] = 0.0  # the reaction of the prescribed wall
-    if not np.abs(df).max() > ctx.tol.rebalance * m.force_scale:
+    if not np.abs(df).max() > limit:
         return after, []
     fix = ctx.rs.response(after.status, after.sgn, -df)
     u1 = after.u + fix.v
