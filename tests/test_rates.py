@@ -1,19 +1,20 @@
 """Shortcuts of pwl.rates give the very numbers of the plain computation.
 
 The rate solver forms only the rows of ``cn^T Z`` the LCP needs, screens the
-slip-rate capacitance with a Frobenius bound before an SVD and keeps its last
+slip-rate capacitance with a condition estimate before an SVD and keeps its last
 carry; each is checked here against the computation it replaces, bit for bit
 (the event logs of a run must not change).  The carry itself is checked on a
 cluster of rattlers: it must keep every carried gap shut.
 """
 import numpy as np
 import pytest
+from scipy.linalg import lapack
 
 from _packings import spread_sliders
 
 from pwl.contacts import Status, touching
 from pwl.model import build_model
-from pwl.rates import RateSolver, _CsrRows, _surely_regular, carry
+from pwl.rates import RateSolver, _CsrRows, _regular_lu, _surely_regular, carry
 from pwl.tolerances import DEFAULT
 
 
@@ -124,16 +125,25 @@ def test_carried_solves_equal_fresh_solves_after_updates(model):
         assert np.abs(rs.z(int(b)) - zf).max() <= 1e-10 * max(np.abs(zf).max(), 1e-300)
 
 
-def test_the_frobenius_screen_never_contradicts_the_condition_number():
+@pytest.mark.parametrize("k", [30, 300])
+def test_the_condition_screen_never_contradicts_the_condition_number(k):
+    """Whatever the screen decides regular the SVD's condition number does
+    too, from nearly dependent columns (1e-14) to well conditioned ones; its
+    LU solves the system."""
     rng = np.random.default_rng(1)
     pivot = 1e-10
     decided = []
     for scale in (1e-14, 1e-11, 1e-9, 1e-6, 1e-3, 1.0):
-        M = np.eye(30) + rng.standard_normal((30, 30)) / 30
-        M[:, 0] = M[:, 1] + scale * rng.standard_normal(30)  # nearly dependent columns
-        decided.append(_surely_regular(M, pivot))
-        if decided[-1]:
+        M = np.eye(k) + rng.standard_normal((k, k)) / k
+        M[:, 0] = M[:, 1] + scale * rng.standard_normal(k)  # nearly dependent columns
+        lu = _regular_lu(M, pivot)
+        decided.append(lu is not None)
+        assert decided[-1] == _surely_regular(M, pivot)
+        if lu is not None:
             assert np.linalg.cond(M) * pivot < 1.0
+            b = rng.standard_normal(k)
+            x = lapack.dgetrs(lu[0], lu[1], b)[0]
+            assert np.abs(M @ x - b).max() <= 1e-12 * np.linalg.cond(M) * np.abs(b).max()
     assert decided[0] is False and decided[-1] is True
     assert _surely_regular(np.eye(4), pivot)
     assert not _surely_regular(np.zeros((3, 3)), pivot)
