@@ -27,7 +27,9 @@ open), so a disk inconsistent both open and closed when flipped alone
 (case 4) is resolved when a joint consistent set exists.  Beyond
 ``MAX_APEX_ENUMERATION`` apex contacts the search first flips the
 inconsistent ones (an active-set iteration on the normal statuses), and it
-tries at most ``MAX_ASSIGNMENTS`` assignments.  Apex contacts of disks that
+tries at most ``MAX_ASSIGNMENTS`` assignments, and no more once
+``MAX_LCP_FAILURES`` in a row had a friction LCP without a solution (the
+event is then an instability).  Apex contacts of disks that
 stay rattlers whatever the assignment (:func:`_local`) change no rate and no
 ``H_e``: they are not enumerated but set from the rates of each try.
 
@@ -62,6 +64,12 @@ MAX_APEX_ENUMERATION = 8
 MAX_APEX_FLIPS = 200
 MAX_CARRY_ROUNDS = 4  # rattler-pushes-rattler rounds of _decide_local
 MAX_ASSIGNMENTS = 300  # normal assignments tried per event at most (2^8 = 256 fit)
+#: Beyond ``MAX_APEX_ENUMERATION`` apex contacts the search stops after this many
+#: assignments in a row whose friction LCP itself has no solution that pivoting
+#: or Lemke finds.  Each such try is a rank update and a Lemke run to a ray (at
+#: 10^4 disks k = 860: about a second); in a 6400-disk cycle no event that was
+#: solved needed more than 18 assignments, and the one that was not tried 232.
+MAX_LCP_FAILURES = 32
 
 
 @dataclass(frozen=True)
@@ -152,7 +160,8 @@ def _search(apex: np.ndarray, natural: np.ndarray, feedback: dict):
     contacts; beyond, flips of the inconsistent ones first (:func:`_flips`),
     then Hamming distance 2 at most.  :func:`resolve` stops after
     ``MAX_ASSIGNMENTS`` of them (many simultaneous apex contacts: each try is
-    a rank update and a friction LCP) and then reports no consistent set.
+    a rank update and a friction LCP), or after ``MAX_LCP_FAILURES`` tries in
+    a row whose friction LCP failed, and then reports no consistent set.
 
     The flip phase is the active-set iteration of the normal statuses:
     ``feedback["bad"]`` (set by the caller after each try) marks the apex
@@ -314,12 +323,16 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     critical = np.union1d(fric, apex)
     local = _local(model, status, apex)
     pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
-    feedback = {}
+    feedback, failed_lcps = {}, 0
+    many = int((~local).sum()) > MAX_APEX_ENUMERATION
     for coupled in itertools.islice(_search(apex[~local], natural[~local], feedback), MAX_ASSIGNMENTS):
         key = coupled.tobytes()
         if key in bad_of:  # tried already (and inconsistent)
             feedback["bad"] = bad_of[key]
             continue
+        if many and failed_lcps >= MAX_LCP_FAILURES:
+            reason = f"{reason}; the friction LCP failed for {failed_lcps} normal assignments in a row"
+            break
         tried += 1
         apex_closed = natural.copy()
         apex_closed[~local] = coupled
@@ -328,6 +341,8 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
                                                apex_closed, direction, tol, local)
         feedback["bad"] = bad_of[key] = None if bad is None else bad[~local]
         pivots += res.pivots if res is not None else 0
+        if res is not None:  # (None: rejected before the LCP, which counts neither way)
+            failed_lcps = failed_lcps + 1 if not res.solved else 0
         reason = why or reason
         if found is not None:
             method = res.method if (fric.size or apex.size) else "trivial"

@@ -1,0 +1,69 @@
+"""pwl.consistency's search over the normal assignments of the apex contacts.
+
+The statuses it finds are checked against a dense solve of Eq. 17 at every
+event in tests/test_solver.py and on the hand-built cases of
+tests/test_cases.py; here, how long the search goes on when no assignment's
+friction LCP has a solution.
+"""
+import numpy as np
+
+import pwl.consistency as consistency
+from pwl.contacts import Status
+from pwl.events import forces
+from pwl.lcp import LCPResult
+from pwl.model import build_model
+from pwl.rates import Rates, RateSolver
+from pwl.tolerances import DEFAULT
+
+
+def _failing_search(packing, n_apex, monkeypatch):
+    """resolve() at the prepared state with ``n_apex`` contacts made apex (an
+    ``open`` trigger each), every friction LCP failing: the tries made."""
+    model = build_model(packing)
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
+    sgn = np.ones(model.n_contacts)
+    rs = RateSolver(model, status)
+    zero = np.zeros(model.n_contacts)
+    f = forces(model, np.zeros(model.dofs.n_dof), model.dt0, status,
+               Rates(np.zeros(model.dofs.n_dof), zero, zero, zero, 1.0))
+    p = model.packing
+    inner = np.flatnonzero((status != Status.OPEN) & (p.contacts_j >= 0))
+    disks, picked = set(), []
+    for a in inner:  # contacts of distinct disks, so none of them is local to a rattler
+        ends = {int(p.contacts_i[a]), int(p.contacts_j[a])}
+        if not ends & disks:
+            picked.append(int(a))
+            disks |= ends
+        if len(picked) == n_apex:
+            break
+    tries = []
+    failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
+
+    def lcp_fails(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
+        tries.append(apex_closed.copy())
+        return None, failed, "ray", None
+
+    monkeypatch.setattr(consistency, "_try_assignment", lcp_fails)
+    res = consistency.resolve(model, rs, f, status, sgn, [(a, "open") for a in picked], 1.0, DEFAULT)
+    assert not res.solved and res.assignments == len(tries)
+    assert (~consistency._local(model, status, res.apex)).sum() == n_apex
+    return tries, res
+
+
+def test_many_apex_contacts_stop_after_the_lcp_failures_in_a_row(packing50, monkeypatch):
+    """Beyond MAX_APEX_ENUMERATION apex contacts, MAX_LCP_FAILURES failed
+    friction LCPs in a row end the search (without the rule: MAX_ASSIGNMENTS)."""
+    n = consistency.MAX_APEX_ENUMERATION + 4
+    tries, res = _failing_search(packing50, n, monkeypatch)
+    assert len(tries) == consistency.MAX_LCP_FAILURES
+    assert len({t.tobytes() for t in tries}) == len(tries)  # distinct assignments
+    assert "in a row" in res.reason
+
+
+def test_few_apex_contacts_are_enumerated_in_full(packing50, monkeypatch):
+    """Up to MAX_APEX_ENUMERATION apex contacts every assignment is tried,
+    failed LCPs or not: 2^n of them."""
+    n = 6
+    assert 2 ** n > consistency.MAX_LCP_FAILURES
+    tries, _ = _failing_search(packing50, n, monkeypatch)
+    assert len(tries) == 2 ** n
