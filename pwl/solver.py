@@ -45,7 +45,7 @@ from .model import Model
 from .observables import (dgamma, elastic_energy, equilibrium_residual, gamma, piece_dissipation,
                           piece_work, stiffness, vksv)
 from .protocol import Protocol
-from .rates import Rates, RateSolver
+from .rates import Rates, RateSolver, carry
 from .relax import relax
 from .tolerances import DEFAULT, Tolerances
 
@@ -343,7 +343,7 @@ def _apply(ctx, s: State, res) -> State:
     return replace(s, status=res.status.astype(np.int8), sgn=res.sgn, dt=dt)
 
 
-def _rebalance(ctx, before: State, after: State):
+def _rebalance(ctx, before: State | None, after: State):
     """Remove the force the event's new statuses added; ``(state, rows)``.
 
     Taking the consistent statuses moves contact forces by up to
@@ -360,29 +360,68 @@ def _rebalance(ctx, before: State, after: State):
     and ``released = W - dE`` added to ``dissipated`` (the slip of the
     sliders, to first order), so the pieces and the energy balance chain
     through it (``pwl verify``).
+
+    The dynamic rattlers cannot take a force (their dofs are pinned in
+    ``H_e``): they are seated instead, translated until their carried
+    contacts' gaps are zero (:func:`pwl.rates.carry` with ``offset = dn0``,
+    as :func:`pwl.relax` seats them), and those contacts' springs reset, so
+    that they carry nothing.
+
+    ``before = None`` (after a jump, :func:`_jump`) removes the whole
+    residual ``c K D - f_ext`` instead: the relaxation's end state is an
+    equilibrium only up to what the consistency step after it changed.  At
+    6400 disks a disk that became a rattler there was left pressed on the
+    left wall by 9.8e-10 of the mean force, the run's largest residual.
     """
-    m, limit = ctx.model, ctx.tol.rebalance * ctx.model.force_scale
-    dn = m.dn0 + m.cnT @ after.u
-    c0, c1 = before.status != OPEN, after.status != OPEN
-    dfn = np.where(c1, m.kn * dn, 0.0) - np.where(c0, m.kn * dn, 0.0)
-    dft = np.where(c1, m.kt * after.dt, 0.0) - np.where(c0, m.kt * before.dt, 0.0)
-    if ctx.arm * (np.abs(dfn).sum() + np.abs(dft).sum()) <= limit:
-        return after, []  # no dof can have more (the usual case: round-off)
-    df = m.cn @ dfn + m.ct @ dft
+    m = ctx.model
+    df = _force_added(ctx, before, after)
+    if df is None:
+        return after, []
+    seated = _seated(ctx, after)
+    closed = after.status != OPEN
+    dn, dn_s = m.dn0 + m.cnT @ after.u, m.dn0 + m.cnT @ seated.u
+    df += m.contact_force(dn_s, seated.dt, closed) - m.contact_force(dn, after.dt, closed)
     if m.strain_controlled:
         df[m.dofs.top] = 0.0  # the reaction of the prescribed wall
-    if not np.abs(df).max() > limit:
-        return after, []
     fix = ctx.rs.response(after.status, after.sgn, -df)
-    u1 = after.u + fix.v
-    dt1 = _snap_sliding(m, m.dn0 + m.cnT @ u1, after.dt + fix.ddt, after.status, after.sgn)
+    u1 = seated.u + fix.v
+    dt1 = _snap_sliding(m, m.dn0 + m.cnT @ u1, seated.dt + fix.ddt, after.status, after.sgn)
     s1 = replace(after, u=u1, dt=dt1)
-    work = float(0.5 * (ctx.applied(after) + ctx.applied(s1)) @ fix.v)
+    work = float(0.5 * (ctx.applied(after) + ctx.applied(s1)) @ (u1 - after.u))
     e0 = elastic_energy(m, dn, after.dt, after.status)
     released = work - (elastic_energy(m, m.dn0 + m.cnT @ u1, dt1, after.status) - e0)
     row = _base_row(ctx, after, "rebalance", "snap", None, float("nan"), float("nan"))
     row.update(released=released)
     return replace(s1, work=after.work + work, dissipated=after.dissipated + released), [row]
+
+
+def _force_added(ctx, before: State | None, after: State):
+    """The force on the dofs that :func:`_rebalance` removes, shape (n_dof,),
+    or None when it is within ``Tolerances.rebalance`` (see there)."""
+    m, limit = ctx.model, ctx.tol.rebalance * ctx.model.force_scale
+    dn = m.dn0 + m.cnT @ after.u
+    if before is None:
+        df = m.contact_force(dn, after.dt, after.status != OPEN) - ctx.applied(after)
+    else:
+        c0, c1 = before.status != OPEN, after.status != OPEN
+        dfn = np.where(c1, m.kn * dn, 0.0) - np.where(c0, m.kn * dn, 0.0)
+        dft = np.where(c1, m.kt * after.dt, 0.0) - np.where(c0, m.kt * before.dt, 0.0)
+        if ctx.arm * (np.abs(dfn).sum() + np.abs(dft).sum()) <= limit:
+            return None  # no dof can have more (the usual case: round-off)
+        df = m.cn @ dfn + m.ct @ dft
+    if m.strain_controlled:
+        df[m.dofs.top] = 0.0  # the reaction of the prescribed wall
+    return df if np.abs(df).max() > limit else None
+
+
+def _seated(ctx, s: State) -> State:
+    """The dynamic rattlers translated onto their carried contacts (gaps zero,
+    :func:`pwl.rates.carry` with ``offset = dn0``), those springs reset."""
+    carried = (s.status != OPEN) & ~ctx.rs.effective
+    if not carried.any():
+        return s
+    u = carry(ctx.model, ctx.rs.rattler, s.u, carried, offset=ctx.model.dn0)
+    return replace(s, u=u, dt=np.where(carried, 0.0, s.dt))
 
 
 def _next(ctx: _Context, s: State, rates: Rates):
@@ -411,7 +450,7 @@ def _event(ctx: _Context, s: State, pre: Rates, ev):
     jump_rows = []
     if not res.solved:
         s, res, jump_rows = _jump(ctx, s, pre, res, direction)
-    s_new, fix_rows = _rebalance(ctx, s, _apply(ctx, s, res))
+    s_new, fix_rows = _rebalance(ctx, None if jump_rows else s, _apply(ctx, s, res))
     post = ctx.rs.rates(s_new.status, s_new.sgn, direction)
     rows = jump_rows + _change_rows(ctx, s, s_new, pre, post, ev, res) + fix_rows
     if ev.turning:

@@ -63,13 +63,15 @@ class Tolerances:
         onto its cone, a contact opened, each within ``critical`` of its
         threshold), the solver removes that force by the piece's own linear
         response at the same load, and logs a ``rebalance`` row
-        (:func:`pwl.solver._rebalance`).  Without it a few such snaps on one
+        (:func:`pwl.solver._rebalance`); after a relaxation, the whole
+        residual its end state has.  Without it a few such snaps on one
         disk (after a relaxation, hundreds of contacts are critical) add up
         past ``equilibrium``, which equals ``critical``.  It sits below the
         round-off residual of a prepared packing (about 2e-11), so the
         round-off of ordinary events (up to 7e-12 in the test packings and
-        at 1600 disks) leaves the path alone, and rebalances come after
-        relaxations, where they are needed.
+        at 1600 disks) leaves the path alone; rebalances come where many
+        contacts are within ``critical``: after relaxations, and 15 or 16
+        in a 1.25-cycle run of 6400 disks.
     jump_step : float
         After a genuine instability the load is pushed by this times ``P0``
         before the relaxation to the new equilibrium (:mod:`pwl.relax`).

@@ -19,6 +19,7 @@ from _packings import prepared, spread_sliders
 from pwl.contacts import Status
 from pwl.model import build_model
 from pwl.observables import gamma as gamma_of
+from pwl.rates import carry
 from pwl.protocol import sine, turning_points
 from pwl.runner import resume, run
 from pwl.solver import RunOptions
@@ -279,3 +280,68 @@ def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
     assert fixed.work - s.work == pytest.approx(work, rel=1e-12)
     assert rows[0]["released"] == pytest.approx(work - de, rel=1e-9, abs=1e-12 * abs(de))
     assert fixed.dissipated - s.dissipated == rows[0]["released"]
+
+
+def test_after_a_jump_a_rebalance_takes_away_the_whole_residual(packing50):
+    """A relaxation's end state is balanced only to the seating of its
+    rattlers (about 1e-9 of the mean force); ``_rebalance(ctx, None, s)``
+    removes the whole residual, the prepared packing's round-off with it,
+    down to ``rebalance``, with three contacts sliding on their cones."""
+    from dataclasses import replace
+
+    from pwl.observables import equilibrium_residual
+    from pwl.solver import _Context, _rebalance, _snap_sliding, initial_state
+
+    model = build_model(packing50)
+    protocol = sine(0.2 * packing50.pressure, 1)
+    ctx = _Context(model, protocol, RunOptions(), sink=None)
+    s = initial_state(model, protocol)
+    status = s.status.copy()
+    a = spread_sliders(model, status)[:3]
+    status[a] = Status.SLIP
+    ctx.refresh(replace(s, status=status))
+    rng = np.random.default_rng(3)
+    u = s.u + 1e-9 * model.force_scale / model.kn.mean() * rng.standard_normal(model.dofs.n_dof)
+    dn = model.dn0 + model.cnT @ u
+    jumped = replace(s, u=u, status=status, dt=_snap_sliding(model, dn, s.dt, status, s.sgn))
+    before = equilibrium_residual(model, dn, jumped.dt, status, s.dsig)
+    assert before > 1e2 * DEFAULT.rebalance
+    fixed, rows = _rebalance(ctx, None, jumped)
+    dn1 = model.dn0 + model.cnT @ fixed.u
+    assert equilibrium_residual(model, dn1, fixed.dt, status, s.dsig) <= DEFAULT.rebalance
+    assert [r["kind"] for r in rows] == ["rebalance"]
+    assert np.allclose(-model.kt[a] * fixed.dt[a], -s.sgn[a] * model.mu[a] * -model.kn[a] * dn1[a],
+                       rtol=1e-14, atol=0)
+
+
+def test_a_rebalance_seats_the_dynamic_rattlers(packing50, rattler_tree):
+    """A cluster of dynamic rattlers pressed into its carried contacts takes
+    no force from the response (its dofs are pinned in H_e): the rebalance
+    seats it (every carried gap zero) and the residual goes below
+    ``rebalance``, the rattlers' dofs included."""
+    from dataclasses import replace
+
+    from pwl.observables import equilibrium_residual
+    from pwl.solver import _Context, _rebalance, initial_state
+
+    closed, rattler, tree = rattler_tree
+    model = build_model(packing50)
+    protocol = sine(0.2 * packing50.pressure, 1)
+    ctx = _Context(model, protocol, RunOptions(), sink=None)
+    s = initial_state(model, protocol)
+    status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
+    ctx.refresh(replace(s, status=status))
+    carried = closed & ~ctx.rs.effective
+    assert set(tree) <= set(np.flatnonzero(carried))
+    seated = carry(model, ctx.rs.rattler, s.u, carried, offset=model.dn0)  # gaps zero
+    dof = model.dofs.disk_dof
+    u = seated.copy()
+    for d in np.flatnonzero(rattler):
+        u[dof[d]:dof[d] + 2] += 1e-9 * model.force_scale / model.kn.mean()  # pressed in
+    pressed = replace(s, u=u, status=status, dt=np.where(closed, s.dt, 0.0))
+    dn = model.dn0 + model.cnT @ u
+    assert equilibrium_residual(model, dn, pressed.dt, status, s.dsig) > 1e2 * DEFAULT.rebalance
+    fixed, rows = _rebalance(ctx, None, pressed)
+    dn1 = model.dn0 + model.cnT @ fixed.u
+    assert rows and np.abs(dn1[carried]).max() <= 1e-15 * np.abs(model.dn0).max()
+    assert equilibrium_residual(model, dn1, fixed.dt, status, s.dsig) <= DEFAULT.rebalance
