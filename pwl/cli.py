@@ -144,7 +144,8 @@ def _print_run_summary(outdir, summary) -> None:
     print(f"wrote {outdir}: {summary['events']} events ({c.get('stick_to_slip', 0)} stick->slip, "
           f"{c.get('slip_to_stick', 0)} slip->stick, {c.get('open', 0)} open, {c.get('close', 0)} close, "
           f"{summary['instabilities']} instabilities"
-          + (f", {c['rebalance']} rebalances" if c.get("rebalance") else "") + f"), {summary['pieces']} pieces, "
+          + (f", {c['rebalance']} rebalance{'s' * (c['rebalance'] != 1)}" if c.get("rebalance") else "")
+          + f"), {summary['pieces']} pieces, "
           f"max residual {summary['max_residual']:.1e}, energy balance {summary['energy_balance_error']:.1e}, "
           f"{summary['seconds']:.2f} s")
     if summary.get("failure"):
