@@ -241,6 +241,22 @@ def test_gv_links_vksv_and_k_on_every_piece(run50):
         assert row["vksv"] == pytest.approx(row["gv"] * row["k"], rel=1e-9)
 
 
+def _rebalance_context(packing, status=None):
+    """(model, ctx, s): the prepared state of ``packing`` and a solver context
+    factored for ``status`` (default: the prepared statuses), for
+    :func:`pwl.solver._rebalance`."""
+    from dataclasses import replace
+
+    from pwl.solver import _Context, initial_state
+
+    model = build_model(packing)
+    protocol = sine(0.2 * packing.pressure, 1)
+    ctx = _Context(model, protocol, RunOptions(), sink=None)
+    s = initial_state(model, protocol)
+    ctx.refresh(s if status is None else replace(s, status=status))
+    return model, ctx, s
+
+
 def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
     """Three sticking contacts of the prepared packing are made to slide, so
     their springs snap onto the cone (:func:`pwl.solver._apply`'s step, here
@@ -252,13 +268,9 @@ def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
     from dataclasses import replace
 
     from pwl.observables import elastic_energy, equilibrium_residual
-    from pwl.solver import _Context, _rebalance, _snap_sliding, initial_state
+    from pwl.solver import _rebalance, _snap_sliding
 
-    model = build_model(packing50)
-    protocol = sine(0.2 * packing50.pressure, 1)
-    ctx = _Context(model, protocol, RunOptions(), sink=None)
-    s = initial_state(model, protocol)
-    ctx.refresh(s)
+    model, ctx, s = _rebalance_context(packing50)
     dn = model.dn0 + model.cnT @ s.u
     a = spread_sliders(model, s.status)[:3]
     status, sgn = s.status.copy(), s.sgn.copy()
@@ -283,23 +295,21 @@ def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
 
 
 def test_after_a_jump_a_rebalance_takes_away_the_whole_residual(packing50):
-    """A relaxation's end state is balanced only to the seating of its
-    rattlers (about 1e-9 of the mean force); ``_rebalance(ctx, None, s)``
-    removes the whole residual, the prepared packing's round-off with it,
-    down to ``rebalance``, with three contacts sliding on their cones."""
+    """After a jump the state may be off balance by about 1e-9 of the mean
+    force (what the consistency step after the relaxation changed);
+    ``_rebalance(ctx, None, s)`` removes the whole residual, the prepared
+    packing's round-off with it, down to ``rebalance``, with three contacts
+    sliding on their cones."""
     from dataclasses import replace
 
     from pwl.observables import equilibrium_residual
-    from pwl.solver import _Context, _rebalance, _snap_sliding, initial_state
+    from pwl.solver import _rebalance, _snap_sliding
 
     model = build_model(packing50)
-    protocol = sine(0.2 * packing50.pressure, 1)
-    ctx = _Context(model, protocol, RunOptions(), sink=None)
-    s = initial_state(model, protocol)
-    status = s.status.copy()
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
     a = spread_sliders(model, status)[:3]
     status[a] = Status.SLIP
-    ctx.refresh(replace(s, status=status))
+    model, ctx, s = _rebalance_context(packing50, status)
     rng = np.random.default_rng(3)
     u = s.u + 1e-9 * model.force_scale / model.kn.mean() * rng.standard_normal(model.dofs.n_dof)
     dn = model.dn0 + model.cnT @ u
@@ -322,15 +332,11 @@ def test_a_rebalance_seats_the_dynamic_rattlers(packing50, rattler_tree):
     from dataclasses import replace
 
     from pwl.observables import equilibrium_residual
-    from pwl.solver import _Context, _rebalance, initial_state
+    from pwl.solver import _rebalance
 
     closed, rattler, tree = rattler_tree
-    model = build_model(packing50)
-    protocol = sine(0.2 * packing50.pressure, 1)
-    ctx = _Context(model, protocol, RunOptions(), sink=None)
-    s = initial_state(model, protocol)
     status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
-    ctx.refresh(replace(s, status=status))
+    model, ctx, s = _rebalance_context(packing50, status)
     carried = closed & ~ctx.rs.effective
     assert set(tree) <= set(np.flatnonzero(carried))
     seated = carry(model, ctx.rs.rattler, s.u, carried, offset=model.dn0)  # gaps zero
