@@ -67,11 +67,13 @@ class Tolerances:
         residual its end state has.  Without it a few such snaps on one
         disk (after a relaxation, hundreds of contacts are critical) add up
         past ``equilibrium``, which equals ``critical``.  It sits below the
-        round-off residual of a prepared packing (about 2e-11), so the
-        round-off of ordinary events (up to 7e-12 in the test packings and
-        at 1600 disks) leaves the path alone; rebalances come where many
-        contacts are within ``critical``: after relaxations, and 15 or 16
-        in a 1.25-cycle run of 6400 disks.
+        round-off residual of a prepared packing (about 2e-11) and above
+        the round-off of ordinary events (up to 7e-12 in the test
+        packings), so it rarely acts on them (once, at a reversal, in
+        1.25 cycles of the 400-disk benchmark packing; never at 1600
+        disks); rebalances come where many contacts are within
+        ``critical``: after relaxations, and 15 or 16 in a 1.25-cycle run
+        of 6400 disks.
     jump_step : float
         After a genuine instability the load is pushed by this times ``P0``
         before the relaxation to the new equilibrium (:mod:`pwl.relax`).
