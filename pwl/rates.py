@@ -109,11 +109,6 @@ def _regular_lu(M: np.ndarray, pivot: float):
     return (lu, piv) if regular else None
 
 
-def _surely_regular(M: np.ndarray, pivot: float) -> bool:
-    """True when ``1 / cond(M) >= pivot`` certainly holds (:func:`_regular_lu`)."""
-    return _regular_lu(M, pivot) is not None
-
-
 #: :meth:`RateSolver.carry` keeps this many carry maps (:class:`Carry`): in
 #: a 400-disk cycle, four in five carries reuse one of the last eight.
 _CARRY_OPERATORS = 8
@@ -452,7 +447,10 @@ class RateSolver:
 
     def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
         """``v`` for slip rates ``xi`` of variables (a, s)."""
-        v = direction * self.v_elastic()  # a new array
+        return self._plus_slip(direction * self.v_elastic(), a, s, xi)  # (a new array)
+
+    def _plus_slip(self, v: np.ndarray, a: np.ndarray, s: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """``v + sum_b s_b Kt_b xi_b z_b`` in place (v a fresh array of the caller's)."""
         if a.size:
             cols = self.zs(a)  # then one product with the block's leading columns
             coef = np.zeros(len(self._z.col))
@@ -554,7 +552,7 @@ class RateSolver:
         if a.size:
             s = sgn[a]
             xi = self._solve_slip(self.lcp_data(a, s, 1.0)[1], self.p_dot(a, s, v))  # -q = P . H_e^-1 f
-            v = v + self.lu.solve(m.ct[:, a] @ (s * m.kt[a] * xi))
+            v = self._plus_slip(v, a, s, xi)  # the z_b that lcp_data has just cached
         return self._rates_of(v, status, sgn, 0.0)
 
     def _rates_of(self, v: np.ndarray, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:

@@ -379,11 +379,10 @@ def _rebalance(ctx, before: State | None, after: State):
         return after, []
     seated = _seated(ctx, after)
     closed = after.status != OPEN
-    dn, dn_s = m.dn0 + m.cnT @ after.u, m.dn0 + m.cnT @ seated.u
-    df += m.contact_force(dn_s, seated.dt, closed) - m.contact_force(dn, after.dt, closed)
-    if m.strain_controlled:
-        df[m.dofs.top] = 0.0  # the reaction of the prescribed wall
-    fix = ctx.rs.response(after.status, after.sgn, -df)
+    dn = m.dn0 + m.cnT @ after.u
+    if seated is not after:
+        df += m.contact_force(m.dn0 + m.cnT @ seated.u, seated.dt, closed) - m.contact_force(dn, after.dt, closed)
+    fix = ctx.rs.response(after.status, after.sgn, -df)  # (zero on the pinned dofs and a prescribed wall)
     u1 = seated.u + fix.v
     dt1 = _snap_sliding(m, m.dn0 + m.cnT @ u1, seated.dt + fix.ddt, after.status, after.sgn)
     s1 = replace(after, u=u1, dt=dt1)

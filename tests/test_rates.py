@@ -14,7 +14,7 @@ from _packings import spread_sliders
 
 from pwl.contacts import Status, touching
 from pwl.model import build_model
-from pwl.rates import RateSolver, _CsrRows, _regular_lu, _surely_regular, carry
+from pwl.rates import RateSolver, _CsrRows, _regular_lu, carry
 from pwl.tolerances import DEFAULT
 
 
@@ -138,16 +138,15 @@ def test_the_condition_screen_never_contradicts_the_condition_number(k):
         M[:, 0] = M[:, 1] + scale * rng.standard_normal(k)  # nearly dependent columns
         lu = _regular_lu(M, pivot)
         decided.append(lu is not None)
-        assert decided[-1] == _surely_regular(M, pivot)
         if lu is not None:
             assert np.linalg.cond(M) * pivot < 1.0
             b = rng.standard_normal(k)
             x = lapack.dgetrs(lu[0], lu[1], b)[0]
             assert np.abs(M @ x - b).max() <= 1e-12 * np.linalg.cond(M) * np.abs(b).max()
     assert decided[0] is False and decided[-1] is True
-    assert _surely_regular(np.eye(4), pivot)
-    assert not _surely_regular(np.zeros((3, 3)), pivot)
-    assert not _surely_regular(np.diag([1.0, 1e-12]), pivot)
+    assert _regular_lu(np.eye(4), pivot) is not None
+    assert _regular_lu(np.zeros((3, 3)), pivot) is None
+    assert _regular_lu(np.diag([1.0, 1e-12]), pivot) is None
 
 
 def test_the_kept_carry_is_the_carry_and_a_copy(model, solver):
