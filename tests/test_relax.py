@@ -164,7 +164,11 @@ def test_a_rattler_seated_into_an_open_contact_is_seated_on_both(packing50):
     x, a, b, closed, du = setup()
     status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
     u = np.zeros(m.dofs.n_dof)
-    np.testing.assert_allclose(-m.kn[b] * (m.dn0 + m.cnT @ du)[b], -2 * pol)  # b apart
+    # b apart by 2 pol, which is what the test needs (more than pol): the gap is a
+    # difference of terms of the size of dn0[b], so its round-off is eps kn |dn0[b]|,
+    # 1e-7 of 2 pol with OpenBLAS Haswell on an AMD EPYC; 1e-3 pol is far from both
+    np.testing.assert_allclose(-m.kn[b] * (m.dn0 + m.cnT @ du)[b], -2 * pol,
+                               rtol=0, atol=1e-3 * pol)
     du1, dn1, dt1, st1 = relax_module._seated(m, u, du, status, m.dn0, np.zeros(m.n_contacts))
     assert np.flatnonzero(st1 != status).tolist() == [b] and st1[b] == Status.STICK
     t = m.dofs.disk_dof[x] + np.arange(2)
