@@ -78,11 +78,16 @@ class Rates:
     direction: float
 
 
-def _column(A: sp.csc_matrix, a: int) -> np.ndarray:
-    """Column ``a`` of a CSC matrix as a dense vector (without sparse indexing)."""
-    out = np.zeros(A.shape[0])
-    lo, hi = A.indptr[a], A.indptr[a + 1]
-    out[A.indices[lo:hi]] = A.data[lo:hi]
+def _columns(A: sp.csc_matrix, a) -> np.ndarray:
+    """Columns ``a`` of a CSC matrix as a dense Fortran array, shape (n, len(a)).
+
+    The same numbers as ``A[:, a].toarray()`` without scipy's sparse
+    indexing, which built a new matrix per call (a tenth of the LCP data's
+    time at 400 disks).
+    """
+    col, row, val = _row_entries(A, np.asarray(a, dtype=np.int64))  # (CSC columns are CSR rows)
+    out = np.zeros((A.shape[0], len(a)), order="F")
+    out[row, col] = val
     return out
 
 
@@ -306,12 +311,13 @@ class RateSolver:
         m = self.model
         effective, pinned, rattler = m.structure(new)
         cols_u, cols_w = [], []
-        for a in np.flatnonzero(effective != self._effective):
-            sign = 1.0 if effective[a] else -1.0
-            U = np.column_stack([_column(m.cn, a), _column(m.ct, a)])
-            W = U * np.array([sign * m.kn[a], sign * m.kt[a]])
+        change = np.flatnonzero(effective != self._effective)
+        if change.size:  # columns (cn_a, ct_a) per contact, weighted by +-(kn_a, kt_a)
+            sign = np.where(effective[change], 1.0, -1.0)
+            U = np.empty((m.dofs.n_dof, 2 * change.size), order="F")
+            U[:, 0::2], U[:, 1::2] = _columns(m.cn, change), _columns(m.ct, change)
+            W = U * np.column_stack([sign * m.kn[change], sign * m.kt[change]]).ravel()
             if m.strain_controlled:
-                U = U.copy()
                 U[m.dofs.top] = 0.0  # keep the constraint row of the prescribed top wall
             cols_u.append(U); cols_w.append(W)
         pins = set(pinned.tolist())
@@ -379,7 +385,7 @@ class RateSolver:
         return self._z.columns(a.tolist(), self._solve_ct)
 
     def _solve_ct(self, a: list) -> np.ndarray:
-        return self.lu.solve(self.model.ct[:, a].toarray())
+        return self.lu.solve(_columns(self.model.ct, a))
 
     # -- slip variables --------------------------------------------------------
     def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -726,7 +732,8 @@ def _pow2(n: np.ndarray) -> np.ndarray:
 
 
 def _row_entries(T: sp.csr_matrix, rows: np.ndarray):
-    """The nonzeros of the given rows of a CSR matrix as (row position, column, value)."""
+    """The nonzeros of the given rows of a CSR matrix as (row position, column, value)
+    (of a CSC matrix's columns: (column position, row, value))."""
     start, count = T.indptr[rows], np.diff(T.indptr)[rows]
     row = np.repeat(np.arange(rows.size), count)
     pos = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + np.repeat(start, count)
