@@ -49,10 +49,12 @@ class Forces:
     dft: np.ndarray
 
 
-def forces(model: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, rates: Rates) -> Forces:
-    """Forces (Eq. 3) of the state and their rates in the piece."""
+def forces(model: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, rates: Rates,
+           dn: np.ndarray | None = None) -> Forces:
+    """Forces (Eq. 3) of the state and their rates in the piece (``dn``: the
+    state's ``dn0 + cn^T u`` when the caller has it)."""
     closed = status != OPEN
-    dn = model.dn0 + model.cnT @ u
+    dn = model.dn0 + model.cnT @ u if dn is None else dn
     fn = np.where(closed, -model.kn * dn, 0.0)
     ft = np.where(closed, -model.kt * dt, 0.0)
     dfn = np.where(closed, -model.kn * rates.vn, 0.0)

@@ -155,6 +155,7 @@ class _Context:
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
         self._vksv_memo: list = []  # [(rates, status, value)], the last two
+        self._dn_memo: list = []  # [(u, dn)], the last two
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
         self.arm = float(max(np.abs(model.cn.data).max(initial=0.0), np.abs(model.ct.data).max(initial=0.0)))
 
@@ -169,14 +170,29 @@ class _Context:
         self._vksv_memo = [(rates, status, value)] + self._vksv_memo[:1]
         return value
 
+    def dn(self, u: np.ndarray) -> np.ndarray:
+        """``Dn = dn0 + cn^T u`` (read-only), kept for the last two ``u`` arrays:
+        an event asks for its state's Dn about eight times (the piece row,
+        the forces, the snaps, the rebalance test, the change rows, the next
+        step).  States are never changed in place, so the array is the key."""
+        for key, value in self._dn_memo:
+            if key is u:
+                return value
+        value = self.model.dn0 + self.model.cnT @ u
+        value.setflags(write=False)
+        self._dn_memo = [(u, value)] + self._dn_memo[:1]
+        return value
+
     def stress(self, s: State) -> float:
         """dsig of a state (its load under stress control, the top reaction under strain control)."""
         m = self.model
-        return m.stress(m.dn0 + m.cnT @ s.u, s.dt, s.status != OPEN, s.dsig)
+        if not m.strain_controlled:  # (no Dn needed: every row and piece asks)
+            return float(s.dsig)
+        return m.stress(self.dn(s.u), s.dt, s.status != OPEN, s.dsig)
 
     def applied(self, s: State) -> np.ndarray:
-        m = self.model
-        return m.applied_force(m.dn0 + m.cnT @ s.u, s.dt, s.status != OPEN, s.dsig)
+        """The force the walls apply at a state (:meth:`pwl.model.Model.applied_force`)."""
+        return self.model.external_force(self.stress(s))
 
     def totals(self) -> dict:
         """Run totals a checkpoint carries so a resumed run's summary is complete."""
@@ -231,7 +247,7 @@ def _advance(ctx: _Context, s: State, rates: Rates, step: float, target: float |
 
 def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
     m, st = ctx.model, s0.status
-    dn0, dn1 = m.dn0 + m.cnT @ s0.u, m.dn0 + m.cnT @ s1.u
+    dn0, dn1 = ctx.dn(s0.u), ctx.dn(s1.u)
     closed = st != OPEN
     fr = closed & m.frictional
     slip = st == SLIP
@@ -286,7 +302,7 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
     dg_pre = dgamma(m, pre.v)
     k_pre, k_post = stiffness(m, pre, s_old.status), stiffness(m, post, s_new.status)
     dk_exact = ctx.vksv(post, s_new.status) - ctx.vksv(pre, s_old.status)
-    dn = m.dn0 + m.cnT @ s_new.u
+    dn = ctx.dn(s_new.u)
     rows = []
     for a in changed:
         kind = _change_kind(int(s_old.status[a]), int(s_new.status[a]))
@@ -325,7 +341,7 @@ def _base_row(ctx, s: State, kind: str, cause: str, res, k_pre, k_post) -> dict:
 def _snap_triggers(ctx, s: State, ev) -> State:
     """Put contacts whose friction root was hit exactly on the cone."""
     m, dt = ctx.model, s.dt.copy()
-    dn = m.dn0 + m.cnT @ s.u
+    dn = ctx.dn(s.u)
     for a, kind in ev.triggers:
         if kind in ("slip_plus", "slip_minus") and m.frictional[a]:
             sg = 1.0 if kind == "slip_plus" else -1.0
@@ -338,7 +354,7 @@ def _apply(ctx, s: State, res) -> State:
     m = ctx.model
     was_open, now_open = s.status == OPEN, res.status == OPEN
     dt = np.where(was_open != now_open, 0.0, s.dt)
-    dn = m.dn0 + m.cnT @ s.u
+    dn = ctx.dn(s.u)
     dt = _snap_sliding(m, dn, dt, res.status, res.sgn)
     return replace(s, status=res.status.astype(np.int8), sgn=res.sgn, dt=dt)
 
@@ -379,16 +395,16 @@ def _rebalance(ctx, before: State | None, after: State):
         return after, []
     seated = _seated(ctx, after)
     closed = after.status != OPEN
-    dn = m.dn0 + m.cnT @ after.u
+    dn = ctx.dn(after.u)
     if seated is not after:
-        df += m.contact_force(m.dn0 + m.cnT @ seated.u, seated.dt, closed) - m.contact_force(dn, after.dt, closed)
+        df += m.contact_force(ctx.dn(seated.u), seated.dt, closed) - m.contact_force(dn, after.dt, closed)
     fix = ctx.rs.response(after.status, after.sgn, -df)  # (zero on the pinned dofs and a prescribed wall)
     u1 = seated.u + fix.v
-    dt1 = _snap_sliding(m, m.dn0 + m.cnT @ u1, seated.dt + fix.ddt, after.status, after.sgn)
+    dt1 = _snap_sliding(m, ctx.dn(u1), seated.dt + fix.ddt, after.status, after.sgn)
     s1 = replace(after, u=u1, dt=dt1)
     work = float(0.5 * (ctx.applied(after) + ctx.applied(s1)) @ (u1 - after.u))
     e0 = elastic_energy(m, dn, after.dt, after.status)
-    released = work - (elastic_energy(m, m.dn0 + m.cnT @ u1, dt1, after.status) - e0)
+    released = work - (elastic_energy(m, ctx.dn(u1), dt1, after.status) - e0)
     row = _base_row(ctx, after, "rebalance", "snap", None, float("nan"), float("nan"))
     row.update(released=released)
     return replace(s1, work=after.work + work, dissipated=after.dissipated + released), [row]
@@ -398,7 +414,7 @@ def _force_added(ctx, before: State | None, after: State):
     """The force on the dofs that :func:`_rebalance` removes, shape (n_dof,),
     or None when it is within ``Tolerances.rebalance`` (see there)."""
     m, limit = ctx.model, ctx.tol.rebalance * ctx.model.force_scale
-    dn = m.dn0 + m.cnT @ after.u
+    dn = ctx.dn(after.u)
     if before is None:
         df = m.contact_force(dn, after.dt, after.status != OPEN) - ctx.applied(after)
     else:
@@ -426,7 +442,7 @@ def _seated(ctx, s: State) -> State:
 def _next(ctx: _Context, s: State, rates: Rates):
     """Step 2: the exact travelled load to the next event."""
     m = ctx.model
-    f = forces(m, s.u, s.dt, s.status, rates)
+    f = forces(m, s.u, s.dt, s.status, rates, dn=ctx.dn(s.u))
     steps = candidate_steps(m, f, s.status, rates, ctx.tol)
     target = ctx.protocol.points[s.segment + 1]
     return next_event(steps, abs(target - s.dsig), ctx.tol, m.pressure), target
@@ -442,7 +458,7 @@ def _event(ctx: _Context, s: State, pre: Rates, ev):
     ctx.rs.where = (s.n_events, s.dsig)
     if s.segment >= ctx.protocol.n_segments:
         return replace(s, finished=True), pre, []  # the end of the protocol
-    res = resolve(m, ctx.rs, forces(m, s.u, s.dt, s.status, pre), s.status, s.sgn,
+    res = resolve(m, ctx.rs, forces(m, s.u, s.dt, s.status, pre, dn=ctx.dn(s.u)), s.status, s.sgn,
                   ev.triggers, direction, ctx.tol)
     ctx.costs["assignments"] += res.assignments
     ctx.costs["lcp_pivots"] += res.pivots
@@ -496,7 +512,7 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
 
 def _jump_rows(ctx, old: State, new: State, jump) -> list:
     m, rows = ctx.model, []
-    dn = m.dn0 + m.cnT @ new.u
+    dn = ctx.dn(new.u)
     for a in jump.changed:
         row = _base_row(ctx, new, _change_kind(int(old.status[a]), int(new.status[a])), "jump",
                         None, float("nan"), float("nan"))
