@@ -218,9 +218,19 @@ def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.nd
             break
         alive[:n_disks][drop] = False
     edge = alive[a] & alive[b]
-    g = sp.coo_matrix((np.ones(int(edge.sum())), (a[edge], b[edge])), shape=(n_disks + 1,) * 2)
-    _, label = connected_components(g, directed=False)
+    _, label = connected_components(_adjacency(n_disks + 1, a[edge], b[edge]), directed=True,
+                                    connection="weak")  # (weak: as if undirected)
     return ~(alive[:n_disks] & (label[:n_disks] == label[n_disks]))
+
+
+def _adjacency(n: int, a: np.ndarray, b: np.ndarray) -> sp.csr_matrix:
+    """The directed graph of the edges ``a -> b`` as CSR, shape (n, n), built
+    from its rows directly: a COO matrix that ``connected_components``
+    converts itself took half of :func:`find_rattlers_fast`'s time."""
+    order = np.argsort(a, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
+    return sp.csr_matrix((np.ones(a.size), b[order].astype(np.int32), indptr), shape=(n, n))
 
 
 def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:

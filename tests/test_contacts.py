@@ -8,19 +8,22 @@ from enum import IntEnum
 import numpy as np
 import pytest
 
-from pwl.contacts import WALL_NAMES, Status, Wall, find_rattlers, wall_code
+from pwl.contacts import WALL_NAMES, Status, Wall, find_rattlers, find_rattlers_fast, wall_code
 
 L, R, B, T = int(Wall.LEFT), int(Wall.RIGHT), int(Wall.BOTTOM), int(Wall.TOP)
 
 
 def rattlers(n, contacts, loaded=None, frictional=None):
-    """``find_rattlers`` on a list of (i, j) pairs; returns the rattler indices."""
+    """``find_rattlers`` on a list of (i, j) pairs; returns the rattler indices
+    (and checks that ``find_rattlers_fast`` finds the same)."""
     i = np.array([c[0] for c in contacts], dtype=np.int64)
     j = np.array([c[1] for c in contacts], dtype=np.int64)
     if loaded is None:
         loaded = np.ones(len(contacts), dtype=bool)
     flags = find_rattlers(n, i, j, np.asarray(loaded, dtype=bool), frictional)
     assert flags.dtype == bool and flags.shape == (n,)
+    fast = find_rattlers_fast(n, i, j, np.asarray(loaded, dtype=bool), frictional)
+    np.testing.assert_array_equal(fast, flags)
     return set(np.flatnonzero(flags).tolist())
 
 
@@ -125,7 +128,6 @@ def test_unknown_wall_name_raises():
 
 def test_fast_rattlers_agree_with_networkx():
     """The numpy/csgraph pruning is a second algorithm for the same criterion."""
-    from pwl.contacts import find_rattlers, find_rattlers_fast
     rng = np.random.default_rng(7)
     for trial in range(200):
         n = int(rng.integers(1, 25))
