@@ -303,12 +303,12 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
     k_pre, k_post = stiffness(m, pre, s_old.status), stiffness(m, post, s_new.status)
     dk_exact = ctx.vksv(post, s_new.status) - ctx.vksv(pre, s_old.status)
     dn = ctx.dn(s_new.u)
-    rows = []
+    rows, base = [], _base_row(ctx, s_new, "", "", res, k_pre, k_post) if changed.size else None
     for a in changed:
         kind = _change_kind(int(s_old.status[a]), int(s_new.status[a]))
         sgn = s_new.sgn[a] if s_new.status[a] == SLIP else s_old.sgn[a]
         vn, vt = pre.vn[a] / dg_pre, pre.vt[a] / dg_pre
-        row = _base_row(ctx, s_new, kind, _cause(int(a), kind, ev, ev.turning), res, k_pre, k_post)
+        row = dict(base, kind=kind, cause=_cause(int(a), kind, ev, ev.turning))
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
                    status=Status(int(s_new.status[a])).name.lower(),
                    vn=vn, vt=vt, sgn_dt=float(sgn), fn=float(-m.kn[a] * dn[a]) if kind != "open" else 0.0,
