@@ -101,6 +101,13 @@ class Resolution:
     n_local : int
         Apex contacts on disks that stay rattlers whatever the assignment,
         decided each on its own and not enumerated (:func:`_local`).
+    velocities : ndarray, shape (n_dof,), or None
+        The accepted try's velocities of the effective structure (before the
+        rattlers' carry), when they are those of the new statuses: the slip
+        rates came from a fresh solve of the sliders' own system (principal
+        pivoting or enumeration, every basic variable sliding) and the
+        sliders are all the new statuses' (none on a rattler's contact, say).
+        None otherwise.  H_e is left as that try had it.
     """
 
     status: np.ndarray
@@ -114,6 +121,7 @@ class Resolution:
     apex: np.ndarray = None
     flips: int = 0
     n_local: int = 0
+    velocities: np.ndarray | None = None
 
 
 def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
@@ -281,7 +289,9 @@ def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol
     new_status[apex[~apex_closed]] = OPEN
     new_status[a[slide]] = SLIP
     new_sgn[a[slide]] = s[slide]
-    return (new_status, new_sgn), res, None
+    fresh = (res.method in ("pivoting", "enumeration") and np.array_equal(slide, res.basis)
+             and np.array_equal(np.flatnonzero(new_status == SLIP), np.sort(a[slide])))
+    return (new_status, new_sgn, v if fresh else None), res, None
 
 
 def _run_into(model, rs, v, carried, apex, pushed, vscale) -> np.ndarray:
@@ -348,7 +358,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
             method = res.method if (fric.size or apex.size) else "trivial"
             flips = int((coupled != natural[~local]).sum())
             return Resolution(found[0], found[1], True, method, pivots, critical, "", tried, apex, flips,
-                              int(local.sum()))
+                              int(local.sum()), found[2])
     rs.set_closed(apex, closed_now)
     return Resolution(status.copy(), sgn.copy(), False, "none", pivots, critical, reason, tried, apex,
                       0, int(local.sum()))

@@ -517,8 +517,17 @@ class RateSolver:
             self._carried = (key, op(v))
         return self._carried[1].copy()
 
-    def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float) -> Rates:
-        """Rates of the piece with the given statuses."""
+    def rates(self, status: np.ndarray, sgn: np.ndarray, direction: float,
+              velocities: np.ndarray | None = None) -> Rates:
+        """Rates of the piece with the given statuses.
+
+        ``velocities`` (shape (n_dof,)), when given, are the piece's
+        :meth:`velocities` already solved for these sliders (the consistency
+        step's accepted try, :class:`pwl.consistency.Resolution`): only the
+        rattlers' carry and the spring rates are added.
+        """
+        if velocities is not None:
+            return self._rates_of(velocities.copy(), status, sgn, direction)
         a = np.flatnonzero(status == SLIP)
         s = sgn[a]
         xi = self.slip_rates(a, s, direction)

@@ -466,7 +466,7 @@ def _event(ctx: _Context, s: State, pre: Rates, ev):
     if not res.solved:
         s, res, jump_rows = _jump(ctx, s, pre, res, direction)
     s_new, fix_rows = _rebalance(ctx, None if jump_rows else s, _apply(ctx, s, res))
-    post = ctx.rs.rates(s_new.status, s_new.sgn, direction)
+    post = ctx.rs.rates(s_new.status, s_new.sgn, direction, res.velocities)  # (a rebalance keeps them)
     rows = jump_rows + _change_rows(ctx, s, s_new, pre, post, ev, res) + fix_rows
     if ev.turning:
         rows.insert(0, _base_row(ctx, s_new, "reversal", "reversal", res, stiffness(m, pre, s.status),

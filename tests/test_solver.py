@@ -351,3 +351,26 @@ def test_a_rebalance_seats_the_dynamic_rattlers(packing50, rattler_tree):
     dn1 = model.dn0 + model.cnT @ fixed.u
     assert rows and np.abs(dn1[carried]).max() <= 1e-15 * np.abs(model.dn0).max()
     assert equilibrium_residual(model, dn1, fixed.dt, status, s.dsig) <= DEFAULT.rebalance
+
+
+def test_the_accepted_try_gives_the_rates_a_fresh_solve_gives(packing50, monkeypatch):
+    """After an event the next piece's rates come from the consistency step's
+    accepted try (its LCP's slip rates, Resolution.velocities) instead of a
+    new solve of the sliders' system: at every event where they do, they
+    equal the fresh solve to the rate tolerance (the relative size below
+    which no decision of the solver tells rates apart)."""
+    from pwl.rates import RateSolver
+    fresh_rates, reused = RateSolver.rates, []
+
+    def compared(self, status, sgn, direction, velocities=None):
+        got = fresh_rates(self, status, sgn, direction, velocities)
+        if velocities is not None:
+            want = fresh_rates(self, status, sgn, direction)
+            for x, y in ((got.v, want.v), (got.vn, want.vn), (got.vt, want.vt), (got.ddt, want.ddt)):
+                assert np.abs(x - y).max() <= DEFAULT.rate * np.abs(want.v).max()
+            reused.append(int((status == Status.SLIP).sum()))
+        return got
+
+    monkeypatch.setattr(RateSolver, "rates", compared)
+    result = run(packing50, sine(0.2 * packing50.pressure, 1.25))
+    assert len(reused) >= 0.9 * result.summary["events"] and max(reused) >= 3
