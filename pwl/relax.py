@@ -9,7 +9,9 @@ jumps to, within the linearised model (``c`` fixed):
 1. the load is advanced by ``delta = Tolerances.jump_step * P0`` in the
    direction of travel (the state at the instability is itself an
    equilibrium, just not one the path can leave continuously, so an
-   infinitesimal push is what starts the jump);
+   infinitesimal push is what starts the jump; when the state reached has
+   no consistent status set either, the solver's next relaxation pushes
+   further, :func:`pwl.solver._jump_step`);
 2. at that fixed (dead) load, the finite-increment static problem with
    unilateral normal contact and Coulomb friction is solved by a
    primal-dual active-set iteration (a semi-smooth Newton method): for a

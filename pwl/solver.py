@@ -475,6 +475,9 @@ def _event(ctx: _Context, s: State, pre: Rates, ev):
 
 
 MAX_JUMPS = 20
+#: Each further relaxation of one instability pushes this many times further
+#: (:func:`_jump_step`).
+JUMP_GROWTH = 10.0
 
 
 class _NoEquilibrium(Exception):
@@ -484,10 +487,10 @@ class _NoEquilibrium(Exception):
 def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
     """No consistent set: relax to a new equilibrium (pwl.relax), until one is consistent."""
     m, rows = ctx.model, []
-    for _ in range(MAX_JUMPS):
+    for k in range(MAX_JUMPS):
         ctx.costs["relaxations"] += 1
         jump = ctx.timed("relaxation_seconds", relax, m, s.u, s.dt, s.status, s.sgn, s.dsig, direction,
-                         ctx.tol.jump_step * m.pressure)
+                         _jump_step(ctx, s, k))
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
                                  f"({res.reason}) and no equilibrium was found at a slightly "
@@ -508,6 +511,23 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
             return s, res, rows
     raise _NoEquilibrium(f"event {s.n_events}: {MAX_JUMPS} relaxations in a row at dsig={s.dsig!r} "
                          "never reached a state the path can leave")
+
+
+def _jump_step(ctx: _Context, s: State, k: int) -> float:
+    """The load push of the ``k``-th relaxation (from 0) of one instability.
+
+    ``jump_step * P0`` first, then ``JUMP_GROWTH`` times more each time, up
+    to ``jump_step_max * P0`` and, beyond the first, to half the way to the
+    protocol's next turning point (``Tolerances.jump_step`` says why).
+    """
+    t, p0 = ctx.tol, ctx.model.pressure
+    first = t.jump_step * p0
+    if k == 0:
+        return first
+    grown = min(first * JUMP_GROWTH ** k, max(t.jump_step_max * p0, first))
+    if s.segment < ctx.protocol.n_segments:
+        grown = min(grown, 0.5 * abs(ctx.protocol.points[s.segment + 1] - s.dsig))
+    return max(grown, first)
 
 
 def _jump_rows(ctx, old: State, new: State, jump) -> list:

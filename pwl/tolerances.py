@@ -77,6 +77,16 @@ class Tolerances:
     jump_step : float
         After a genuine instability the load is pushed by this times ``P0``
         before the relaxation to the new equilibrium (:mod:`pwl.relax`).
+        When the state a relaxation reaches has no consistent status set
+        either, the next relaxation pushes ``JUMP_GROWTH`` (10) times
+        further (:func:`pwl.solver._jump_step`), up to ``jump_step_max``:
+        a push this small moves the contacts it changes by about as much as
+        ``critical``, so they stay critical and the same degenerate status
+        problem comes back (10^4 disks, seed 1: 20 relaxations in a row at
+        -0.063 P0, each releasing 1.65e-13, 10 contacts changed).
+    jump_step_max : float
+        The largest push, times ``P0`` (and never more than half the way to
+        the protocol's next turning point).
     refactor_rank : int
         Refactor the sparse LU when the Woodbury correction reaches this rank.
     refactor_condition : float
@@ -103,6 +113,7 @@ class Tolerances:
     pivot: float = 1e-10
     rebalance: float = 1e-11
     jump_step: float = 1e-9
+    jump_step_max: float = 1e-5
     refactor_rank: int = 64
     refactor_condition: float = 1e8
     max_pivots: int = 2000

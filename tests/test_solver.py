@@ -10,6 +10,7 @@
 * below the first slip the response is the direct elastic solve.
 """
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -245,8 +246,6 @@ def _rebalance_context(packing, status=None):
     """(model, ctx, s): the prepared state of ``packing`` and a solver context
     factored for ``status`` (default: the prepared statuses), for
     :func:`pwl.solver._rebalance`."""
-    from dataclasses import replace
-
     from pwl.solver import _Context, initial_state
 
     model = build_model(packing)
@@ -265,8 +264,6 @@ def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
     residual (no more than ``rebalance`` added), the sliders on their cones,
     the load where it was, and log one ``rebalance`` row at the state before
     it whose ``released`` is what the energies and the walls' work say."""
-    from dataclasses import replace
-
     from pwl.observables import elastic_energy, equilibrium_residual
     from pwl.solver import _rebalance, _snap_sliding
 
@@ -300,8 +297,6 @@ def test_after_a_jump_a_rebalance_takes_away_the_whole_residual(packing50):
     ``_rebalance(ctx, None, s)`` removes the whole residual, the prepared
     packing's round-off with it, down to ``rebalance``, with three contacts
     sliding on their cones."""
-    from dataclasses import replace
-
     from pwl.observables import equilibrium_residual
     from pwl.solver import _rebalance, _snap_sliding
 
@@ -329,8 +324,6 @@ def test_a_rebalance_seats_the_dynamic_rattlers(packing50, rattler_tree):
     no force from the response (its dofs are pinned in H_e): the rebalance
     seats it (every carried gap zero) and the residual goes below
     ``rebalance``, the rattlers' dofs included."""
-    from dataclasses import replace
-
     from pwl.observables import equilibrium_residual
     from pwl.solver import _rebalance
 
@@ -374,3 +367,42 @@ def test_the_accepted_try_gives_the_rates_a_fresh_solve_gives(packing50, monkeyp
     monkeypatch.setattr(RateSolver, "rates", compared)
     result = run(packing50, sine(0.2 * packing50.pressure, 1.25))
     assert len(reused) >= 0.9 * result.summary["events"] and max(reused) >= 3
+
+
+def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(packing50, monkeypatch):
+    """When the state a relaxation reaches has no consistent status set
+    either, the next one pushes JUMP_GROWTH times further, up to
+    ``jump_step_max`` and never past half the way to the turning point:
+    here three states in a row are refused (a stub of the consistency
+    step), so the pushes are 1, 10, 100 and 1000 times ``jump_step * P0``,
+    and the load ends at their sum.  Each relaxation is a real one
+    (pwl.relax), logged as an instability row with its release."""
+    import pwl.solver as solver_mod
+
+    model, ctx, s = _rebalance_context(packing50)
+    ctx.sink = None
+    real_resolve, real_relax, pushes = solver_mod.resolve, solver_mod.relax, []
+
+    def refusing(*args):
+        res = real_resolve(*args)
+        return res if len(pushes) > 3 else replace(res, solved=False, reason="refused by the test")
+
+    def recorded(*args):
+        pushes.append(args[-1])
+        return real_relax(*args)
+
+    monkeypatch.setattr(solver_mod, "resolve", refusing)
+    monkeypatch.setattr(solver_mod, "relax", recorded)
+    pre = ctx.rates(s)
+    first = real_resolve(model, ctx.rs, solver_mod.forces(model, s.u, s.dt, s.status, pre), s.status,
+                         s.sgn, (), 1.0, DEFAULT)
+    s1, res, rows = solver_mod._jump(ctx, s, pre, first, 1.0)
+    p0 = model.pressure
+    assert pushes == pytest.approx([DEFAULT.jump_step * p0 * 10 ** k for k in range(4)], rel=1e-12)
+    assert res.solved and s1.dsig == pytest.approx(s.dsig + sum(pushes), rel=1e-12)
+    assert [r["kind"] for r in rows].count("instability") == 4
+    # the growth stops at jump_step_max, and at half the way to the turning point
+    assert solver_mod._jump_step(ctx, s, 8) == pytest.approx(DEFAULT.jump_step_max * p0, rel=1e-12)
+    near = replace(s, dsig=ctx.protocol.points[1] - 1e-7 * p0)
+    assert solver_mod._jump_step(ctx, near, 5) == pytest.approx(0.5e-7 * p0, rel=1e-6)
+    assert solver_mod._jump_step(ctx, near, 0) == DEFAULT.jump_step * p0
