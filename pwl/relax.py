@@ -153,14 +153,27 @@ def _rotations_held(m: Model, st_eff, du, du_pin) -> bool:
 
 
 def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
-    """New statuses from trial forces (return mapping); returns (status, sgn)."""
+    """New statuses from trial forces (return mapping); returns (status, sgn).
+
+    A frictional contact whose trial force is within ``POLISHABLE`` of the
+    cone keeps its stick or slip status (a sliding one if the trial leaves
+    the cone on its side): on the cone both are consistent to that
+    tolerance, and without the margin the iteration flipped such a contact
+    back and forth on round-off until it gave up (10^4 disks, seed 1, at
+    +0.019 P0: sticking it left its trial 2e-11 of the mean force outside
+    the cone, sliding it 3.5e-9 inside; the run ended in a false failure).
+    """
     fn = -m.kn * dn1
     ft_trial = -m.kt * dt_trial
     new, s = status.copy(), sgn.copy()
     closing = dn1 < 0
     new[~closing] = Status.OPEN
     fr = closing & m.frictional
-    over = fr & (np.abs(ft_trial) > m.mu * fn)
+    excess = np.abs(ft_trial) - m.mu * fn
+    slack = POLISHABLE * m.force_scale
+    held_slip = (status == Status.SLIP) & (np.sign(dt_trial) == sgn) & (excess >= -slack)
+    held_stick = (status == Status.STICK) & (excess <= slack)
+    over = fr & (held_slip | (~held_stick & (excess > 0)))
     new[closing & ~over] = Status.STICK
     new[over] = Status.SLIP
     s[over] = np.sign(dt_trial[over])

@@ -258,3 +258,31 @@ def test_the_updated_newton_factor_solves_the_fresh_hessian(packing50):
             assert np.abs(H @ x - b).max() <= 1e-14 * abs(H).max() * np.abs(x).max()
     # updates keep the factor; a change beyond HESSIAN_UPDATE contacts factorises afresh
     assert ids[1] == ids[2] == ids[3] == ids[0] and ids[4] != ids[3] and ids[5] == ids[4] == ids[6]
+
+
+def test_a_trial_force_on_the_cone_keeps_its_stick_or_slip_status(packing50):
+    """The return mapping of the active-set iteration flips stick/slip only
+    beyond ``POLISHABLE`` of the cone (else it cycled on round-off, see
+    ``_update_statuses``): trial forces built by hand at given distances
+    from the cone, for sticking and sliding contacts, both signs."""
+    m = build_model(packing50)
+    a = np.flatnonzero(m.frictional & (m.dn0 < 0))[:8]
+    slack = relax_module.POLISHABLE * m.force_scale
+    dn1 = m.dn0.copy()
+    fn = -m.kn[a] * dn1[a]
+    # |Ft_trial| - mu Fn: sticking 0.5 and 2 slack out; sliding (+1) 0.5 out, 0.5 and 2 in;
+    # sliding (-1) 0.5 out and 0.5 in; sliding (-1) with its trial reversed, 0.5 out
+    excess = np.array([0.5, 2.0, 0.5, -0.5, -2.0, 0.5, -0.5, 0.5]) * slack
+    side = np.array([1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0])  # sign of the trial Dt
+    status = np.full(m.n_contacts, Status.STICK, dtype=np.int8)
+    status[a[2:]] = Status.SLIP
+    sgn = np.ones(m.n_contacts)
+    sgn[a[5:7]] = -1.0
+    sgn[a[7]] = -1.0  # slides backwards, its trial now forwards: it must stick or turn
+    dt_trial = np.zeros(m.n_contacts)
+    dt_trial[a] = side * (m.mu[a] * fn + excess) / m.kt[a]  # Ft_trial = -kt dt_trial
+    new, s = relax_module._update_statuses(m, status, sgn, dn1, dt_trial)
+    want = [Status.STICK, Status.SLIP, Status.SLIP, Status.SLIP, Status.STICK, Status.SLIP, Status.SLIP,
+            Status.SLIP]
+    assert [Status(int(x)) for x in new[a]] == want
+    assert s[a[7]] == 1.0 and s[a[5]] == s[a[6]] == -1.0  # the reversed one turns with its trial
