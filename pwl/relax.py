@@ -155,22 +155,26 @@ def _rotations_held(m: Model, st_eff, du, du_pin) -> bool:
 def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
     """New statuses from trial forces (return mapping); returns (status, sgn).
 
-    A frictional contact whose trial force is within ``POLISHABLE`` of the
-    cone keeps its stick or slip status (a sliding one if the trial leaves
-    the cone on its side): on the cone both are consistent to that
-    tolerance, and without the margin the iteration flipped such a contact
-    back and forth on round-off until it gave up (10^4 disks, seed 1, at
-    +0.019 P0: sticking it left its trial 2e-11 of the mean force outside
-    the cone, sliding it 3.5e-9 inside; the run ended in a false failure).
+    A contact within ``POLISHABLE`` of the mean force of a threshold keeps
+    its status: a closed one stays closed up to that tension, an open one
+    open up to that overlap force, and a frictional one whose trial force
+    is that close to the cone keeps its stick or slip status (a sliding one
+    if the trial leaves the cone on its side).  At the threshold both
+    statuses are consistent to that tolerance, and without the margin the
+    iteration flipped such a contact back and forth on round-off until it
+    gave up, a false failure of the run: 10^4 disks, seed 1, at +0.019 P0
+    (sticking, a trial force 2e-11 of the mean force outside the cone;
+    sliding, 3.5e-9 inside), and 6400 disks at -0.057 P0 (open, an overlap
+    force of 8e-15; closed and sliding, a tension of 4e-21).
     """
     fn = -m.kn * dn1
     ft_trial = -m.kt * dt_trial
     new, s = status.copy(), sgn.copy()
-    closing = dn1 < 0
+    slack = POLISHABLE * m.force_scale
+    closing = np.where(status != Status.OPEN, fn >= -slack, fn > slack)
     new[~closing] = Status.OPEN
     fr = closing & m.frictional
     excess = np.abs(ft_trial) - m.mu * fn
-    slack = POLISHABLE * m.force_scale
     held_slip = (status == Status.SLIP) & (np.sign(dt_trial) == sgn) & (excess >= -slack)
     held_stick = (status == Status.STICK) & (excess <= slack)
     over = fr & (held_slip | (~held_stick & (excess > 0)))

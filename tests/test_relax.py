@@ -286,3 +286,20 @@ def test_a_trial_force_on_the_cone_keeps_its_stick_or_slip_status(packing50):
             Status.SLIP]
     assert [Status(int(x)) for x in new[a]] == want
     assert s[a[7]] == 1.0 and s[a[5]] == s[a[6]] == -1.0  # the reversed one turns with its trial
+
+
+def test_a_contact_at_zero_force_keeps_its_open_or_closed_status(packing50):
+    """The same margin for the normal status: a closed contact stays closed up
+    to a tension of ``POLISHABLE`` of the mean force and an open one open up
+    to that overlap force; beyond it they change (6400 disks at -0.057 P0:
+    open, it overlapped by 8e-15; closed and sliding, it pulled by 4e-21)."""
+    m = build_model(packing50)
+    a = np.flatnonzero(m.frictional & (m.dn0 < 0))[:4]
+    slack = relax_module.POLISHABLE * m.force_scale
+    fn = np.array([-0.5, -2.0, 0.5, 2.0]) * slack  # closed: pulled a little, more; open: pressed
+    status = np.full(m.n_contacts, Status.STICK, dtype=np.int8)
+    status[a[2:]] = Status.OPEN
+    dn1 = m.dn0.copy()
+    dn1[a] = -fn / m.kn[a]
+    new, _ = relax_module._update_statuses(m, status, np.ones(m.n_contacts), dn1, np.zeros(m.n_contacts))
+    assert [Status(int(x)) for x in new[a]] == [Status.STICK, Status.OPEN, Status.OPEN, Status.STICK]
