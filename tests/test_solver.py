@@ -380,7 +380,6 @@ def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(pack
     import pwl.solver as solver_mod
 
     model, ctx, s = _rebalance_context(packing50)
-    ctx.sink = None
     real_resolve, real_relax, pushes = solver_mod.resolve, solver_mod.relax, []
 
     def refusing(*args):
