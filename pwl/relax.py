@@ -181,7 +181,6 @@ def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
     new[closing & ~over] = Status.STICK
     new[over] = Status.SLIP
     s[over] = np.sign(dt_trial[over])
-    # a sliding contact stays sliding only if its trial force leaves the cone on its side
     return new, np.where(s == 0, 1.0, s)
 
 

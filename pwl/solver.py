@@ -524,7 +524,7 @@ def _jump_step(ctx: _Context, s: State, k: int) -> float:
     first = t.jump_step * p0
     if k == 0:
         return first
-    grown = min(first * JUMP_GROWTH ** k, max(t.jump_step_max * p0, first))
+    grown = min(first * JUMP_GROWTH ** k, t.jump_step_max * p0)
     if s.segment < ctx.protocol.n_segments:
         grown = min(grown, 0.5 * abs(ctx.protocol.points[s.segment + 1] - s.dsig))
     return max(grown, first)

@@ -278,7 +278,7 @@ def test_a_trial_force_on_the_cone_keeps_its_stick_or_slip_status(packing50):
     status[a[2:]] = Status.SLIP
     sgn = np.ones(m.n_contacts)
     sgn[a[5:7]] = -1.0
-    sgn[a[7]] = -1.0  # slides backwards, its trial now forwards: it must stick or turn
+    sgn[a[7]] = -1.0  # slides backwards, its trial now beyond the cone forwards: it turns
     dt_trial = np.zeros(m.n_contacts)
     dt_trial[a] = side * (m.mu[a] * fn + excess) / m.kt[a]  # Ft_trial = -kt dt_trial
     new, s = relax_module._update_statuses(m, status, sgn, dn1, dt_trial)
