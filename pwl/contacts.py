@@ -52,7 +52,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 __all__ = ["Status", "OPEN", "STICK", "SLIP", "Wall", "WALL_NAMES", "wall_code", "find_rattlers", "find_rattlers_fast",
-           "touching"]
+           "touching", "disk_incidence", "rattlers_after"]
 
 
 class Status(IntEnum):
@@ -117,7 +117,7 @@ def _chord_holds(e_a: np.ndarray, e_b: np.ndarray, mu_min: np.ndarray) -> np.nda
     mu_min``, i.e. ``cos phi <= -(1 - mu^2) / (1 + mu^2)``.  Outside, the
     disk carries no load (its contact forces can only be zero).
     """
-    cos_phi = np.einsum("ij,ij->i", e_a, e_b)
+    cos_phi = e_a[:, 0] * e_b[:, 0] + e_a[:, 1] * e_b[:, 1]  # (einsum's setup cost 10x this)
     return cos_phi <= -(1.0 - mu_min ** 2) / (1.0 + mu_min ** 2)
 
 
@@ -251,3 +251,106 @@ def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
     out[ends[first]] = _chord_holds(toward[first], toward[second],
                                     np.minimum(mu[rows[first]], mu[rows[second]]))
     return out
+
+
+#: :func:`rattlers_after` decides locally only when at most this many
+#: contacts between non-rattlers open (each costs a few small array steps).
+LOCAL_OPENINGS = 8
+
+
+def disk_incidence(n_disks: int, i: np.ndarray, j: np.ndarray):
+    """The contacts at each disk as CSR arrays ``(indptr, contacts)``:
+    ``contacts[indptr[d]:indptr[d + 1]]`` are the contacts with disk ``d`` at
+    either end (wall ends, ``j < 0``, belong to no disk)."""
+    i, j = np.asarray(i), np.asarray(j)
+    ends = np.concatenate([i, j[j >= 0]])
+    ids = np.concatenate([np.arange(i.size), np.flatnonzero(j >= 0)])
+    order = np.argsort(ends, kind="stable")
+    indptr = np.zeros(n_disks + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ends, minlength=n_disks), out=indptr[1:])
+    return indptr, ids[order]
+
+
+def rattlers_after(n_disks: int, i: np.ndarray, j: np.ndarray, before: np.ndarray, rattler: np.ndarray,
+                   after: np.ndarray, incidence, frictional: np.ndarray | None = None,
+                   normals: np.ndarray | None = None, mu: np.ndarray | None = None) -> np.ndarray | None:
+    """The rattlers of the closed set ``after`` when a local test proves them
+    those of ``before`` (``rattler``, :func:`find_rattlers_fast` of it); None
+    when it cannot (the caller searches afresh).
+
+    With S the non-rattlers of ``before`` and the walls (one anchored node),
+    the rattlers stay the same when
+
+    1. no contact closes at a rattler (closing elsewhere only joins S to
+       itself: the largest holding set cannot grow, since the new edges
+       touch no disk outside it);
+    2. each disk of S at a contact that opens between two members of S
+       still holds on its closed contacts within S (the criterion of
+       :func:`find_rattlers`): then S is still a holding set, and the
+       largest one lies within the old one;
+    3. the two ends of each such opened contact still share a neighbour in
+       S (a path of two closed contacts), so S stays connected to the
+       walls, and the old floating clusters stay cut off from it (their
+       contacts to S would be closings at rattlers).
+
+    Contacts that open at a rattler change nothing.  Any other change, or
+    more than ``LOCAL_OPENINGS`` openings within S, returns None.
+
+    Parameters
+    ----------
+    n_disks : int
+    i, j : ndarray of int, shape (M,)
+    before, after : ndarray of bool, shape (M,)
+        Closed sets.
+    rattler : ndarray of bool, shape (N,)
+        The rattlers of ``before``.
+    incidence : tuple
+        :func:`disk_incidence` of ``i``, ``j``.
+    frictional, normals, mu :
+        As for :func:`find_rattlers`.
+    """
+    change = np.flatnonzero(before != after)
+    if change.size == 0:
+        return rattler
+    frictional = np.ones(len(i), dtype=bool) if frictional is None else frictional
+    at_rattler = touching(rattler, i[change], j[change])
+    if (after[change] & at_rattler).any():
+        return None
+    opened = change[~at_rattler].tolist()  # (closings at non-rattlers pass here too)
+    opened = [c for c in opened if not after[c]]
+    if len(opened) > LOCAL_OPENINGS:
+        return None
+    indptr, contacts = incidence
+    live = after & ~touching(rattler, i, j)  # the closed contacts within S
+
+    def edges(d):
+        cs = contacts[indptr[d]:indptr[d + 1]]
+        return cs[live[cs]]
+
+    def neighbours(d):
+        cs = edges(d)
+        return set(np.where(i[cs] == d, np.where(j[cs] >= 0, j[cs], n_disks), i[cs]).tolist())
+
+    def holds(d):
+        cs = edges(d)
+        if cs.size != 2:
+            return cs.size >= 3
+        if not frictional[cs].all():
+            return False
+        if normals is None:
+            return True
+        toward = np.where((i[cs] == d)[:, None], -normals[cs], normals[cs])
+        return bool(_chord_holds(toward[:1], toward[1:], np.array([mu[cs].min()]))[0])
+
+    for c in opened:
+        a, b = int(i[c]), int(j[c])
+        if not holds(a) or (b >= 0 and not holds(b)):
+            return None
+        near = neighbours(a)
+        if b >= 0:
+            bypass = bool(near & neighbours(b))
+        else:  # the walls: another wall contact of a, or a neighbour on a wall
+            bypass = n_disks in near or any(n_disks in neighbours(x) for x in near)
+        if not bypass:
+            return None
+    return rattler

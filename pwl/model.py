@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .contacts import find_rattlers_fast, touching
+from .contacts import disk_incidence, find_rattlers_fast, rattlers_after, touching
 from .errors import PwlInputError
 from .geometry import contact_geometry
 from .matrices import DofMap, contact_matrix
@@ -156,21 +156,34 @@ class Model:
         rattler : ndarray of bool, shape (N,)
             Dynamic rattlers, the prepared packing's rattlers among them.
         """
-        key = np.asarray(closed, dtype=bool).tobytes()
+        closed = np.asarray(closed, dtype=bool)
+        key = closed.tobytes()
         last = self.__dict__.get("_structure_last")
         if last is not None and last[0] == key:
-            return last[1]
-        out = self._structure(closed)
+            return last[2]
+        out = self._structure(closed, None if last is None else last[1:])
         for a in out:
             a.setflags(write=False)
-        object.__setattr__(self, "_structure_last", (key, out))  # a cache, not state: frozen stays true
+        # a cache, not state: frozen stays true
+        object.__setattr__(self, "_structure_last", (key, closed.copy(), out))
         return out
 
-    def _structure(self, closed: np.ndarray):
+    def _structure(self, closed: np.ndarray, last=None):
+        """:meth:`structure` computed, from the ``last`` (closed set, result)
+        when :func:`~pwl.contacts.rattlers_after` proves its rattlers the
+        same (most opens and closes), else by a fresh search."""
         p = self.packing
-        rat = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, self.frictional,
-                                 self.normals, self.mu)
         i, j = p.contacts_i, p.contacts_j
+        rat = None
+        if last is not None:
+            incidence = self.__dict__.get("_incidence")
+            if incidence is None:
+                incidence = disk_incidence(p.n_disks, i, j)
+                object.__setattr__(self, "_incidence", incidence)
+            rat = rattlers_after(p.n_disks, i, j, last[0], last[1][2], closed, incidence, self.frictional,
+                                 self.normals, self.mu)
+        if rat is None:
+            rat = find_rattlers_fast(p.n_disks, i, j, closed, self.frictional, self.normals, self.mu)
         effective = closed & ~touching(rat, i, j)
         d = self.dofs.disk_dof[rat]
         pinned = set((np.concatenate([d, d + 1, d + 2])).tolist())

@@ -191,3 +191,81 @@ def test_touching_by_hand():
     assert touching(np.array([False, True, False]), i, j).tolist() == [True, True, False, False]
     # a flagged disk 0 (index 0, the one np.maximum(j, 0) maps walls to) does not flag the wall contact 2
     assert touching(np.array([True, False, False]), i, j).tolist() == [True, False, False, True]
+
+
+def _random_graph(rng, n):
+    """A random contact graph on n disks (at most one contact per pair of
+    bodies), with friction flags, normals and mu for the chord rule."""
+    m = int(rng.integers(n, 3 * n + 1))
+    pairs = {}
+    for a, b in zip(rng.integers(0, n, size=m), rng.integers(-4, n, size=m)):
+        if a != b:
+            pairs[(min(a, b), max(a, b)) if b >= 0 else (a, b)] = True
+    i = np.array([k[0] if k[1] < 0 or k[0] < k[1] else k[1] for k in pairs], dtype=int)
+    j = np.array([k[1] for k in pairs], dtype=int)
+    frictional = rng.random(i.size) < 0.9
+    angle = rng.uniform(0, 2 * np.pi, i.size)
+    normals = np.column_stack([np.cos(angle), np.sin(angle)])
+    mu = np.where(frictional, rng.choice([0.3, 1.0, 3.0], i.size), 0.0)
+    return i, j, frictional, normals, mu
+
+
+def test_local_rattler_update_agrees_with_a_fresh_search():
+    """Along random walks of one to three flips at a time, whenever
+    ``rattlers_after`` decides, its rattlers are ``find_rattlers_fast``'s of the
+    new closed set.  It must also decide for a good share of the steps (a
+    version that always declines would pass the first check alone): a fifth
+    here, where many flips touch rattlers and decline (in the 400-disk
+    benchmark it decides about three calls in five)."""
+    from pwl.contacts import disk_incidence, rattlers_after
+    rng = np.random.default_rng(11)
+    decided = steps = 0
+    for trial in range(60):
+        n = int(rng.integers(4, 30))
+        i, j, fr, normals, mu = _random_graph(rng, n)
+        if i.size < 3:
+            continue
+        inc = disk_incidence(n, i, j)
+        for rule in ((fr, None, None), (fr, normals, mu)):
+            closed = rng.random(i.size) < 0.85
+            rat = find_rattlers_fast(n, i, j, closed, *rule)
+            for _ in range(30):
+                new = closed.copy()
+                flip = rng.choice(i.size, size=int(rng.integers(1, 4)), replace=False)
+                new[flip] = ~new[flip]
+                fresh = find_rattlers_fast(n, i, j, new, *rule)
+                local = rattlers_after(n, i, j, closed, rat, new, inc, *rule)
+                steps += 1
+                if local is not None:
+                    decided += 1
+                    np.testing.assert_array_equal(local, fresh, err_msg=f"trial {trial}")
+                closed, rat = new, fresh
+    assert decided > 0.2 * steps, (decided, steps)
+
+
+def test_local_rattler_update_declines_at_a_bridge():
+    """Two triangles of disks: 0-1-2 with 0 and 1 on the bottom wall, and
+    3-4-5, joined to the first only by the contact 2-3.  Opening 2-3 leaves
+    every disk with two or more contacts, yet cuts the second ring off the
+    walls (it floats: three rattlers), so no local test may keep the old
+    rattlers."""
+    from pwl.contacts import disk_incidence, rattlers_after
+    # ring A: 0-1, 1-2, 2-0, with 0 and 1 on the bottom; ring B: 3-4, 4-5, 5-3, floating but for 2-3
+    i = np.array([0, 1, 0, 0, 1, 2, 3, 4, 3])
+    j = np.array([1, 2, 2, B, B, 3, 4, 5, 5])
+    n = 6
+    inc = disk_incidence(n, i, j)
+    closed = np.ones(i.size, dtype=bool)
+    rat = find_rattlers_fast(n, i, j, closed)
+    assert not rat.any()
+    opened = closed.copy()
+    opened[5] = False  # 2-3: every disk keeps two or more contacts, but B floats
+    fresh = find_rattlers_fast(n, i, j, opened)
+    assert set(np.flatnonzero(fresh)) == {3, 4, 5}
+    assert rattlers_after(n, i, j, closed, rat, opened, inc) is None
+    # opening 0-1 instead: 0 and 1 keep the bottom and disk 2, a common neighbour: decided, unchanged
+    other = closed.copy()
+    other[0] = False
+    local = rattlers_after(n, i, j, closed, rat, other, inc)
+    assert local is not None and not local.any()
+    np.testing.assert_array_equal(local, find_rattlers_fast(n, i, j, other))
