@@ -62,10 +62,12 @@ def forces(model: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, rate
     return Forces(dn=dn, fn=fn, ft=ft, dfn=dfn, dft=dft)
 
 
-def _root(value, rate, floor):
-    """Step at which ``value + tau * rate`` reaches 0 (inf if never)."""
+def _roots(value: np.ndarray, rate: np.ndarray, floor: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """Steps at which ``value + tau * rate`` reaches 0, where ``allowed`` and
+    ``rate < -floor`` (inf elsewhere); arrays of one shape, ``floor``
+    broadcast against them."""
     out = np.full(value.shape, np.inf)
-    hit = rate < -floor
+    hit = allowed & (rate < -floor)
     out[hit] = np.maximum(value[hit], 0.0) / -rate[hit]
     return out
 
@@ -79,13 +81,10 @@ def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
     d_plus, d_minus = model.mu * f.dfn + f.dft, model.mu * f.dfn - f.dft
     fscale = tol.rate * max(np.abs(f.dfn[closed]).mean() if closed.any() else 0.0, 1e-300)
     gscale = tol.rate * max(np.abs(rates.vn).mean(), 1e-300)
-    inf = np.full(status.size, np.inf)
-    return {
-        "slip_plus": np.where(stick, _root(fs_plus, d_plus, fscale), inf),
-        "slip_minus": np.where(stick, _root(fs_minus, d_minus, fscale), inf),
-        "open": np.where(closed, _root(f.fn, f.dfn, fscale), inf),
-        "close": np.where(~closed, _root(f.dn, rates.vn, gscale), inf),
-    }
+    # the four kinds as the rows of one array, in one pass
+    steps = _roots(np.stack([fs_plus, fs_minus, f.fn, f.dn]), np.stack([d_plus, d_minus, f.dfn, rates.vn]),
+                   np.array([[fscale], [fscale], [fscale], [gscale]]), np.stack([stick, stick, closed, ~closed]))
+    return dict(zip(KINDS, steps))
 
 
 @dataclass(frozen=True)

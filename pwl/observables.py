@@ -43,8 +43,8 @@ def dgamma(model: Model, v: np.ndarray) -> float:
 
 
 def elastic_energy(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray) -> float:
-    closed = status != OPEN
-    return float(0.5 * np.sum(model.kn[closed] * dn[closed] ** 2 + model.kt[closed] * dt[closed] ** 2))
+    per_contact = model.kn * dn * dn + model.kt * dt * dt  # (one masked gather, not four)
+    return float(0.5 * per_contact[status != OPEN].sum())
 
 
 def equilibrium_residual(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray,
@@ -111,8 +111,8 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
 
 def vksv(model: Model, rates: Rates, status: np.ndarray) -> float:
     """``V*^T K S V*`` of a piece (Eq. 27), V* per unit gamma."""
-    closed = status != OPEN
-    per_tau2 = np.sum(model.kn[closed] * rates.vn[closed] ** 2 + model.kt[closed] * rates.vt[closed] * rates.ddt[closed])
+    per_contact = model.kn * rates.vn * rates.vn + model.kt * rates.vt * rates.ddt
+    per_tau2 = per_contact[status != OPEN].sum()
     return float(per_tau2 / dgamma(model, rates.v) ** 2)
 
 

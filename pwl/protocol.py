@@ -15,6 +15,7 @@ recovers the cycle time ``t`` of the paper's Figure 2:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,7 +56,7 @@ class Protocol:
         a, b = self.points[segment], self.points[segment + 1]
         if self.kind != "sine":
             return segment + (dsig - a) / (b - a)
-        phase = np.arcsin(np.clip(dsig / self.amplitude, -1.0, 1.0)) / (2 * np.pi)
+        phase = math.asin(min(max(dsig / self.amplitude, -1.0), 1.0)) / (2 * math.pi)  # (numpy's scalar calls cost 10x)
         if segment == 0:
             return float(phase)
         half = (segment - 1) // 2  # segment 1 is A -> -A, 2 is -A -> A, ...

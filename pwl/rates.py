@@ -160,17 +160,13 @@ class _CsrRows:
         :meth:`nonzero_cols` of the rows) ``XT`` holds only the columns
         ``where`` of the full operand.
         """
-        cols, vals, count = self.cols[rows], self.vals[rows], self.count[rows]
+        cols, vals = self.cols[rows], self.vals[rows]
         if where is not None:
-            cols = np.searchsorted(where, cols)
-        out = np.zeros(XT.shape[:-1] + (rows.size,))
-        for p in range(int(count.max(initial=0))):
-            has = count > p
-            if has.all():
-                out += XT[..., cols[:, p]] * vals[:, p]
-            else:
-                out[..., has] += XT[..., cols[has, p]] * vals[has, p]
-        return out
+            cols = np.searchsorted(where, cols)  # (a padding entry lands anywhere: its value is 0)
+        # one gather and a sum along the padded rows: a row of c has at most six
+        # nonzeros, and numpy adds fewer than eight terms in order, so each
+        # row's products are added in CSR order, then exact zeros
+        return (XT[..., cols] * vals).sum(axis=-1)
 
 
 class _SolveBlock:
