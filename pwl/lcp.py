@@ -293,14 +293,18 @@ def _complementary_solution(q, M, basis):
 
 
 def _least_violation(q, M, z, basis, tol):
-    """Least index whose status is inconsistent, or -1 if none.
+    """Least index whose status is inconsistent, or -1 if none; and whether
+    ``z`` solves the LCP to ``tol`` (:func:`_feasible_rows`, from the same
+    scaled z and w).
 
     An index i in B is inconsistent if ``z_i < -tol s_z``, one not in B if
     ``w_i < -tol s_q`` (scales of the module docstring).
     """
     zs, ws = _scaled(q, M, z[None, :])
     bad = np.flatnonzero(np.where(basis, zs[0], ws[0]) < -tol)
-    return int(bad[0]) if bad.size else -1
+    if bad.size:
+        return int(bad[0]), False
+    return -1, bool(np.all(np.abs(np.minimum(zs[0], ws[0])) <= tol))
 
 
 def _principal_pivoting(q, M, start, tol, max_pivots):
@@ -323,9 +327,8 @@ def _principal_pivoting(q, M, start, tol, max_pivots):
             members = tuple(int(i) for i in np.flatnonzero(basis))
             return _Attempt(None, basis, tuple(history),
                             f"singular principal minor M_BB, B={members}")
-        i = _least_violation(q, M, z, basis, tol)
+        i, ok = _least_violation(q, M, z, basis, tol)
         if i < 0:
-            ok = _feasible_rows(q, M, z[None, :], tol)[0]
             return _Attempt(z if ok else None, basis, tuple(history),
                             "" if ok else "ill-conditioned basis")
         if len(history) >= max_pivots:
