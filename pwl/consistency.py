@@ -244,21 +244,45 @@ def _decide_local(model, rs, v, vn, status, apex, apex_closed, local, vscale):
     return ac
 
 
-def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
+def _warm_start(warm: dict | None, a: np.ndarray, s: np.ndarray) -> list:
+    """The sliding set of the last solved friction LCP of this event, on the variables (a, s).
+
+    ``warm`` (kept by :func:`resolve`, set by :func:`_try`) maps each sliding
+    variable ``(contact, branch)`` of that solution; a variable it does not
+    have starts out of the basis.  Empty when there is none yet.
+    """
+    if not warm:
+        return []
+    slid = warm["sliding"]
+    return [np.array([(c, b) in slid for c, b in zip(a.tolist(), s.tolist())], dtype=bool)]
+
+
+def _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
+         warm=None):
     """Solve the friction LCP for one normal assignment; None if inconsistent.
 
     ``local`` (shape of apex) marks the apex contacts decided here from the
     rates (:func:`_decide_local`); ``apex_closed`` holds a provisional value
-    for them.
+    for them.  ``warm`` (a dict, or None) carries the sliding set of the last
+    friction LCP of this event that had a solution: when pivoting from the
+    current statuses, Lemke and enumeration all fail, principal pivoting
+    starts again from it (:func:`_warm_start`; the assignments differ in a
+    few apex contacts, so their solutions are close).  Without it, 6400
+    disks, seed 1, at -0.0573 P0 had no consistent set: with every apex
+    contact closed the friction LCP (k = 220) made the least-index pivoting
+    cycle and Lemke end on a ray, though it has solutions; from the sliding
+    set of the assignment with one apex contact open, one pivot reaches one.
     """
     a, s = _variables(model, fric, branch, apex, apex_closed, rs.effective)
     q, M = rs.lcp_data(a, s, direction)
     start = (status[a] == SLIP) & (sgn[a] == s)
     res = solve_lcp(q, M, start, tol=tol.rate, max_pivots=tol.max_pivots,
-                    enumerate_max=tol.enumerate_max)
+                    enumerate_max=tol.enumerate_max, restarts=_warm_start(warm, a, s))
     if not res.solved:
         return None, res, None
     slide = res.basis & (res.z > 0)
+    if warm is not None:
+        warm["sliding"] = set(zip(a[slide].tolist(), s[slide].tolist()))
     if np.unique(a[slide]).size < a[slide].size:
         return None, res, None  # both branches of one apex contact: degenerate, reject
     v = rs.velocities(a[slide], s[slide], res.z[slide], direction)
@@ -333,7 +357,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     critical = np.union1d(fric, apex)
     local = _local(model, status, apex)
     pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
-    feedback, failed_lcps = {}, 0
+    feedback, failed_lcps, warm = {}, 0, {}
     many = int((~local).sum()) > MAX_APEX_ENUMERATION
     for coupled in itertools.islice(_search(apex[~local], natural[~local], feedback), MAX_ASSIGNMENTS):
         key = coupled.tobytes()
@@ -348,7 +372,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
         apex_closed[~local] = coupled
         rs.set_closed(apex, apex_closed)
         found, res, why, bad = _try_assignment(model, rs, status, sgn, fric, branch, apex,
-                                               apex_closed, direction, tol, local)
+                                               apex_closed, direction, tol, local, warm)
         feedback["bad"] = bad_of[key] = None if bad is None else bad[~local]
         pivots += res.pivots if res is not None else 0
         if res is not None:  # (None: rejected before the LCP, which counts neither way)
@@ -364,8 +388,9 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
                       0, int(local.sum()))
 
 
-def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
-    """One normal assignment: decouple dynamic rattlers, then the friction LCP."""
+def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
+                    warm=None):
+    """One normal assignment: decouple dynamic rattlers, then the friction LCP (``warm``: :func:`_try`)."""
     lost = (status != OPEN) & ~rs.effective
     lost[apex] = False
     if lost.any():
@@ -374,7 +399,7 @@ def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, dir
     fric, branch = fric[keep], branch[keep]
     try:
         found, res, bad = _try(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol,
-                               local)
+                               local, warm)
     except np.linalg.LinAlgError as exc:
         return None, None, f"singular stiffness for this assignment ({exc})", None
     return found, res, "" if found is not None else (res.reason or "inconsistent normal rates"), bad

@@ -33,6 +33,9 @@ It tries three methods in this order and records the one that decided in
    only prunes and never decides.  The first feasible basis in order of
    increasing ``|B|`` and then lexicographic order of the sorted basic
    indices is returned.
+4. ``"pivoting"`` again, from each of the caller's ``restarts`` (other
+   initial bases, e.g. the solution of a neighbouring problem), only when
+   all of the above failed.
 
 Guarantees:
 
@@ -72,7 +75,7 @@ scalings up to a rescaling of z), and accepts a pivot element when it exceeds
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import blas, lapack
@@ -754,7 +757,7 @@ def all_solutions(q, M, tol=1e-10):
 # ----------------------------------------------------------------------------
 
 def solve_lcp(q, M, start=None, *, tol=1e-10, max_pivots=2000,
-              enumerate_max=20):
+              enumerate_max=20, restarts=()):
     """Solve ``z >= 0, w = q + M z >= 0, z^T w = 0``.
 
     Parameters
@@ -772,6 +775,14 @@ def solve_lcp(q, M, start=None, *, tol=1e-10, max_pivots=2000,
     enumerate_max : int
         Enumerate all 2^k bases when the pivoting methods fail and
         ``k <= enumerate_max``.
+    restarts : sequence of array_like of bool, shape (k,), optional
+        Further initial bases for principal pivoting, tried in order only
+        when every method above failed (so they never change a result that
+        was found without them).  Least-index pivoting is not guaranteed to
+        terminate when ``M`` is not a P-matrix, and Lemke's ray is no proof
+        that no solution exists; a basis near a solution (the caller's
+        solution of a neighbouring problem) can still reach one in a few
+        pivots.  A solution found so has method ``"pivoting"``.
 
     Returns
     -------
@@ -797,9 +808,19 @@ def solve_lcp(q, M, start=None, *, tol=1e-10, max_pivots=2000,
     lem = _lemke(q, M, tol, max_pivots)
     if lem.z is not None:
         return _result(q, M, lem, "lemke", True, "")
-    return _enumeration_stage(q, M, start, tol, enumerate_max,
-                              f"pivoting: {piv.reason}; lemke: {lem.reason}",
-                              piv.history)
+    res = _enumeration_stage(q, M, start, tol, enumerate_max,
+                             f"pivoting: {piv.reason}; lemke: {lem.reason}",
+                             piv.history)
+    if res.solved or len(restarts) == 0:
+        return res
+    reasons = []
+    for other in restarts:
+        again = _principal_pivoting(q, M, _as_start(other, k), tol, max_pivots)
+        if again.z is not None:
+            return _result(q, M, again, "pivoting", True, "")
+        reasons.append(again.reason)
+    return replace(res, reason=f"{res.reason}; pivoting from {len(reasons)} other start(s): "
+                               + ", ".join(reasons))
 
 
 def _enumeration_stage(q, M, start, tol, enumerate_max, earlier, history):

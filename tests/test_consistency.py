@@ -39,7 +39,8 @@ def _failing_search(packing, n_apex, monkeypatch):
     tries = []
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
 
-    def lcp_fails(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None):
+    def lcp_fails(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
+                  warm=None):
         tries.append(apex_closed.copy())
         return None, failed, "ray", None
 
@@ -67,3 +68,16 @@ def test_few_apex_contacts_are_enumerated_in_full(packing50, monkeypatch):
     assert 2 ** n > consistency.MAX_LCP_FAILURES
     tries, _ = _failing_search(packing50, n, monkeypatch)
     assert len(tries) == 2 ** n
+
+
+def test_warm_start_is_the_last_solved_sliding_set_on_the_new_variables():
+    """:func:`pwl.consistency._warm_start`: the variables (contact, branch) that
+    slid in the last solved friction LCP start in the basis, new ones out
+    (an apex contact closed in this assignment only: both branches out)."""
+    a = np.array([4, 7, 9, 12, 12])
+    s = np.array([1.0, -1.0, 1.0, 1.0, -1.0])
+    assert consistency._warm_start({}, a, s) == []
+    assert consistency._warm_start(None, a, s) == []
+    warm = {"sliding": {(7, -1.0), (9, -1.0), (3, 1.0)}}  # (9, -1): the other branch of 9
+    (start,) = consistency._warm_start(warm, a, s)
+    np.testing.assert_array_equal(start, [False, True, False, False, False])

@@ -295,6 +295,47 @@ def test_undecided_when_enumeration_disabled():
     assert "singular" in r.reason and "enumeration skipped" in r.reason
 
 
+def _cycle_and_ray(seed: int = 0, k: int = 3):
+    """A small integer LCP with a solution that pivoting (from B = {}) and Lemke both miss."""
+    rng = np.random.default_rng(seed)
+    while True:
+        M = rng.integers(-3, 4, (k, k)).astype(float)
+        q = rng.integers(-3, 4, k).astype(float)
+        r = solve_lcp(q, M, enumerate_max=0)
+        if not r.solved and "cycle" in r.reason and "ray" in r.reason and all_solutions(q, M):
+            return q, M, r
+
+
+def test_restart_reaches_a_solution_pivoting_and_lemke_miss():
+    """``restarts``: principal pivoting from other bases, after every other method failed.
+
+    A basis one flip from a solution's (a neighbouring problem's solution, as
+    :mod:`pwl.consistency` passes) reaches it; a start that cycles again is
+    named in the reason.
+    """
+    q, M, undecided = _cycle_and_ray()
+    k = q.size
+    target = all_solutions(q, M)[0].basis
+    near = []
+    for i in range(k):
+        b = target.copy()
+        b[i] = not b[i]
+        near.append(b)
+    r = solve_lcp(q, M, enumerate_max=0, restarts=[np.zeros(k, bool)] + near)
+    assert r.solved and r.method == "pivoting" and is_solution(q, M, r.z)
+    again = solve_lcp(q, M, enumerate_max=0, restarts=[np.zeros(k, bool)])
+    assert not again.solved and again.reason.startswith(undecided.reason)
+    assert "pivoting from 1 other start(s): cycle" in again.reason
+
+
+def test_restarts_do_not_change_a_result_found_without_them():
+    q, M, _ = _cycle_and_ray()
+    plain = solve_lcp(q, M)  # enumeration decides (k <= enumerate_max)
+    with_restarts = solve_lcp(q, M, restarts=[np.ones(q.size, bool)])
+    assert plain.solved and with_restarts.method == plain.method == "enumeration"
+    np.testing.assert_array_equal(with_restarts.z, plain.z)
+
+
 def test_trivial_cases():
     r = solve_lcp(np.zeros(0), np.zeros((0, 0)))
     assert r.solved and r.z.shape == (0,) and r.pivots == 0
