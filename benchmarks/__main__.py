@@ -28,6 +28,12 @@ memory is its own:
   wall-clock speed swings (this project's varies 2x from minute to
   minute) it is the steadier number to compare versions by, and
   ``refactor_over_woodbury_cpu`` is the ratio of those;
+* ``median_event_seconds`` and ``p90_event_seconds`` are the median and
+  90th percentile of the window's event times (each from one progress
+  call of the solver to the next), and ``median_event_over_floor`` (the
+  table's ``median``) the median over the floor: the overhead of an
+  ordinary event, which the mean hides where a few instabilities (their
+  failed consistency searches and relaxations) take most of the time;
 * ``peak_rss_mib`` is the subprocess's peak resident memory (packing,
   model, factor and run together);
 * ``refactor_over_woodbury`` is the refactor time over the Woodbury time
@@ -96,12 +102,16 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
     window holds the reversal there and the whole cycle up to ``t = 1.25``
     (whose end closes the protocol and is no event).  The third item holds
     the window's instabilities and the seconds spent relaxing them (the
-    solver's ``relax`` is wrapped by a timer here), and the run's
-    ``failure`` (a failed run's window is not a whole cycle).
+    solver's ``relax`` is wrapped by a timer here), the run's ``failure``
+    (a failed run's window is not a whole cycle), and the median and 90th
+    percentile of the window's event times (from one progress call to the
+    next: the step, the piece, the consistency step and its relaxations,
+    the logging).
     """
     proto = sine(AMPLITUDE * packing.pressure, CYCLES)
     mark = {"t": time.perf_counter(), "cpu": time.process_time(), "events": 0, "relax": 0.0, "jumps": 0}
     spent = {"relax": 0.0, "jumps": 0}
+    last, each = [mark["t"], 0], []  # the last progress call and its event count; the window's event times
     real_relax = solver_mod.relax
 
     def timed_relax(*args):
@@ -113,9 +123,13 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
             spent["jumps"] += 1
 
     def clock(state):
+        now = time.perf_counter()
         if state.segment == 0:
-            mark.update(t=time.perf_counter(), cpu=time.process_time(), events=state.n_events,
+            mark.update(t=now, cpu=time.process_time(), events=state.n_events,
                         relax=spent["relax"], jumps=spent["jumps"])
+        elif state.n_events > last[1]:  # (not the call at the protocol's end, which is no event)
+            each.append(now - last[0])
+        last[:] = [now, state.n_events]
 
     solver_mod.relax = timed_relax
     try:
@@ -124,7 +138,10 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
         solver_mod.relax = real_relax
     seconds = time.perf_counter() - mark["t"]
     facts = {"relaxations": spent["jumps"] - mark["jumps"], "relaxation_seconds": spent["relax"] - mark["relax"],
-             "failure": result.summary["failure"], "cpu_seconds": time.process_time() - mark["cpu"]}
+             "failure": result.summary["failure"], "cpu_seconds": time.process_time() - mark["cpu"],
+             "window_events_timed": len(each),
+             "median_event_seconds": float(np.median(each)) if each else None,
+             "p90_event_seconds": float(np.percentile(each, 90)) if each else None}
     return seconds, result.summary["events"] - mark["events"], facts
 
 
@@ -178,8 +195,11 @@ def combine(rows: list[dict]) -> dict:
     if "seconds" in w:
         out.update(events=w["events"], seconds_per_event=w["seconds"] / max(w["events"], 1),
                    solve_floor_seconds=w["solve_floor_seconds"], relaxations=w["relaxations"],
-                   relaxation_seconds=w["relaxation_seconds"], failure=w["failure"])
+                   relaxation_seconds=w["relaxation_seconds"], failure=w["failure"],
+                   median_event_seconds=w["median_event_seconds"], p90_event_seconds=w["p90_event_seconds"])
         out["per_event_over_floor"] = out["seconds_per_event"] / w["solve_floor_seconds"]
+        if w["median_event_seconds"] is not None:
+            out["median_event_over_floor"] = w["median_event_seconds"] / w["solve_floor_seconds"]
         out["per_event_over_floor_without_relaxations"] = (
             (w["seconds"] - w["relaxation_seconds"]) / max(w["events"], 1) / w["solve_floor_seconds"])
         if by.get("refactor", {}).get("seconds"):
@@ -194,7 +214,7 @@ def _cell(value, fmt: str) -> str:
 
 def table(rows: list[dict]) -> str:
     head = (f"{'N':>6} {'events':>7} {'woodbury s':>11} {'cpu s':>8} {'refactor s':>11} {'ms/event':>9} "
-            f"{'floor ms':>9} {'/floor':>7} {'R/W':>5} {'MiB':>7}")
+            f"{'floor ms':>9} {'/floor':>7} {'median':>7} {'R/W':>5} {'MiB':>7}")
     lines = [head]
     for r in rows:
         spe = r.get("seconds_per_event")
@@ -204,7 +224,8 @@ def table(rows: list[dict]) -> str:
             f"{_cell(r.get('refactor_seconds'), '.3f'):>11} "
             f"{_cell(None if spe is None else 1e3 * spe, '.2f'):>9} "
             f"{_cell(None if spe is None else 1e3 * r['solve_floor_seconds'], '.3f'):>9} "
-            f"{_cell(r.get('per_event_over_floor'), '.0f'):>7} {_cell(r.get('refactor_over_woodbury'), '.2f'):>5} "
+            f"{_cell(r.get('per_event_over_floor'), '.0f'):>7} {_cell(r.get('median_event_over_floor'), '.1f'):>7} "
+            f"{_cell(r.get('refactor_over_woodbury'), '.2f'):>5} "
             f"{_cell(r.get('woodbury_peak_rss_mib'), '.0f'):>7}")
         if r.get("relaxations"):
             lines.append(f"{'':>6} {r['relaxations']} relaxations (instabilities) took "

@@ -34,6 +34,17 @@ def test_one_cycle_row_and_cache(tmp_path):
     assert row["woodbury_cpu_seconds"] > 0 and row["refactor_cpu_seconds"] > 0
     assert row["refactor_over_woodbury_cpu"] == pytest.approx(row["refactor_cpu_seconds"] / row["woodbury_cpu_seconds"])
     assert row["woodbury_peak_rss_mib"] > 10
+    # the event times: one per window event, the median and p90 between the fastest and the mean's bound
+    assert 0 < row["median_event_seconds"] <= row["p90_event_seconds"] <= row["woodbury_seconds"]
+    assert row["median_event_over_floor"] == pytest.approx(row["median_event_seconds"] / row["solve_floor_seconds"])
+
+
+def test_event_times_are_one_per_window_event(packing50):
+    """The window's event times: one per event of the window (not the
+    protocol's last call, which is no event), summing to at most its time."""
+    seconds, events, facts = bench.time_cycle(packing50, "woodbury")
+    assert facts["window_events_timed"] == events > 0
+    assert facts["median_event_seconds"] * events <= 2 * seconds  # (a median is at most twice a positive mean)
 
 
 def test_a_run_over_its_time_limit_is_recorded_not_awaited(tmp_path, capsys):
