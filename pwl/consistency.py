@@ -345,6 +345,24 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
             triggers, direction: float, tol: Tolerances) -> Resolution:
     """Make the statuses of all critical contacts consistent (see module doc).
 
+    The assignments come from :func:`_search`.  One whose friction LCP
+    failed before any friction LCP of the event had a solution had no warm
+    start (:func:`_try`, :func:`_warm_start`).  When no assignment is
+    consistent, the first ``MAX_LCP_FAILURES`` of those are tried once more,
+    from the first sliding set the event solved (that of the solved
+    assignment nearest the natural guess in the search order) before the
+    event is declared unstable: a fallback, like the restarts themselves,
+    so no event resolved without it changes.  Without it the natural guess,
+    tried first, never had a warm start: 6400 disks, seed 1, at -0.0644 P0
+    (event 1278), the all-closed assignment of 12 coupled apex contacts is
+    consistent, but its friction LCP (k = 230) made the pivoting cycle and
+    Lemke end on a ray; from the sliding set of the fourth assignment tried
+    (one apex contact open, and inconsistent) one pivot solves it.  Every
+    other assignment within Hamming distance 2 opens a contact that its
+    rattler, carried by its other contacts, runs into, so the event, and
+    each of the 20 relaxations after it, had no consistent set and the run
+    stopped.
+
     ``rs`` is left factored for the accepted closed set (or the original one
     when no consistent set exists).
     """
@@ -357,8 +375,31 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     critical = np.union1d(fric, apex)
     local = _local(model, status, apex)
     pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
-    feedback, failed_lcps, warm = {}, 0, {}
+    feedback, failed_lcps, warm, cold, first = {}, 0, {}, [], None
     many = int((~local).sum()) > MAX_APEX_ENUMERATION
+
+    def attempt(coupled, warm):
+        """Try one assignment of the coupled apex contacts: (Resolution or None, LCPResult or None, bad)."""
+        nonlocal pivots, reason, tried, failed_lcps
+        tried += 1
+        apex_closed = natural.copy()
+        apex_closed[~local] = coupled
+        rs.set_closed(apex, apex_closed)
+        found, res, why, bad = _try_assignment(model, rs, status, sgn, fric, branch, apex,
+                                               apex_closed, direction, tol, local, warm)
+        bad = None if bad is None else bad[~local]
+        bad_of[coupled.tobytes()] = bad
+        pivots += res.pivots if res is not None else 0
+        if res is not None:  # (None: rejected before the LCP, which counts neither way)
+            failed_lcps = failed_lcps + 1 if not res.solved else 0
+        reason = why or reason
+        if found is None:
+            return None, res, bad
+        method = res.method if (fric.size or apex.size) else "trivial"
+        flips = int((coupled != natural[~local]).sum())
+        return (Resolution(found[0], found[1], True, method, pivots, critical, "", tried, apex, flips,
+                           int(local.sum()), found[2]), res, bad)
+
     for coupled in itertools.islice(_search(apex[~local], natural[~local], feedback), MAX_ASSIGNMENTS):
         key = coupled.tobytes()
         if key in bad_of:  # tried already (and inconsistent)
@@ -367,22 +408,18 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
         if many and failed_lcps >= MAX_LCP_FAILURES:
             reason = f"{reason}; the friction LCP failed for {failed_lcps} normal assignments in a row"
             break
-        tried += 1
-        apex_closed = natural.copy()
-        apex_closed[~local] = coupled
-        rs.set_closed(apex, apex_closed)
-        found, res, why, bad = _try_assignment(model, rs, status, sgn, fric, branch, apex,
-                                               apex_closed, direction, tol, local, warm)
-        feedback["bad"] = bad_of[key] = None if bad is None else bad[~local]
-        pivots += res.pivots if res is not None else 0
-        if res is not None:  # (None: rejected before the LCP, which counts neither way)
-            failed_lcps = failed_lcps + 1 if not res.solved else 0
-        reason = why or reason
-        if found is not None:
-            method = res.method if (fric.size or apex.size) else "trivial"
-            flips = int((coupled != natural[~local]).sum())
-            return Resolution(found[0], found[1], True, method, pivots, critical, "", tried, apex, flips,
-                              int(local.sum()), found[2])
+        had_warm = bool(warm)
+        out, res, feedback["bad"] = attempt(coupled, warm)
+        if out is not None:
+            return out
+        if res is not None and not res.solved and not had_warm:
+            cold.append(coupled)  # its friction LCP failed with no sliding set to restart from
+        if warm and not had_warm:
+            first = set(warm["sliding"])  # the event's first solved sliding set
+    for coupled in cold[:MAX_LCP_FAILURES] if first is not None else ():
+        out, _, _ = attempt(coupled, {"sliding": first})  # the cold failures again (see above)
+        if out is not None:
+            return out
     rs.set_closed(apex, closed_now)
     return Resolution(status.copy(), sgn.copy(), False, "none", pivots, critical, reason, tried, apex,
                       0, int(local.sum()))

@@ -16,9 +16,9 @@ from pwl.rates import Rates, RateSolver
 from pwl.tolerances import DEFAULT
 
 
-def _failing_search(packing, n_apex, monkeypatch):
-    """resolve() at the prepared state with ``n_apex`` contacts made apex (an
-    ``open`` trigger each), every friction LCP failing: the tries made."""
+def _apex_setup(packing, n_apex):
+    """The prepared state with ``n_apex`` contacts made apex (an ``open``
+    trigger each, on distinct disks): (model, rs, forces, status, sgn, triggers)."""
     model = build_model(packing)
     status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
     sgn = np.ones(model.n_contacts)
@@ -36,6 +36,12 @@ def _failing_search(packing, n_apex, monkeypatch):
             disks |= ends
         if len(picked) == n_apex:
             break
+    return model, rs, f, status, sgn, [(a, "open") for a in picked]
+
+
+def _failing_search(packing, n_apex, monkeypatch):
+    """resolve() at the state of :func:`_apex_setup`, every friction LCP failing: the tries made."""
+    model, rs, f, status, sgn, triggers = _apex_setup(packing, n_apex)
     tries = []
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
 
@@ -45,7 +51,7 @@ def _failing_search(packing, n_apex, monkeypatch):
         return None, failed, "ray", None
 
     monkeypatch.setattr(consistency, "_try_assignment", lcp_fails)
-    res = consistency.resolve(model, rs, f, status, sgn, [(a, "open") for a in picked], 1.0, DEFAULT)
+    res = consistency.resolve(model, rs, f, status, sgn, triggers, 1.0, DEFAULT)
     assert not res.solved and res.assignments == len(tries)
     assert (~consistency._local(model, status, res.apex)).sum() == n_apex
     return tries, res
@@ -81,3 +87,65 @@ def test_warm_start_is_the_last_solved_sliding_set_on_the_new_variables():
     warm = {"sliding": {(7, -1.0), (9, -1.0), (3, 1.0)}}  # (9, -1): the other branch of 9
     (start,) = consistency._warm_start(warm, a, s)
     np.testing.assert_array_equal(start, [False, True, False, False, False])
+
+
+def _cold_search(packing, monkeypatch, natural_solves_warm: bool):
+    """resolve() where only the warm-started LCP of the natural guess is solved and consistent.
+
+    Every friction LCP fails without a warm start but that of the assignment
+    with the third apex contact flipped, which is solved (its sliding set
+    becomes the warm start) and inconsistent; the natural guess is
+    consistent when it has a warm start (``natural_solves_warm``), else its
+    LCP fails again.  Returns the tries made, (assignment, warm start given),
+    the natural guess (coupled apex contacts) and the Resolution.
+    """
+    n = consistency.MAX_APEX_ENUMERATION + 4
+    model, rs, f, status, sgn, triggers = _apex_setup(packing, n)
+    tries, natural = [], np.zeros(n, dtype=bool)  # every trigger opens its contact
+    failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
+    solved = LCPResult(np.ones(1), np.zeros(1), np.ones(1, bool), True, "lemke", 2, (0, 0), "")
+
+    def lcp(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
+            warm=None):
+        coupled = apex_closed[~local]
+        tries.append((coupled.copy(), bool(warm)))
+        flipped = np.flatnonzero(coupled != natural)
+        if flipped.tolist() == [2]:
+            warm["sliding"] = {(int(apex[~local][2]), 1.0)}
+            bad = np.zeros(apex.size, dtype=bool)
+            bad[np.flatnonzero(~local)[2]] = True
+            return None, solved, "inconsistent normal rates", bad
+        if flipped.size == 0 and warm and natural_solves_warm:
+            new = status.copy()
+            new[apex[~apex_closed]] = Status.OPEN
+            return (new, sgn.copy(), None), solved, "", None
+        return None, failed, "ray", None
+
+    monkeypatch.setattr(consistency, "_try_assignment", lcp)
+    res = consistency.resolve(model, rs, f, status, sgn, triggers, 1.0, DEFAULT)
+    assert (~consistency._local(model, status, res.apex)).sum() == n
+    return tries, natural, res
+
+
+def test_a_failed_cold_lcp_is_tried_again_from_the_first_warm_start(packing50, monkeypatch):
+    """When no assignment is consistent, one whose friction LCP failed before
+    any LCP of the event was solved is tried again, from the first solved
+    sliding set (6400 disks, seed 1, event 1278: the consistent natural guess
+    was otherwise never retried and the run stopped)."""
+    tries, natural, res = _cold_search(packing50, monkeypatch, natural_solves_warm=True)
+    assert res.solved and res.flips == 0 and res.assignments == len(tries)
+    # natural (cold: fails), flips of contacts 0, 1 (fail), 2 (solved, inconsistent), then
+    # MAX_LCP_FAILURES failures in a row end the search, and the natural guess is tried again
+    assert len(tries) == 4 + consistency.MAX_LCP_FAILURES + 1
+    np.testing.assert_array_equal(tries[0][0], natural)
+    np.testing.assert_array_equal(tries[-1][0], natural)
+    assert [w for _, w in tries[:4]] == [False] * 4 and all(w for _, w in tries[4:])
+
+
+def test_cold_lcp_failures_are_tried_again_only_once_and_last(packing50, monkeypatch):
+    tries, natural, res = _cold_search(packing50, monkeypatch, natural_solves_warm=False)
+    assert not res.solved and res.assignments == len(tries)
+    keys = [t.tobytes() for t, _ in tries]
+    assert len(tries) == 4 + consistency.MAX_LCP_FAILURES + 3
+    assert keys[0] == natural.tobytes() and keys[-3:] == keys[:3]  # the three cold failures, in order
+    assert len(set(keys)) == len(keys) - 3
