@@ -47,7 +47,7 @@ non-zero Ms at t = 100.5.  pwl does not force the contacts to stick.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -368,61 +368,117 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     """
     fric, branch, apex = critical_sets(model, f, status, sgn, triggers, tol)
     closed_now = status[apex] != OPEN
+    step = _Step(model, rs, status, sgn, fric, branch, apex, _natural(apex, closed_now, triggers),
+                 _local(model, status, apex), np.union1d(fric, apex), direction, tol)
+    found, cold, first = _search_pass(step)
+    if found is None and first is not None:
+        found = _retry_cold(step, cold, first)
+    if found is not None:
+        return found
+    rs.set_closed(apex, closed_now)
+    return Resolution(status.copy(), sgn.copy(), False, "none", step.pivots, step.critical, step.reason,
+                      step.tried, apex, 0, int(step.local.sum()))
+
+
+def _natural(apex: np.ndarray, closed_now: np.ndarray, triggers) -> np.ndarray:
+    """The natural guess of the apex contacts: as they are, but a trigger's open or close done."""
     natural = closed_now.copy()
     trig = dict(triggers)
     for k, a in enumerate(apex):
         natural[k] = {"open": False, "close": True}.get(trig.get(int(a), ""), bool(closed_now[k]))
-    critical = np.union1d(fric, apex)
-    local = _local(model, status, apex)
-    pivots, reason, tried, bad_of = 0, "no consistent normal assignment", 0, {}
-    feedback, failed_lcps, warm, cold, first = {}, 0, {}, [], None
-    many = int((~local).sum()) > MAX_APEX_ENUMERATION
+    return natural
 
-    def attempt(coupled, warm):
-        """Try one assignment of the coupled apex contacts: (Resolution or None, LCPResult or None, bad)."""
-        nonlocal pivots, reason, tried, failed_lcps
-        tried += 1
-        apex_closed = natural.copy()
-        apex_closed[~local] = coupled
-        rs.set_closed(apex, apex_closed)
-        found, res, why, bad = _try_assignment(model, rs, status, sgn, fric, branch, apex,
-                                               apex_closed, direction, tol, local, warm)
-        bad = None if bad is None else bad[~local]
-        bad_of[coupled.tobytes()] = bad
-        pivots += res.pivots if res is not None else 0
+
+@dataclass
+class _Step:
+    """One consistency step's data (:func:`resolve`) and the tallies of its search.
+
+    ``natural``, ``local`` have the shape of ``apex``; ``bad_of`` maps each
+    tried assignment of the coupled apex contacts (its bytes) to the apex
+    contacts its rates contradicted (or None).
+    """
+
+    model: Model
+    rs: RateSolver
+    status: np.ndarray
+    sgn: np.ndarray
+    fric: np.ndarray
+    branch: np.ndarray
+    apex: np.ndarray
+    natural: np.ndarray
+    local: np.ndarray
+    critical: np.ndarray
+    direction: float
+    tol: Tolerances
+    pivots: int = 0
+    tried: int = 0
+    failed_lcps: int = 0  # friction LCPs failed in a row
+    reason: str = "no consistent normal assignment"
+    bad_of: dict = field(default_factory=dict)
+
+    def attempt(self, coupled: np.ndarray, warm: dict):
+        """Try one assignment of the coupled apex contacts (``warm``: :func:`_try`).
+
+        Returns (Resolution or None, LCPResult or None, bad): bad marks the
+        coupled apex contacts whose rates contradict the assignment.
+        """
+        self.tried += 1
+        apex_closed = self.natural.copy()
+        apex_closed[~self.local] = coupled
+        self.rs.set_closed(self.apex, apex_closed)
+        found, res, why, bad = _try_assignment(self.model, self.rs, self.status, self.sgn, self.fric,
+                                               self.branch, self.apex, apex_closed, self.direction,
+                                               self.tol, self.local, warm)
+        bad = None if bad is None else bad[~self.local]
+        self.bad_of[coupled.tobytes()] = bad
+        self.pivots += res.pivots if res is not None else 0
         if res is not None:  # (None: rejected before the LCP, which counts neither way)
-            failed_lcps = failed_lcps + 1 if not res.solved else 0
-        reason = why or reason
+            self.failed_lcps = self.failed_lcps + 1 if not res.solved else 0
+        self.reason = why or self.reason
         if found is None:
             return None, res, bad
-        method = res.method if (fric.size or apex.size) else "trivial"
-        flips = int((coupled != natural[~local]).sum())
-        return (Resolution(found[0], found[1], True, method, pivots, critical, "", tried, apex, flips,
-                           int(local.sum()), found[2]), res, bad)
+        method = res.method if (self.fric.size or self.apex.size) else "trivial"
+        flips = int((coupled != self.natural[~self.local]).sum())
+        return (Resolution(found[0], found[1], True, method, self.pivots, self.critical, "", self.tried,
+                           self.apex, flips, int(self.local.sum()), found[2]), res, bad)
 
-    for coupled in itertools.islice(_search(apex[~local], natural[~local], feedback), MAX_ASSIGNMENTS):
+
+def _search_pass(step: _Step):
+    """The assignments of :func:`_search`, each tried once, warm-started from
+    the last solved sliding set (:func:`_try`).
+
+    Returns (Resolution or None, the assignments whose friction LCP failed
+    with nothing to restart from, the event's first solved sliding set or None).
+    """
+    feedback, warm, cold, first = {}, {}, [], None
+    coupled_apex, many = step.apex[~step.local], int((~step.local).sum()) > MAX_APEX_ENUMERATION
+    for coupled in itertools.islice(_search(coupled_apex, step.natural[~step.local], feedback), MAX_ASSIGNMENTS):
         key = coupled.tobytes()
-        if key in bad_of:  # tried already (and inconsistent)
-            feedback["bad"] = bad_of[key]
+        if key in step.bad_of:  # tried already (and inconsistent)
+            feedback["bad"] = step.bad_of[key]
             continue
-        if many and failed_lcps >= MAX_LCP_FAILURES:
-            reason = f"{reason}; the friction LCP failed for {failed_lcps} normal assignments in a row"
+        if many and step.failed_lcps >= MAX_LCP_FAILURES:
+            step.reason = f"{step.reason}; the friction LCP failed for {step.failed_lcps} normal assignments in a row"
             break
         had_warm = bool(warm)
-        out, res, feedback["bad"] = attempt(coupled, warm)
-        if out is not None:
-            return out
+        found, res, feedback["bad"] = step.attempt(coupled, warm)
+        if found is not None:
+            return found, cold, first
         if res is not None and not res.solved and not had_warm:
             cold.append(coupled)  # its friction LCP failed with no sliding set to restart from
         if warm and not had_warm:
             first = set(warm["sliding"])  # the event's first solved sliding set
-    for coupled in cold[:MAX_LCP_FAILURES] if first is not None else ():
-        out, _, _ = attempt(coupled, {"sliding": first})  # the cold failures again (see above)
-        if out is not None:
-            return out
-    rs.set_closed(apex, closed_now)
-    return Resolution(status.copy(), sgn.copy(), False, "none", pivots, critical, reason, tried, apex,
-                      0, int(local.sum()))
+    return None, cold, first
+
+
+def _retry_cold(step: _Step, cold: list, first: set):
+    """The first ``MAX_LCP_FAILURES`` cold failures again, from the sliding
+    set ``first`` (:func:`resolve` says why); a Resolution or None."""
+    for coupled in cold[:MAX_LCP_FAILURES]:
+        found, _, _ = step.attempt(coupled, {"sliding": first})
+        if found is not None:
+            return found
+    return None
 
 
 def _try_assignment(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
