@@ -82,8 +82,9 @@ def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
     fscale = tol.rate * max(np.abs(f.dfn[closed]).mean() if closed.any() else 0.0, 1e-300)
     gscale = tol.rate * max(np.abs(rates.vn).mean(), 1e-300)
     # the four kinds as the rows of one array, in one pass
-    steps = _roots(np.stack([fs_plus, fs_minus, f.fn, f.dn]), np.stack([d_plus, d_minus, f.dfn, rates.vn]),
-                   np.array([[fscale], [fscale], [fscale], [gscale]]), np.stack([stick, stick, closed, ~closed]))
+    # (np.array of a list: np.stack's Python-level checks cost more than the copy)
+    steps = _roots(np.array([fs_plus, fs_minus, f.fn, f.dn]), np.array([d_plus, d_minus, f.dfn, rates.vn]),
+                   np.array([[fscale], [fscale], [fscale], [gscale]]), np.array([stick, stick, closed, ~closed]))
     return dict(zip(KINDS, steps))
 
 
