@@ -139,6 +139,11 @@ def _run_progress(bar, protocol, pressure):
     return progress
 
 
+def _run_note(bar):
+    """The run's ``note``: the progress line says what a long event is doing."""
+    return lambda text: bar.update(text, force=True)
+
+
 def _print_run_summary(outdir, summary) -> None:
     c = summary["counts"]
     print(f"wrote {outdir}: {summary['events']} events ({c.get('stick_to_slip', 0)} stick->slip, "
@@ -162,7 +167,8 @@ def _cmd_run(args) -> int:
         from pathlib import Path
         from .runner import run_setup
         packing, proto, _ = run_setup(Path(args.resume))
-        result = resume(args.resume, progress=_run_progress(bar, proto, packing.pressure), keep_rows=False)
+        result = resume(args.resume, progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
+                        note=_run_note(bar))
         outdir = args.resume
     else:
         if args.packing is None:
@@ -174,7 +180,8 @@ def _cmd_run(args) -> int:
             raise PwlInputError("--output", "missing", "give a run directory with -o RUNDIR")
         options = RunOptions(linear_algebra=args.linear_algebra, control=args.control)
         result = run(packing, proto, outdir=args.output, options=options,
-                     progress=_run_progress(bar, proto, packing.pressure), keep_rows=False)
+                     progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
+                     note=_run_note(bar))
         outdir = args.output
     bar.close()
     _print_run_summary(outdir, result.summary)
@@ -258,7 +265,7 @@ def _cmd_demo(args) -> int:
     save_packing(packing, os.path.join(out, "packing.json"))
     proto = sine(0.2 * packing.pressure, args.cycles)
     result = run(packing, proto, outdir=os.path.join(out, "run"),
-                 progress=_run_progress(bar, proto, packing.pressure))
+                 progress=_run_progress(bar, proto, packing.pressure), note=_run_note(bar))
     bar.close()
     print(f"prepared {os.path.join(out, 'packing.json')}: 400 disks at P0 = 1e-3 Kn "
           f"(residual {packing.meta['residual']:.1e})")

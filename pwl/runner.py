@@ -120,7 +120,7 @@ def _validate(packing, protocol, options):
 
 
 def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOptions | None = None,
-        progress=None, keep_rows: bool = True) -> RunResult:
+        progress=None, keep_rows: bool = True, note=None) -> RunResult:
     """Follow the exact quasi-static path of a packing along a protocol.
 
     Parameters
@@ -137,6 +137,11 @@ def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOption
     keep_rows : bool, default True
         With ``outdir``, False keeps the log rows on disk only (the CLI's
         choice), so that memory stays proportional to the packing.
+    note : callable, optional
+        Called as ``note(text)`` inside a long event: before each
+        relaxation of an instability (an event of a large packing can spend
+        minutes in its consistency searches and relaxations, Known
+        limitations of the README), so a progress display can say so.
 
     Returns
     -------
@@ -161,7 +166,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOption
         sink = _DirSink(outdir, keep=keep_rows)
     state = initial_state(model, protocol)
     sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": ""})
-    return _finish(model, protocol, options, sink, state, progress, outdir, {})
+    return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
 
 
 def _check_equilibrium(model, tol: Tolerances) -> None:
@@ -204,10 +209,11 @@ def run_setup(outdir: Path):
         raise _damaged(outdir, exc) from None
 
 
-def resume(outdir, progress=None, keep_rows: bool = True) -> RunResult:
+def resume(outdir, progress=None, keep_rows: bool = True, note=None) -> RunResult:
     """Continue a run from its last checkpoint (logs truncated to it).
 
-    ``keep_rows`` as in :func:`run`; kept rows are those this call adds.
+    ``progress``, ``keep_rows`` and ``note`` as in :func:`run`; kept rows are
+    those this call adds.
     """
     outdir = Path(outdir)
     packing, protocol, options = run_setup(outdir)
@@ -223,7 +229,7 @@ def resume(outdir, progress=None, keep_rows: bool = True) -> RunResult:
         raise _damaged(outdir, exc) from None
     model = build_model(packing, options.control)
     sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]), keep=keep_rows)
-    return _finish(model, protocol, options, sink, state, progress, outdir, sc)
+    return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
 
 
 class _Stop(Exception):
@@ -253,9 +259,10 @@ def state_at_event(rundir, event: int) -> State:
                         "choose an event number from events.csv")
 
 
-def _finish(model, protocol, options, sink, state, progress, outdir, previous) -> RunResult:
+def _finish(model, protocol, options, sink, state, progress, outdir, previous, note=None) -> RunResult:
     """Run the solver from ``state``; ``previous`` holds the checkpoint's totals."""
     ctx = _Context(model, protocol, options, sink)
+    ctx.note = note
     ctx.max_residual = float(previous.get("max_residual", 0.0))
     ctx.failure = previous.get("failure", "")
     ctx.seconds_before = float(previous.get("seconds", 0.0))

@@ -154,6 +154,7 @@ class _Context:
         self.seconds_before = 0.0
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
+        self.note = None  # note(text) inside a long event (pwl.runner.run)
         self._vksv_memo: list = []  # [(rates, status, value)], the last two
         self._dn_memo: list = []  # [(u, dn)], the last two
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
@@ -489,6 +490,9 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
     """No consistent set: relax to a new equilibrium (pwl.relax), until one is consistent."""
     m, rows = ctx.model, []
     for k in range(MAX_JUMPS):
+        if ctx.note is not None:
+            ctx.note(f"event {s.n_events}: no consistent status set at dsig/P0 = {s.dsig / m.pressure:+.4f}, "
+                     f"relaxation {k + 1} (at most {MAX_JUMPS})")
         ctx.costs["relaxations"] += 1
         jump = ctx.timed("relaxation_seconds", relax, m, s.u, s.dt, s.status, s.sgn, s.dsig, direction,
                          _jump_step(ctx, s, k))

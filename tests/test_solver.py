@@ -405,3 +405,34 @@ def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(pack
     near = replace(s, dsig=ctx.protocol.points[1] - 1e-7 * p0)
     assert solver_mod._jump_step(ctx, near, 5) == pytest.approx(0.5e-7 * p0, rel=1e-6)
     assert solver_mod._jump_step(ctx, near, 0) == DEFAULT.jump_step * p0
+
+
+def test_a_long_event_notes_each_relaxation(packing50, monkeypatch):
+    """``note`` hears of every relaxation of an instability (the progress line
+    of a minutes-long event), naming the event and its load; ``progress``
+    still comes once per event.  The instability is forced, as in
+    tests/test_benchmarks.py: the first event on the way down is told it has
+    no consistent status set."""
+    import pwl.solver as solver
+    real, done = solver.resolve, []
+
+    def flaky(*args, **kw):
+        res = real(*args, **kw)
+        if not done and args[6] < 0:  # direction: the A -> -A segment
+            done.append(True)
+            return replace(res, solved=False, reason="forced by the test")
+        return res
+
+    monkeypatch.setattr(solver, "resolve", flaky)
+    notes, states = [], []
+    p = packing50
+    result = run(p, sine(0.2 * p.pressure, 0.75), note=notes.append, progress=states.append)
+    jumps = [e for e in result.events if e["kind"] == "instability"]
+    assert len(jumps) == result.summary["costs"]["relaxations"] == len(notes) >= 1
+    for row, text in zip(jumps, notes):
+        assert text.startswith(f"event {row['event']}: no consistent status set at dsig/P0 = "
+                               f"{row['load'] / p.pressure:+.4f}")
+    assert "relaxation 1 (at most" in notes[0]
+    # one progress call per event, none for the notes (and the protocol's end, which is no event)
+    counts = [s.n_events for s in states]
+    assert counts[:-1] == list(range(1, len(counts))) and counts[-1] == counts[-2]
