@@ -483,7 +483,16 @@ JUMP_GROWTH = 10.0
 
 
 class _NoEquilibrium(Exception):
-    """No equilibrium near the current load: under stress control, the sample failed."""
+    """No equilibrium near the current load: under stress control, the sample failed.
+
+    ``degenerate``: the relaxations did find equilibria, only none with a
+    consistent status set (``MAX_JUMPS`` in a row): the event solver cannot
+    pass the spot, which says nothing of the sample's strength.
+    """
+
+    def __init__(self, message: str, degenerate: bool = False):
+        super().__init__(message)
+        self.degenerate = degenerate
 
 
 def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
@@ -515,7 +524,7 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
         if res.solved:
             return s, res, rows
     raise _NoEquilibrium(f"event {s.n_events}: {MAX_JUMPS} relaxations in a row at dsig={s.dsig!r} "
-                         "never reached a state the path can leave")
+                         "never reached a state the path can leave", degenerate=True)
 
 
 def _jump_step(ctx: _Context, s: State, k: int) -> float:
@@ -555,10 +564,16 @@ def _fail(ctx: _Context, s: State, rates: Rates, exc: Exception) -> State:
         raise SolverError(str(exc)) from None
     ctx.sink.events([_base_row(ctx, s, "failure", "crossing", None, stiffness(ctx.model, rates, s.status),
                                float("nan"))])
-    what = "the stiffness became singular" if isinstance(exc, np.linalg.LinAlgError) else \
-        "the relaxation found no equilibrium beyond this load (a snap-through or the strength; " \
-        "--control strain follows the path past a peak)"
-    ctx.failure = f"{what} at dsig={s.dsig!r} ({exc}): the sample failed"
+    if isinstance(exc, np.linalg.LinAlgError):
+        what, end = "the stiffness became singular", "the sample failed"
+    elif exc.degenerate:
+        what, end = ("the relaxations found equilibria but none with a consistent status set (a "
+                     "degenerate instability this solver cannot pass, README: Known limitations)",
+                     "the run stopped; the sample did not fail there")
+    else:
+        what, end = ("the relaxation found no equilibrium beyond this load (a snap-through or the "
+                     "strength; --control strain follows the path past a peak)", "the sample failed")
+    ctx.failure = f"{what} at dsig={s.dsig!r} ({exc}): {end}"
     return replace(s, finished=True, n_events=s.n_events + 1)
 
 

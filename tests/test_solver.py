@@ -436,3 +436,26 @@ def test_a_long_event_notes_each_relaxation(packing50, monkeypatch):
     # one progress call per event, none for the notes (and the protocol's end, which is no event)
     counts = [s.n_events for s in states]
     assert counts[:-1] == list(range(1, len(counts))) and counts[-1] == counts[-2]
+
+
+def test_relaxations_that_never_reach_a_consistent_state_stop_the_run_not_the_sample(packing50, monkeypatch):
+    """Every consistency step on the way down told it has no consistent set:
+    the relaxations find equilibria (loads a little further each time), none
+    of which the path can leave, and after ``MAX_JUMPS`` of them the run ends.
+    Its failure names that, and does not call it the sample's failure (a
+    relaxation that finds no equilibrium at all does)."""
+    import pwl.solver as solver
+    real = solver.resolve
+
+    def never(*args, **kw):
+        res = real(*args, **kw)
+        return replace(res, solved=False, reason="forced by the test") if args[6] < 0 else res
+
+    monkeypatch.setattr(solver, "resolve", never)
+    p = packing50
+    result = run(p, sine(0.2 * p.pressure, 0.75))
+    s = result.summary
+    assert s["costs"]["relaxations"] == solver.MAX_JUMPS
+    assert f"{solver.MAX_JUMPS} relaxations in a row" in s["failure"]
+    assert "none with a consistent status set" in s["failure"] and "the sample did not fail" in s["failure"]
+    assert "the sample failed" not in s["failure"] and result.events[-1]["kind"] == "failure"
