@@ -4,13 +4,14 @@ The per-cycle window is checked against an independent count: the events
 of a plain run of the same protocol from its first reversal row on.
 """
 import json
-from dataclasses import replace
 
 import pytest
 
 import pwl
 from pwl.protocol import sine
 from pwl.runner import run
+
+from _forcing import force_no_consistent_set
 
 bench = pytest.importorskip("benchmarks.__main__")
 
@@ -53,31 +54,15 @@ def test_a_run_over_its_time_limit_is_recorded_not_awaited(tmp_path, capsys):
     assert "stopped after its 0 s time limit" in capsys.readouterr().out
 
 
-def _forced_instability(monkeypatch):
-    """Tell the solver that its first event on the way down (inside the cycle
-    window) has no consistent status set, as tests/test_relax.py does: the
-    instability path runs there whatever the packing."""
-    import pwl.solver as solver
-    real, done = solver.resolve, []
-
-    def flaky(*args, **kw):
-        res = real(*args, **kw)
-        if not done and args[6] < 0:  # direction: the A -> -A segment
-            done.append(True)
-            return replace(res, solved=False, reason="forced by the test")
-        return res
-
-    monkeypatch.setattr(solver, "resolve", flaky)
-
-
 def test_relaxations_in_the_window_are_counted_and_timed(packing50, monkeypatch):
-    """One instability forced on the way down falls in the cycle window; the
-    window's relaxations are those of a plain run with the same forcing."""
+    """One instability forced on the way down (tests/_forcing.py) falls in the
+    cycle window; the window's relaxations are those of a plain run with the
+    same forcing."""
     p = packing50
-    _forced_instability(monkeypatch)
+    force_no_consistent_set(monkeypatch)
     plain = run(p, sine(0.2 * p.pressure, 1.25)).summary
     assert plain["instabilities"] == 1 and not plain["failure"]
-    _forced_instability(monkeypatch)
+    force_no_consistent_set(monkeypatch)
     seconds, events, facts = bench.time_cycle(p, "woodbury")
     assert facts["relaxations"] == plain["costs"]["relaxations"] >= 1
     assert 0 < facts["relaxation_seconds"] < seconds and facts["failure"] == ""

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
+from _forcing import force_no_consistent_set
 from _packings import prepared, spread_sliders
 from pwl.contacts import Status
 from pwl.model import build_model
@@ -410,20 +411,10 @@ def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(pack
 def test_a_long_event_notes_each_relaxation(packing50, monkeypatch):
     """``note`` hears of every relaxation of an instability (the progress line
     of a minutes-long event), naming the event and its load; ``progress``
-    still comes once per event.  The instability is forced, as in
-    tests/test_benchmarks.py: the first event on the way down is told it has
-    no consistent status set."""
-    import pwl.solver as solver
-    real, done = solver.resolve, []
-
-    def flaky(*args, **kw):
-        res = real(*args, **kw)
-        if not done and args[6] < 0:  # direction: the A -> -A segment
-            done.append(True)
-            return replace(res, solved=False, reason="forced by the test")
-        return res
-
-    monkeypatch.setattr(solver, "resolve", flaky)
+    still comes once per event.  The instability is forced
+    (tests/_forcing.py): the first event on the way down is told it has no
+    consistent status set."""
+    force_no_consistent_set(monkeypatch)
     notes, states = [], []
     p = packing50
     result = run(p, sine(0.2 * p.pressure, 0.75), note=notes.append, progress=states.append)
@@ -445,13 +436,7 @@ def test_relaxations_that_never_reach_a_consistent_state_stop_the_run_not_the_sa
     Its failure names that, and does not call it the sample's failure (a
     relaxation that finds no equilibrium at all does)."""
     import pwl.solver as solver
-    real = solver.resolve
-
-    def never(*args, **kw):
-        res = real(*args, **kw)
-        return replace(res, solved=False, reason="forced by the test") if args[6] < 0 else res
-
-    monkeypatch.setattr(solver, "resolve", never)
+    force_no_consistent_set(monkeypatch, once=False)
     p = packing50
     result = run(p, sine(0.2 * p.pressure, 0.75))
     s = result.summary
