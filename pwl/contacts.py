@@ -316,8 +316,9 @@ def rattlers_after(n_disks: int, i: np.ndarray, j: np.ndarray, before: np.ndarra
     at_rattler = touching(rattler, i[change], j[change])
     if (after[change] & at_rattler).any():
         return None
-    opened = change[~at_rattler].tolist()  # (closings at non-rattlers pass here too)
-    opened = [c for c in opened if not after[c]]
+    opened = change[~at_rattler & ~after[change]].tolist()  # (closings at non-rattlers pass as they are)
+    if not opened:
+        return rattler
     if len(opened) > LOCAL_OPENINGS:
         return None
     indptr, contacts = incidence
@@ -339,7 +340,7 @@ def rattlers_after(n_disks: int, i: np.ndarray, j: np.ndarray, before: np.ndarra
             return False
         if normals is None:
             return True
-        toward = np.where((i[cs] == d)[:, None], -normals[cs], normals[cs])
+        toward = _to_contact(normals[cs], i[cs], d)
         return bool(_chord_holds(toward[:1], toward[1:], np.array([mu[cs].min()]))[0])
 
     for c in opened:

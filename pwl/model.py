@@ -160,12 +160,11 @@ class Model:
         key = closed.tobytes()
         last = self.__dict__.get("_structure_last")
         if last is not None and last[0] == key:
-            return last[2]
-        out = self._structure(closed, None if last is None else last[1:])
+            return last[1]
+        out = self._structure(closed, None if last is None else (np.frombuffer(last[0], dtype=bool), last[1]))
         for a in out:
             a.setflags(write=False)
-        # a cache, not state: frozen stays true
-        object.__setattr__(self, "_structure_last", (key, closed.copy(), out))
+        object.__setattr__(self, "_structure_last", (key, out))  # a cache, not state: frozen stays true
         return out
 
     def _structure(self, closed: np.ndarray, last=None):

@@ -252,6 +252,7 @@ def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
     closed = st != OPEN
     fr = closed & m.frictional
     slip = st == SLIP
+    n_slip = int(np.count_nonzero(slip))
     fn, ft = -m.kn * dn1, -m.kt * s1.dt
     res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig)
     ctx.max_residual = max(ctx.max_residual, res)
@@ -264,9 +265,8 @@ def _piece_row(ctx: _Context, s0: State, s1: State, rates: Rates) -> dict:
         "t0": ctx.protocol.t_of(s0.segment, s0.dsig), "t1": ctx.protocol.t_of(s0.segment, s1.dsig),
         "k": stiffness(m, rates, st), "vksv": ctx.vksv(rates, st),
         "gv": float(-m.lx0 * rates.v[m.dofs.top] / dg),
-        "n_stick": int(np.count_nonzero(st == STICK)), "n_sliding": int(np.count_nonzero(slip)),
-        "n_open": int(np.count_nonzero(~closed)),
-        "ms": int(np.count_nonzero(slip)) / max(int(np.count_nonzero(fr)), 1),
+        "n_stick": int(np.count_nonzero(st == STICK)), "n_sliding": n_slip,
+        "n_open": int(np.count_nonzero(~closed)), "ms": n_slip / max(int(np.count_nonzero(fr)), 1),
         "elastic_energy0": elastic_energy(m, dn0, s0.dt, st),
         "elastic_energy1": elastic_energy(m, dn1, s1.dt, st),
         "dissipated": s1.dissipated, "work": s1.work, "residual": res,
