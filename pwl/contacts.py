@@ -227,10 +227,17 @@ def _adjacency(n: int, a: np.ndarray, b: np.ndarray) -> sp.csr_matrix:
     """The directed graph of the edges ``a -> b`` as CSR, shape (n, n), built
     from its rows directly: a COO matrix that ``connected_components``
     converts itself took half of :func:`find_rattlers_fast`'s time."""
-    order = np.argsort(a, kind="stable")
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
-    return sp.csr_matrix((np.ones(a.size), b[order].astype(np.int32), indptr), shape=(n, n))
+    indptr, order = _grouped(a, n)
+    return sp.csr_matrix((np.ones(a.size), b[order].astype(np.int32), indptr.astype(np.int32)), shape=(n, n))
+
+
+def _grouped(keys: np.ndarray, n: int):
+    """CSR row pointers of items grouped by their keys in ``range(n)``, and the
+    stable order that groups them: items ``order[indptr[k]:indptr[k + 1]]``
+    have key ``k``."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(keys, minlength=n), out=indptr[1:])
+    return indptr, np.argsort(keys, kind="stable")
 
 
 def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
@@ -265,9 +272,7 @@ def disk_incidence(n_disks: int, i: np.ndarray, j: np.ndarray):
     i, j = np.asarray(i), np.asarray(j)
     ends = np.concatenate([i, j[j >= 0]])
     ids = np.concatenate([np.arange(i.size), np.flatnonzero(j >= 0)])
-    order = np.argsort(ends, kind="stable")
-    indptr = np.zeros(n_disks + 1, dtype=np.int64)
-    np.cumsum(np.bincount(ends, minlength=n_disks), out=indptr[1:])
+    indptr, order = _grouped(ends, n_disks)
     return indptr, ids[order]
 
 
