@@ -37,7 +37,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .consistency import resolve
+from .consistency import critical_sets, resolve
 from .contacts import OPEN, SLIP, STICK, Status, WALL_NAMES
 from .errors import PwlInputError, SolverError
 from .events import candidate_steps, forces, next_event
@@ -496,8 +496,13 @@ class _NoEquilibrium(Exception):
 
 
 def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
-    """No consistent set: relax to a new equilibrium (pwl.relax), until one is consistent."""
-    m, rows = ctx.model, []
+    """No consistent set: relax to a new equilibrium (pwl.relax), until one is consistent.
+
+    A relaxation that leaves the statuses and the critical sets as an
+    earlier one of this instability left them poses the same status problem
+    (:func:`_problem_key`), whose search is not repeated.
+    """
+    m, rows, failed = ctx.model, [], {}
     for k in range(MAX_JUMPS):
         if ctx.note is not None:
             ctx.note(f"event {s.n_events}: no consistent status set at dsig/P0 = {s.dsig / m.pressure:+.4f}, "
@@ -519,12 +524,31 @@ def _jump(ctx: _Context, s: State, pre: Rates, res, direction: float):
         ctx.refresh(s)
         zero = Rates(v=np.zeros(m.dofs.n_dof), vn=np.zeros(m.n_contacts), vt=np.zeros(m.n_contacts),
                      ddt=np.zeros(m.n_contacts), direction=direction)
-        res = resolve(m, ctx.rs, forces(m, s.u, s.dt, s.status, zero), s.status, s.sgn, (),
-                      direction, ctx.tol)
+        f = forces(m, s.u, s.dt, s.status, zero)
+        key = _problem_key(m, f, s.status, s.sgn, ctx.tol)
+        if key in failed:
+            res = failed[key]  # an earlier relaxation's status problem: the same answer
+            continue
+        res = resolve(m, ctx.rs, f, s.status, s.sgn, (), direction, ctx.tol)
         if res.solved:
             return s, res, rows
+        failed[key] = res
     raise _NoEquilibrium(f"event {s.n_events}: {MAX_JUMPS} relaxations in a row at dsig={s.dsig!r} "
                          "never reached a state the path can leave", degenerate=True)
+
+
+def _problem_key(model: Model, f, status: np.ndarray, sgn: np.ndarray, tol: Tolerances) -> tuple:
+    """What the consistency step after a relaxation depends on (hashable).
+
+    After ``ctx.refresh`` the rate solver is a function of the statuses, and
+    :func:`pwl.consistency.resolve` (no triggers, one direction of travel)
+    sees the forces only through :func:`pwl.consistency.critical_sets`; so
+    two relaxations with equal keys pose the same problem and get the same
+    answer.  At 6400 disks (seed 1, -0.0644 P0, session 12) 20 relaxations
+    in a row changed at most one status each, and each search took 27 s.
+    """
+    fric, branch, apex = critical_sets(model, f, status, sgn, (), tol)
+    return tuple(np.ascontiguousarray(x).tobytes() for x in (status, sgn, fric, branch, apex))
 
 
 def _jump_step(ctx: _Context, s: State, k: int) -> float:

@@ -393,6 +393,10 @@ def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(pack
 
     monkeypatch.setattr(solver_mod, "resolve", refusing)
     monkeypatch.setattr(solver_mod, "relax", recorded)
+    # the stub answers by how often it was asked, not by the problem: no problem is
+    # "the same" here (the next test checks _problem_key with the real answers)
+    fresh = iter(range(10 ** 6))
+    monkeypatch.setattr(solver_mod, "_problem_key", lambda *a: next(fresh))
     pre = ctx.rates(s)
     first = real_resolve(model, ctx.rs, solver_mod.forces(model, s.u, s.dt, s.status, pre), s.status,
                          s.sgn, (), 1.0, DEFAULT)
@@ -444,3 +448,51 @@ def test_relaxations_that_never_reach_a_consistent_state_stop_the_run_not_the_sa
     assert f"{solver.MAX_JUMPS} relaxations in a row" in s["failure"]
     assert "none with a consistent status set" in s["failure"] and "the sample did not fail" in s["failure"]
     assert "the sample failed" not in s["failure"] and result.events[-1]["kind"] == "failure"
+
+
+def _same_rows(a, b):
+    """Event rows equal field by field (NaN equal to NaN)."""
+    def eq(x, y):
+        return x == y or (isinstance(x, float) and isinstance(y, float) and np.isnan(x) and np.isnan(y))
+    return len(a) == len(b) and all(r.keys() == s.keys() and all(eq(r[k], s[k]) for k in r)
+                                    for r, s in zip(a, b))
+
+
+def test_a_relaxation_posing_an_earlier_status_problem_is_not_searched_again(packing50, monkeypatch):
+    """After a relaxation, the consistency step is a function of the statuses
+    and the critical sets (pwl.solver._problem_key).  With every step on the
+    way down forced to fail, the real answers of equal keys are equal, the
+    repeated ones are not searched again, and the run is the same, row for
+    row, as one that searches after every relaxation."""
+    import pwl.solver as solver
+    real, real_relax, key_of, seen, relaxed = solver.resolve, solver.relax, solver._problem_key, [], []
+
+    def relaxing(*args):
+        relaxed.append(True)
+        return real_relax(*args)
+
+    def recording(*args, **kw):
+        res = real(*args, **kw)
+        if relaxed:  # the step after a relaxation
+            relaxed.clear()
+            m, _, f, status, sgn, _, _, tol = args
+            seen.append((key_of(m, f, status, sgn, tol), res))
+        return res
+
+    monkeypatch.setattr(solver, "relax", relaxing)
+    monkeypatch.setattr(solver, "resolve", recording)
+    force_no_consistent_set(monkeypatch, once=False)
+    p = packing50
+    memo = run(p, sine(0.2 * p.pressure, 0.75))
+    searched_memo, seen[:], relaxed[:] = len(seen), [], []
+    fresh = iter(range(10 ** 6))
+    monkeypatch.setattr(solver, "_problem_key", lambda *a: next(fresh))
+    every = run(p, sine(0.2 * p.pressure, 0.75))
+    assert memo.summary["costs"]["relaxations"] == every.summary["costs"]["relaxations"] == len(seen)
+    first = {}
+    for key, res in seen:
+        old = first.setdefault(key, res)
+        assert (old.solved, old.reason, old.assignments) == (res.solved, res.reason, res.assignments)
+        assert np.array_equal(old.status, res.status) and np.array_equal(old.sgn, res.sgn)
+    assert searched_memo == len(first) < len(seen)
+    assert _same_rows(memo.events, every.events) and memo.summary["failure"] == every.summary["failure"]
