@@ -310,6 +310,20 @@ def _least_violation(q, M, z, basis, tol):
     return -1, bool(np.all(np.abs(np.minimum(zs[0], ws[0])) <= tol))
 
 
+_BRIEF = 8  # basis members a failure reason names before it abbreviates
+
+
+def _brief(basis):
+    """``basis`` as the text of a failure reason: its members, or, for a
+    basis of more than ``_BRIEF`` members, the first ones and the count, so
+    that a reason stays one readable line at any problem size."""
+    members = [int(i) for i in np.flatnonzero(basis)]
+    if len(members) <= _BRIEF:
+        return "(" + ", ".join(map(str, members)) + ")"
+    head = ", ".join(map(str, members[:_BRIEF]))
+    return f"({head}, ... {len(members)} indices in all)"
+
+
 def _principal_pivoting(q, M, start, tol, max_pivots):
     """Murty's least-index single principal pivoting from ``start``.
 
@@ -327,9 +341,8 @@ def _principal_pivoting(q, M, start, tol, max_pivots):
         seen.add(key)
         z = _complementary_solution(q, M, basis)
         if z is None:
-            members = tuple(int(i) for i in np.flatnonzero(basis))
             return _Attempt(None, basis, tuple(history),
-                            f"singular principal minor M_BB, B={members}")
+                            f"singular principal minor M_BB, B={_brief(basis)}")
         i, ok = _least_violation(q, M, z, basis, tol)
         if i < 0:
             return _Attempt(z if ok else None, basis, tuple(history),

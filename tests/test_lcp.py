@@ -236,6 +236,16 @@ def test_least_index_cycles_lemke_solves():
     assert [basis_of(s) for s in all_solutions(q, M)] == [(1,)]
 
 
+def test_a_singular_minor_of_a_large_basis_is_named_briefly():
+    # M = 0 makes every nonempty principal minor singular, so pivoting from
+    # the full basis stops at once; the reason names 8 of the 30 members.
+    k = 30
+    piv = lcp._principal_pivoting(-np.ones(k), np.zeros((k, k)), np.ones(k, bool), 1e-10, 2000)
+    assert piv.z is None and piv.history == ()
+    assert piv.reason == ("singular principal minor M_BB, "
+                          "B=(0, 1, 2, 3, 4, 5, 6, 7, ... 30 indices in all)")
+
+
 def test_singular_minor_then_lemke():
     # M = [[0, 1], [-1, 0]] (skew, so Lemke processes it), q = (-1, 1).
     # Pivoting flips 0 and meets M_00 = 0 (singular).  Solution: w0 = -1 +
@@ -243,7 +253,7 @@ def test_singular_minor_then_lemke():
     q = np.array([-1.0, 1.0])
     M = np.array([[0.0, 1.0], [-1.0, 0.0]])
     piv = lcp._principal_pivoting(q, M, np.zeros(2, bool), 1e-10, 2000)
-    assert piv.z is None and "singular" in piv.reason
+    assert piv.z is None and piv.reason == "singular principal minor M_BB, B=(0)"
     r = solve_lcp(q, M)
     assert r.solved and r.method == "lemke"
     np.testing.assert_allclose(r.z, [1.0, 1.0], atol=1e-14)
