@@ -68,7 +68,8 @@ def _roots(value: np.ndarray, rate: np.ndarray, floor: np.ndarray, allowed: np.n
     broadcast against them."""
     out = np.full(value.shape, np.inf)
     hit = allowed & (rate < -floor)
-    out[hit] = np.maximum(value[hit], 0.0) / -rate[hit]
+    # a masked ufunc call: the same quotients as on the gathered entries, without the gathers
+    np.divide(np.maximum(value, 0.0), -rate, out=out, where=hit)
     return out
 
 

@@ -1,0 +1,114 @@
+"""pwl.events: candidate roots by hand, and the first event of a packing
+checked against the forces recomputed at its load."""
+import numpy as np
+import pytest
+
+from _packings import prepared
+
+from pwl.contacts import OPEN, STICK
+from pwl.events import KINDS, _roots, candidate_steps, forces, next_event
+from pwl.model import build_model
+from pwl.rates import RateSolver
+from pwl.tolerances import DEFAULT
+
+
+def test_roots_by_hand():
+    # 2 - tau: root 2; a rate above -floor does not count; a value already
+    # (round-off) below zero and decreasing: root 0; not allowed; increasing.
+    value = np.array([2.0, 2.0, -1e-3, 2.0, 2.0])
+    rate = np.array([-1.0, -1e-4, -4.0, -2.0, 1.0])
+    allowed = np.array([True, True, True, False, True])
+    out = _roots(value, rate, np.array(1e-3), allowed)
+    np.testing.assert_array_equal(out, [2.0, np.inf, 0.0, np.inf, np.inf])
+
+
+def test_roots_broadcast_one_floor_per_row():
+    value = np.array([[1.0, 1.0], [1.0, 1.0]])
+    rate = np.array([[-0.5, -0.5], [-0.5, -0.5]])
+    floor = np.array([[0.1], [1.0]])  # the second row's rates are too slow
+    out = _roots(value, rate, floor, np.ones((2, 2), bool))
+    np.testing.assert_array_equal(out, [[2.0, 2.0], [np.inf, np.inf]])
+
+
+def test_next_event_takes_ties_and_the_turning_point():
+    steps = {"slip_plus": np.array([3.0, 1.0, np.inf]), "slip_minus": np.array([np.inf, 5.0, 1.0 + 1e-15]),
+             "open": np.array([np.inf] * 3), "close": np.array([])}
+    ev = next_event(steps, 10.0, DEFAULT, pressure=1.0)
+    assert ev.step == 1.0 and not ev.turning
+    assert ev.triggers == ((1, "slip_plus"), (2, "slip_minus"))
+    capped = next_event(steps, 0.5, DEFAULT, pressure=1.0)
+    assert capped.step == 0.5 and capped.turning and capped.triggers == ()
+
+
+def _first_piece(packing, direction):
+    model = build_model(packing)
+    status = np.where(model.dn0 < 0, STICK, OPEN).astype(np.int8)
+    sgn = np.where(model.dt0 < 0, -1.0, 1.0)
+    rates = RateSolver(model, status).rates(status, sgn, direction)
+    u0, dt0 = np.zeros(model.dofs.n_dof), model.dt0.copy()
+    f0 = forces(model, u0, dt0, status, rates)
+    return model, status, rates, u0, dt0, f0
+
+
+def _functions(model, f, status):
+    """The four governing functions of each contact, where they govern (else +inf)."""
+    stick = (status == STICK) & model.frictional
+    closed = status != OPEN
+    inf = np.full(f.fn.shape, np.inf)
+    return {"slip_plus": np.where(stick, model.mu * f.fn + f.ft, inf),
+            "slip_minus": np.where(stick, model.mu * f.fn - f.ft, inf),
+            "open": np.where(closed, f.fn, inf),
+            "close": np.where(~closed, f.dn, inf)}
+
+
+def _scales(model, status, f0):
+    fscale = np.abs(f0.fn[status != OPEN]).mean()
+    return {"slip_plus": fscale, "slip_minus": fscale, "open": fscale,
+            "close": np.abs(model.dn0[status != OPEN]).mean()}
+
+
+# The independent route of both tests: the state moved to a step's load, its
+# forces recomputed from u and Dt (Eq. 3), not from the linear functions.
+# Loading and unloading of two packings: between them every kind has roots.
+CASES = [(n, seed, d) for n, seed in ((30, 3), (50, 1)) for d in (1.0, -1.0)]
+CRIT = DEFAULT.critical  # a contact within it of its threshold (times the scale) is critical
+
+
+@pytest.mark.parametrize("n, seed, direction", CASES)
+def test_every_candidate_step_zeroes_its_function(n, seed, direction):
+    model, status, rates, u0, dt0, f0 = _first_piece(prepared(n, seed=seed), direction)
+    steps = candidate_steps(model, f0, status, rates, DEFAULT)
+    scale, checked = _scales(model, status, f0), 0
+    for kind in KINDS:
+        for a in np.flatnonzero(np.isfinite(steps[kind])):
+            t = steps[kind][a]
+            f = forces(model, u0 + t * rates.v, dt0 + t * rates.ddt, status, rates)
+            value = _functions(model, f, status)[kind][a]
+            assert abs(value) <= CRIT * scale[kind], (kind, a, t, value)
+            checked += 1
+    assert checked > 0
+
+
+def test_every_kind_has_a_root_in_the_cases():
+    kinds = set()
+    for n, seed, direction in CASES:
+        model, status, rates, _, _, f0 = _first_piece(prepared(n, seed=seed), direction)
+        steps = candidate_steps(model, f0, status, rates, DEFAULT)
+        kinds |= {k for k in KINDS if np.isfinite(steps[k]).any()}
+    assert kinds == set(KINDS)
+
+
+@pytest.mark.parametrize("n, seed, direction", CASES)
+def test_the_first_event_zeroes_its_trigger_and_nothing_has_crossed(n, seed, direction):
+    model, status, rates, u0, dt0, f0 = _first_piece(prepared(n, seed=seed), direction)
+    ev = next_event(candidate_steps(model, f0, status, rates, DEFAULT), np.inf, DEFAULT, model.pressure)
+    assert 0 < ev.step < np.inf and ev.triggers
+    f1 = forces(model, u0 + ev.step * rates.v, dt0 + ev.step * rates.ddt, status, rates)
+    at, scale = _functions(model, f1, status), _scales(model, status, f0)
+    for a, kind in ev.triggers:
+        assert abs(at[kind][a]) <= CRIT * scale[kind], (a, kind, at[kind][a])
+    for kind in KINDS:
+        assert at[kind].min() >= -CRIT * scale[kind], kind
+    # and the trigger was positive before: the event is a crossing, not a start
+    before = _functions(model, f0, status)
+    assert all(before[kind][a] > CRIT * scale[kind] for a, kind in ev.triggers)
