@@ -209,11 +209,19 @@ class _SolveBlock:
     def keep(self, keys: list) -> np.ndarray:
         """Keep only ``keys`` (cached contacts, in column order) and return
         their solves, the block's leading columns, a Fortran-contiguous view
-        to update in place (the block is compacted only when some columns
-        go)."""
+        to update in place (the block is compacted, in place, only when some
+        columns go)."""
         idx = [self.col[b] for b in keys]
         if idx != list(range(len(self.col))):
-            self.block = np.asfortranarray(self.block[:, idx])
+            if all(i < j for i, j in zip(idx, idx[1:])):
+                # each kept column moves forward (idx ascending: i >= t), in place: a
+                # gathered copy allocated a new n_dof x k array per update, whose page
+                # faults cost 3x these moves at 6400 disks
+                for t, i in enumerate(idx):
+                    if i != t:
+                        self.block[:, t] = self.block[:, i]
+            else:
+                self.block = np.asfortranarray(self.block[:, idx])
             self.col = {b: n for n, b in enumerate(keys)}
         self.used = set()
         return self.block[:, :len(keys)]

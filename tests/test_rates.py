@@ -16,7 +16,7 @@ from _packings import spread_sliders
 
 from pwl.contacts import Status, touching
 from pwl.model import build_model
-from pwl.rates import RateSolver, _CsrRows, _regular_lu, carry
+from pwl.rates import RateSolver, _CsrRows, _regular_lu, _SolveBlock, carry
 from pwl.tolerances import DEFAULT
 
 
@@ -130,6 +130,29 @@ def test_carried_solves_equal_fresh_solves_after_updates(model):
     for b in rs._z.col:
         zf = fresh.z(int(b))
         assert np.abs(rs.z(int(b)) - zf).max() <= 1e-10 * max(np.abs(zf).max(), 1e-300)
+
+
+@pytest.mark.parametrize("order", ["column order", "shuffled"])
+def test_the_solve_block_keeps_the_columns_it_is_asked_for(order):
+    """_SolveBlock.keep compacts in place when the kept keys are in column
+    order (else by a gathered copy): each kept contact's column is its own
+    solve, the result a Fortran-contiguous view of the block, and columns
+    solved after it land next to them."""
+    rng = np.random.default_rng(5)
+    n, contacts = 7, [11, 3, 8, 20, 5, 14]
+    sol = {b: rng.standard_normal(n) for b in contacts + [9, 2]}
+    zb = _SolveBlock(n)
+    zb.columns(contacts[:2], lambda a: np.column_stack([sol[b] for b in a]))
+    zb.columns(contacts, lambda a: np.column_stack([sol[b] for b in a]))  # grows the block
+    keys = [3, 20, 5] if order == "column order" else [20, 3, 5]
+    X = zb.keep(keys)
+    assert X.flags.f_contiguous and np.shares_memory(X, zb.block)
+    np.testing.assert_array_equal(X, np.column_stack([sol[b] for b in keys]))
+    assert zb.col == {b: k for k, b in enumerate(keys)} and zb.used == set()
+    at = zb.columns([9, 5, 2], lambda a: np.column_stack([sol[b] for b in a]))
+    assert at == [3, 2, 4]
+    for b, c in zb.col.items():
+        np.testing.assert_array_equal(zb.block[:, c], sol[b])
 
 
 @pytest.mark.parametrize("k", [30, 300])
