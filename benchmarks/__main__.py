@@ -45,12 +45,16 @@ memory is its own:
   ``failure`` is the run's failure message (empty if none: a failed run's
   window is not a whole cycle, and the table says so).
 
-The JSON (``-o``) holds ``rows`` (one per size, the table's columns by
-name), ``amplitude``, ``cycles_run``, ``python``, ``pwl`` and ``blas``: each
-BLAS library of the process (API, kernel architecture, thread count,
-version), since the times and the round-off depend on them (set
-``OPENBLAS_NUM_THREADS`` for the subprocesses; the README's numbers say
-which they used).
+The JSON (``-o``, written again after each size) holds ``rows`` (one per
+size, the table's columns by name, and per mode ``<mode>_events`` and
+``<mode>_failure``), ``amplitude``, ``cycles_run``, ``python``, ``pwl`` and
+``blas``: each BLAS library of the process (API, kernel architecture,
+thread count, version), since the times and the round-off depend on them
+(set ``OPENBLAS_NUM_THREADS`` for the subprocesses; the README's numbers say
+which they used).  The two modes round differently, so near an instability
+their paths can part: the table says so when the refactor run failed or
+its window had other events than Woodbury's (R/W then compares unequal
+windows).
 
 A run that exceeds ``--timeout`` seconds is recorded as ``"timeout"`` with
 the time limit, not waited for.  Benchmarks are not tests: the test suite
@@ -63,6 +67,7 @@ import argparse
 import json
 import platform
 import resource
+import signal
 import subprocess
 import sys
 import time
@@ -192,6 +197,8 @@ def combine(rows: list[dict]) -> dict:
         out[f"{mode}_cpu_seconds"] = r.get("cpu_seconds", None)
         out[f"{mode}_timeout"] = r.get("timeout", None)
         out[f"{mode}_peak_rss_mib"] = r.get("peak_rss_mib", None)
+        out[f"{mode}_events"] = r.get("events", None)
+        out[f"{mode}_failure"] = r.get("failure", None)
     if "seconds" in w:
         out.update(events=w["events"], seconds_per_event=w["seconds"] / max(w["events"], 1),
                    solve_floor_seconds=w["solve_floor_seconds"], relaxations=w["relaxations"],
@@ -233,6 +240,12 @@ def table(rows: list[dict]) -> str:
                          f"{r['per_event_over_floor_without_relaxations']:.0f}x the floor per event")
         if r.get("failure"):
             lines.append(f"{'':>6} the run failed, so the window is not a whole cycle: {r['failure']}")
+        if r.get("refactor_failure"):
+            lines.append(f"{'':>6} the refactor run failed, so R/W compares unequal windows: "
+                         f"{r['refactor_failure']}")
+        elif None not in (r.get("refactor_events"), r.get("events")) and r["refactor_events"] != r["events"]:
+            lines.append(f"{'':>6} the refactor run's window had {r['refactor_events']} events "
+                         f"(its round-off took another path), so R/W compares unequal windows")
         for mode in MODES:
             if r.get(f"{mode}_timeout"):
                 lines.append(f"{'':>6} {mode} stopped after its {r[f'{mode}_timeout']:.0f} s time limit")
@@ -262,6 +275,22 @@ def main(argv=None) -> int:
     if args.one:
         print(json.dumps(measure_one(int(args.one[0]), args.one[1], args.repeat, args.cache)))
         return 0
+    # a SIGTERM (a killed job) ends the wait on a subprocess with an exception,
+    # so that subprocess.run kills the measuring child instead of leaving it running
+    before = signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    try:
+        rows = _measure(args)
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    print(table(rows))
+    print("BLAS: " + ", ".join(f"{b['internal_api']} {b['architecture']} x{b['num_threads']}" for b in blas_info()))
+    return 0
+
+
+def _measure(args) -> list[dict]:
+    """The table's rows, each (size, mode) in its own subprocess; with ``-o``
+    the JSON is written after each size, so an hour-long size is not lost to
+    a later one that fails or is killed."""
     rows = []
     for n in args.sizes:
         cached_packing(n, args.cache)  # prepare outside the timed subprocesses
@@ -270,14 +299,17 @@ def main(argv=None) -> int:
             print(f"N={n} {mode} ...", file=sys.stderr, flush=True)
             per_mode.append(_subprocess_row(n, mode, args.repeat, args.cache, args.timeout))
         rows.append(combine(per_mode))
-    print(table(rows))
-    print("BLAS: " + ", ".join(f"{b['internal_api']} {b['architecture']} x{b['num_threads']}" for b in blas_info()))
-    if args.output:
-        with open(args.output, "w") as fh:
-            json.dump({"rows": rows, "amplitude": AMPLITUDE, "cycles_run": CYCLES,
-                       "python": platform.python_version(), "pwl": pwl.__version__,
-                       "blas": blas_info()}, fh, indent=1)
-    return 0
+        if args.output:
+            _write(args.output, rows)
+    return rows
+
+
+def _write(path, rows: list[dict]) -> None:
+    """The JSON of ``-o``: the rows so far and what they were measured with."""
+    with open(path, "w") as fh:
+        json.dump({"rows": rows, "amplitude": AMPLITUDE, "cycles_run": CYCLES,
+                   "python": platform.python_version(), "pwl": pwl.__version__,
+                   "blas": blas_info()}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,11 @@ The per-cycle window is checked against an independent count: the events
 of a plain run of the same protocol from its first reversal row on.
 """
 import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -66,3 +71,77 @@ def test_relaxations_in_the_window_are_counted_and_timed(packing50, monkeypatch)
     seconds, events, facts = bench.time_cycle(p, "woodbury")
     assert facts["relaxations"] == plain["costs"]["relaxations"] >= 1
     assert 0 < facts["relaxation_seconds"] < seconds and facts["failure"] == ""
+
+
+def test_the_refactor_window_is_counted_by_its_own_run(tmp_path):
+    """The refactor mode's events and failure are its own (the modes round
+    differently): the same counts as a plain refactor run's window."""
+    from pwl.solver import RunOptions
+    out = tmp_path / "bench.json"
+    assert bench.main(["--sizes", "20", "--repeat", "1", "--cache", str(tmp_path), "-o", str(out)]) == 0
+    row = json.loads(out.read_text())["rows"][0]
+    p = bench.load_packing(tmp_path / "packing_20_seed1.json")
+    result = run(p, sine(0.2 * p.pressure, 1.25), options=RunOptions(linear_algebra="refactor"))
+    first = next(e["event"] for e in result.events if e["kind"] == "reversal")
+    assert row["refactor_events"] == result.summary["events"] - first > 0
+    assert row["refactor_failure"] == result.summary["failure"] == ""
+    assert row["woodbury_events"] == row["events"]
+
+
+def test_the_table_says_when_the_modes_windows_differ():
+    base = {"n_disks": 7, "events": 10, "woodbury_seconds": 1.0, "refactor_seconds": 2.0,
+            "seconds_per_event": 0.1, "solve_floor_seconds": 0.01, "refactor_over_woodbury": 2.0}
+    assert "unequal windows" not in bench.table([{**base, "refactor_events": 10, "refactor_failure": ""}])
+    assert "window had 12 events" in bench.table([{**base, "refactor_events": 12, "refactor_failure": ""}])
+    failed = bench.table([{**base, "refactor_events": 4, "refactor_failure": "event 4: no equilibrium"}])
+    assert "the refactor run failed, so R/W compares unequal windows: event 4: no equilibrium" in failed
+
+
+def test_the_json_holds_each_size_measured_before_a_later_one_fails(tmp_path, monkeypatch):
+    out = tmp_path / "bench.json"
+    real = bench._subprocess_row
+
+    def second_size_fails(n, mode, repeat, cache, timeout):
+        if n == 30:
+            raise SystemExit("benchmark N=30 woodbury failed")
+        return real(n, mode, repeat, cache, timeout)
+
+    monkeypatch.setattr(bench, "_subprocess_row", second_size_fails)
+    with pytest.raises(SystemExit):
+        bench.main(["--sizes", "20", "30", "--modes", "woodbury", "--repeat", "1",
+                    "--cache", str(tmp_path), "-o", str(out)])
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["n_disks"] for r in rows] == [20] and rows[0]["events"] > 0
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="reads /proc")
+def test_a_terminated_runner_takes_its_measuring_child_with_it(tmp_path):
+    """SIGTERM to ``python -m benchmarks`` while a (size, mode) is measured in
+    its subprocess: the child is killed too, not left running."""
+    bench.cached_packing(20, tmp_path)  # so that the parent goes straight to the child
+    repo = Path(bench.__file__).resolve().parents[1]
+    parent = subprocess.Popen([sys.executable, "-m", "benchmarks", "--sizes", "20", "--modes", "woodbury",
+                               "--repeat", "100000", "--cache", str(tmp_path)], cwd=repo,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def children():
+        found = []
+        for d in Path("/proc").iterdir():
+            try:
+                cmd = (d / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"--one" in cmd and str(tmp_path).encode() in cmd:
+                found.append(int(d.name))
+        return found
+
+    deadline = time.monotonic() + 60
+    while not children() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert children(), "the measuring child never started"
+    parent.send_signal(signal.SIGTERM)
+    assert parent.wait(timeout=30) == 128 + signal.SIGTERM
+    deadline = time.monotonic() + 10
+    while children() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert children() == []
