@@ -283,7 +283,7 @@ def _complementary_solution(q, M, basis):
     idx = np.flatnonzero(basis)
     if idx.size == 0:
         return z
-    A = np.asfortranarray(M[np.ix_(idx, idx)])
+    A = M.T[np.ix_(idx, idx)].T  # M_BB, gathered straight into Fortran order (one copy, not two)
     lu, piv, info = lapack.dgetrf(A)
     if info != 0:
         return None
