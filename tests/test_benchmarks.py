@@ -15,10 +15,17 @@ import pytest
 import pwl
 from pwl.protocol import sine
 from pwl.runner import run
+from pwl.solver import RunOptions
 
 from _forcing import force_no_consistent_set
 
 bench = pytest.importorskip("benchmarks.__main__")
+
+
+def _window_events(result):
+    """Events of a plain run from its first reversal row on: the benchmark's window."""
+    first = next(e["event"] for e in result.events if e["kind"] == "reversal")
+    return result.summary["events"] - first
 
 
 def test_one_cycle_row_and_cache(tmp_path):
@@ -31,8 +38,11 @@ def test_one_cycle_row_and_cache(tmp_path):
     # the cached packing is the prepared one
     assert bench.load_packing(tmp_path / "c" / "packing_20_seed1.json").positions.tolist() == p.positions.tolist()
     result = run(p, sine(0.2 * p.pressure, 1.25))
-    first = next(e["event"] for e in result.events if e["kind"] == "reversal")
-    assert row["events"] == result.summary["events"] - first > 0
+    assert row["events"] == row["woodbury_events"] == _window_events(result) > 0
+    # the refactor mode's events and failure are its own (the modes round differently)
+    refactor = run(p, sine(0.2 * p.pressure, 1.25), options=RunOptions(linear_algebra="refactor"))
+    assert row["refactor_events"] == _window_events(refactor) > 0
+    assert row["refactor_failure"] == refactor.summary["failure"] == ""
     assert row["woodbury_seconds"] > 0 and row["refactor_seconds"] > 0
     assert row["seconds_per_event"] == pytest.approx(row["woodbury_seconds"] / row["events"])
     assert row["per_event_over_floor"] == pytest.approx(row["seconds_per_event"] / row["solve_floor_seconds"])
@@ -71,21 +81,6 @@ def test_relaxations_in_the_window_are_counted_and_timed(packing50, monkeypatch)
     seconds, events, facts = bench.time_cycle(p, "woodbury")
     assert facts["relaxations"] == plain["costs"]["relaxations"] >= 1
     assert 0 < facts["relaxation_seconds"] < seconds and facts["failure"] == ""
-
-
-def test_the_refactor_window_is_counted_by_its_own_run(tmp_path):
-    """The refactor mode's events and failure are its own (the modes round
-    differently): the same counts as a plain refactor run's window."""
-    from pwl.solver import RunOptions
-    out = tmp_path / "bench.json"
-    assert bench.main(["--sizes", "20", "--repeat", "1", "--cache", str(tmp_path), "-o", str(out)]) == 0
-    row = json.loads(out.read_text())["rows"][0]
-    p = bench.load_packing(tmp_path / "packing_20_seed1.json")
-    result = run(p, sine(0.2 * p.pressure, 1.25), options=RunOptions(linear_algebra="refactor"))
-    first = next(e["event"] for e in result.events if e["kind"] == "reversal")
-    assert row["refactor_events"] == result.summary["events"] - first > 0
-    assert row["refactor_failure"] == result.summary["failure"] == ""
-    assert row["woodbury_events"] == row["events"]
 
 
 def test_the_table_says_when_the_modes_windows_differ():
