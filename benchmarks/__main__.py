@@ -20,7 +20,7 @@ memory is its own:
 * ``seconds_per_event`` is that time over the cycle's events;
 * ``solve_floor_seconds`` is one pair of sparse triangular solves
   (``SuperLU.solve``, the forward and back substitution of the solver's own
-  factorisation, :func:`pwl.factor.sparse_lu`) with the all-stick stiffness
+  factorisation, :func:`pwl.linalg.factor.sparse_lu`) with the all-stick stiffness
   of the prepared packing, the cost floor of an event;
   ``per_event_over_floor`` is their ratio;
 * ``cpu_seconds`` is the process time of the same window (best of the
@@ -39,7 +39,7 @@ memory is its own:
 * ``refactor_over_woodbury`` is the refactor time over the Woodbury time
   (how many times faster the low-rank updates are);
 * ``relaxations`` and ``relaxation_seconds``: the jumps after
-  instabilities inside the Woodbury window (:mod:`pwl.relax`; one
+  instabilities inside the Woodbury window (:mod:`pwl.path.relax`; one
   instability can take several) and the seconds they took, and
   ``per_event_over_floor_without_relaxations`` the floor ratio of the rest;
   ``failure`` is the run's failure message (empty if none: a failed run's
@@ -76,13 +76,13 @@ from pathlib import Path
 import numpy as np
 
 import pwl
-import pwl.solver as solver_mod
-from pwl.factor import sparse_lu
+import pwl.path.solver as solver_mod
 from pwl.io.packing_json import load_packing, save_packing
-from pwl.model import build_model
-from pwl.protocol import sine
-from pwl.runner import run
-from pwl.solver import RunOptions
+from pwl.linalg.factor import sparse_lu
+from pwl.path.runner import run
+from pwl.path.solver import RunOptions
+from pwl.system.model import build_model
+from pwl.system.protocol import sine
 
 MODES = ("woodbury", "refactor")
 AMPLITUDE = 0.2

@@ -11,7 +11,7 @@ Modules
 eq05_08  Eqs. 3-8: Eq. 8 keeps Fs = 0; Eq. 5 gives dFs/dt = -Kt Vs.
 eq15     Eq. 15 blocks reproduce Eqs. 5 and 8; Eq. 29; K(S'-S) has rank one.
 eq17     Eqs. 6, 9, 11, 13 and Eq. 17 on a symbolic two-disk packing, tied to
-         pwl.matrices.
+         pwl.system.matrices.
 eq18_27  Power balance, slip dissipation Kt|Dt|Vs, Eq. 27 and the exact factor
          V*^T K S V* = -Lx0 (dLy/dgamma) k (= Lx0 Ly0/2 k at constant volume).
 eq28_30  Eq. 30 from Eq. 28, the rank-one update H' = H - q p^T,

@@ -13,7 +13,7 @@ Contents
   a symbolic unit normal (:func:`reduce_relations`, :func:`is_zero`).
 * **The symbolic system** (:class:`System`, :func:`two_disk_system`,
   :func:`free_pair_system`): the contact matrix ``c``, ``K``, ``S`` and
-  ``H = c K S c^T`` built with exactly the conventions of ``pwl/matrices.py``
+  ``H = c K S c^T`` built with exactly the conventions of ``pwl/system/matrices.py``
   (DESIGN.md section 2): dofs ``(x, y, r*theta)`` per disk, then the right
   wall (x) and the top wall (y); contact ``a`` owns columns ``2a`` (normal)
   and ``2a+1`` (tangential); ``n`` points from j to i, ``t = (n_y, -n_x)``;
@@ -216,10 +216,10 @@ class Proof:
 
 
 # ---------------------------------------------------------------------------
-# The symbolic system, in pwl/matrices.py conventions
+# The symbolic system, in pwl/system/matrices.py conventions
 # ---------------------------------------------------------------------------
 
-# Wall codes as in pwl.contacts.Wall (negative ints in the j slot).
+# Wall codes as in pwl.system.contacts.Wall (negative ints in the j slot).
 LEFT, RIGHT, BOTTOM, TOP = -1, -2, -3, -4
 #: unit normal from the wall (j) to the disk (i) for an axis-aligned box
 WALL_NORMAL = {LEFT: (1, 0), RIGHT: (-1, 0), BOTTOM: (0, 1), TOP: (0, -1)}
@@ -285,7 +285,7 @@ class System:
 
     # -- matrices -------------------------------------------------------------
     def c(self):
-        """Contact matrix of Eq. 11 (shape ``(n_dof, 2M)``), pwl/matrices.py conventions."""
+        """Contact matrix of Eq. 11 (shape ``(n_dof, 2M)``), pwl/system/matrices.py conventions."""
         c = sp.zeros(self.n_dof, 2 * self.m)
         for a, ct in enumerate(self.contacts):
             n, t = ct.n, ct.t

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ._builder import (Proof, eq5_rates, eq8_rates, open_block, sign_relation, slip_block,
-                       stick_block)
+from ._builder import Proof, eq5_rates, eq8_rates, open_block, sign_relation, slip_block, stick_block
 
 TITLE = "Eq. 15: status blocks reproduce Eqs. 5 and 8; Eq. 29; K(S'-S) has rank one"
 

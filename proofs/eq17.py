@@ -1,11 +1,11 @@
-"""Eqs. 6, 9, 11, 13, 16, 17 on a small symbolic packing, in pwl/matrices.py conventions.
+"""Eqs. 6, 9, 11, 13, 16, 17 on a small symbolic packing, in pwl/system/matrices.py conventions.
 
 The system (``_builder.two_disk_system``): disk 0 touches the left wall, the
 bottom wall and disk 1; disk 1 touches the right wall and the top wall.  The
 disk-disk normal is a symbolic unit vector ``(n_x, n_y)``
 (``n_x**2 + n_y**2 = 1``), radii ``r_0, r_1``, every contact has its own
 ``Kn_a, Kt_a, mu_a``, every sliding contact its own sign ``s_a``.  The
-contact matrix ``c`` is built exactly as ``pwl.matrices.contact_matrix``
+contact matrix ``c`` is built exactly as ``pwl.system.matrices.contact_matrix``
 builds it (dofs ``(x, y, r*theta)`` per disk, right wall x, top wall y).
 
 Derived:
@@ -27,7 +27,7 @@ Derived:
 5. ``H = c K S c^T`` is symmetric when every closed contact sticks and not
    symmetric when one slides (exact numbers).
 6. **Tie to the code.**  The symbolic ``c``, ``S`` and ``K`` evaluated at the
-   exact-number system equal ``pwl.matrices.contact_matrix``,
+   exact-number system equal ``pwl.system.matrices.contact_matrix``,
    ``status_matrix`` and ``stiffness_diagonal`` (compared as floats, 1e-12).
 
 Run ``python -m proofs.eq17``.
@@ -36,8 +36,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ._builder import (BOTTOM, LEFT, RIGHT, TOP, Proof, eq5_rates, eq8_rates, free_pair_system,
-                       two_disk_system)
+from ._builder import BOTTOM, LEFT, RIGHT, TOP, Proof, eq5_rates, eq8_rates, free_pair_system, two_disk_system
 
 TITLE = "Eq. 17 (and Eqs. 6, 9, 11, 13) on a symbolic two-disk packing"
 
@@ -45,7 +44,7 @@ t_ = sp.Symbol("t", real=True)
 
 
 def default_c(system):
-    """The contact matrix as built by the builder (pwl/matrices.py conventions)."""
+    """The contact matrix as built by the builder (pwl/system/matrices.py conventions)."""
     return system.c()
 
 
@@ -232,17 +231,17 @@ def _symmetry_section(p, c_builder):
 
 
 def _tie_section(p):
-    p.say("", "Step 6. Tie the convention to pwl.matrices (floats only in this comparison).")
+    p.say("", "Step 6. Tie the convention to pwl.system.matrices (floats only in this comparison).")
     try:
         import numpy as np
 
-        from pwl.contacts import Status, Wall
-        from pwl.matrices import DofMap, contact_matrix, status_matrix, stiffness_diagonal
+        from pwl.system.contacts import Status, Wall
+        from pwl.system.matrices import DofMap, contact_matrix, status_matrix, stiffness_diagonal
     except Exception as exc:
-        p.holds("Tie pwl.matrices import", False, f"cannot import pwl.matrices: {exc!r}")
+        p.holds("Tie pwl.system.matrices import", False, f"cannot import pwl.system.matrices: {exc!r}")
         return
     p.holds("Tie wall codes", (int(Wall.LEFT), int(Wall.RIGHT), int(Wall.BOTTOM), int(Wall.TOP))
-            == (LEFT, RIGHT, BOTTOM, TOP), "pwl.contacts.Wall codes equal the builder's")
+            == (LEFT, RIGHT, BOTTOM, TOP), "pwl.system.contacts.Wall codes equal the builder's")
     ex = two_disk_system(exact_numbers=True)
     normals = np.array([[float(x) for x in ct.n] for ct in ex.contacts])
     i = np.array([ct.i for ct in ex.contacts])
@@ -252,7 +251,7 @@ def _tie_section(p):
     c_code = contact_matrix(normals, radii, i, j, dofs).toarray()
     c_sym = np.array(ex.c().tolist(), dtype=float)
     p.show("  pwl contact_matrix", sp.Matrix(c_code.round(12)))
-    p.holds("Tie c = pwl.matrices.contact_matrix",
+    p.holds("Tie c = pwl.system.matrices.contact_matrix",
             c_code.shape == c_sym.shape and np.allclose(c_code, c_sym, rtol=0, atol=1e-12),
             "symbolic c (exact numbers) equals contact_matrix to 1e-12")
     kn = np.array([float(ct.kn) for ct in ex.contacts])
@@ -260,7 +259,7 @@ def _tie_section(p):
     mu = np.array([float(ct.mu) for ct in ex.contacts])
     k_code = stiffness_diagonal(kn, kt, mu)
     k_sym = np.array([float(x) for x in ex.K().diagonal()])
-    p.holds("Tie K = pwl.matrices.stiffness_diagonal", np.allclose(k_code, k_sym, atol=1e-12),
+    p.holds("Tie K = pwl.system.matrices.stiffness_diagonal", np.allclose(k_code, k_sym, atol=1e-12),
             "diag(Kn, Kt, ...) agrees")
     statuses = [("slip", 1), ("stick", 1), ("slip", -1), ("open", 1), ("stick", 1)]
     code = {"stick": Status.STICK, "slip": Status.SLIP, "open": Status.OPEN}
@@ -268,7 +267,7 @@ def _tie_section(p):
     sg = np.array([float(sv) for _, sv in statuses])
     s_code = status_matrix(st, sg, mu, kn, kt).toarray()
     s_sym = np.array(ex.S(statuses).tolist(), dtype=float)
-    p.holds("Tie S = pwl.matrices.status_matrix", np.allclose(s_code, s_sym, atol=1e-12),
+    p.holds("Tie S = pwl.system.matrices.status_matrix", np.allclose(s_code, s_sym, atol=1e-12),
             "block-diagonal S (slip +1, stick, slip -1, open, stick) agrees")
 
 

@@ -225,13 +225,13 @@ def _factor_section(p, cv_factor):
 
 
 def _tie_section(p):
-    p.say("", "Step 5. Tie gdot to pwl.matrices.external_force (floats only here).")
+    p.say("", "Step 5. Tie gdot to pwl.system.matrices.external_force (floats only here).")
     try:
         import numpy as np
 
-        from pwl.matrices import DofMap, external_force
+        from pwl.system.matrices import DofMap, external_force
     except Exception as exc:
-        p.holds("Tie pwl.matrices.external_force import", False, f"cannot import: {exc!r}")
+        p.holds("Tie pwl.system.matrices.external_force import", False, f"cannot import: {exc!r}")
         return
     ex = two_disk_system(exact_numbers=True)
     lx0, ly0 = (float(x) for x in two_disk_box(ex))

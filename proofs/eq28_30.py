@@ -70,8 +70,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ._builder import Proof, eq7_vs, sign_relation, slip_block, stick_block, two_disk_box, \
-    two_disk_system
+from ._builder import Proof, eq7_vs, sign_relation, slip_block, stick_block, two_disk_box, two_disk_system
 
 TITLE = "Eqs. 28-30 and the exact Sherman-Morrison stiffness change"
 

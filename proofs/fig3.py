@@ -31,8 +31,11 @@ from __future__ import annotations
 import sympy as sp
 
 from ._builder import Proof, eq7_vs, sign_relation
+from .eq28_30 import Kt as KT30
+from .eq28_30 import Vs as VS30
+from .eq28_30 import Vt as VT30
 from .eq28_30 import eq30_expr
-from .eq28_30 import Kt as KT30, Vs as VS30, Vt as VT30, s as S30
+from .eq28_30 import s as S30
 
 TITLE = "Figure 3: Vs = 0 line, sliding half-plane, softening and hardening wedges"
 

@@ -8,14 +8,14 @@ with the values the solver logged for every ``stick_to_slip`` event.
 
 Inputs
 ------
-A run's event rows (``result.events``, columns of ``pwl.runlog.EVENT_COLUMNS``)
+A run's event rows (``result.events``, columns of ``pwl.io.runlog.EVENT_COLUMNS``)
 and the solver states passed to ``progress`` (:func:`record_run` collects
 both).  The state *before* event ``e`` is the one with ``n_events == e``
-(``pwl.solver.initial_state`` for ``e = 0``: statuses do not change inside a
+(``pwl.path.solver.initial_state`` for ``e = 0``: statuses do not change inside a
 piece and the rates depend on the statuses and the loading direction only),
 the state *after* it has ``n_events == e + 1``.
 
-What is recomputed (dense, from ``pwl.model`` and ``pwl.matrices``)
+What is recomputed (dense, from ``pwl.system.model`` and ``pwl.system.matrices``)
 -------------------------------------------------------------------
 ``H = c K S c^T`` (Eq. 17) for the pre-event statuses, with the pins of
 ``Model.structure`` on the diagonal (rattler dofs, free rotations), the way
@@ -30,7 +30,7 @@ whatever the loading direction):
   post-event slip sign of the contact (the sign of ``Dt`` on the cone it
   reached, logged as ``sgn_dt``) and ``Vs* = mu Kn/Kt Vn* + sgnDt Vt*``.
 * (b) Eq. 28 directly: ``V*^T K (S' - S) V*`` with ``S``, ``S'`` from
-  ``pwl.matrices.status_matrix``; ``S'`` differs from ``S`` only in the
+  ``pwl.system.matrices.status_matrix``; ``S'`` differs from ``S`` only in the
   flipping contact's block (sticking -> sliding with ``sgnDt``).
 * (c) the exact change of ``V*^T K S V*`` (Sherman-Morrison closed form),
   valid when the contact is the event's **only** status change
@@ -82,7 +82,7 @@ of the 100-disk run) the first term is larger by ~1e10, so the comparison
 is the plain relative one.
 
 Run ``python -m proofs.tie`` (100 disks, seed 1, one cycle; 3-15 s, most
-of it ``pwl.prepare``) or ``pwl proofs --tie``.
+of it ``pwl.build.prepare``) or ``pwl proofs --tie``.
 """
 from __future__ import annotations
 
@@ -177,9 +177,9 @@ class TieReport:
 
 
 def record_run(packing, protocol, options=None):
-    """Run ``pwl.runner.run`` recording every state; returns ``(model, result, states)``."""
-    from pwl.model import build_model
-    from pwl.runner import run
+    """Run ``pwl.path.runner.run`` recording every state; returns ``(model, result, states)``."""
+    from pwl.path.runner import run
+    from pwl.system.model import build_model
 
     states = []
     result = run(packing, protocol, options=options, progress=states.append)
@@ -189,7 +189,7 @@ def record_run(packing, protocol, options=None):
 def states_by_event(model, protocol, states):
     """``{n_events: State}``, with the initial state under 0 (first state kept per count:
     the protocol's end repeats the last count with unchanged statuses)."""
-    from pwl.solver import initial_state
+    from pwl.path.solver import initial_state
 
     out = {0: initial_state(model, protocol)}
     for s in states:
@@ -201,7 +201,7 @@ class _Dense:
     """Dense c, K and the pre/post stiffness of the solver's model."""
 
     def __init__(self, model):
-        from pwl.matrices import stiffness_diagonal
+        from pwl.system.matrices import stiffness_diagonal
 
         m = self.m = model
         self.C = np.zeros((m.dofs.n_dof, 2 * m.n_contacts))
@@ -213,7 +213,7 @@ class _Dense:
         self.Gamma[m.dofs.top] = -1.0 / m.ly0
 
     def S(self, status, sgn):
-        from pwl.matrices import status_matrix
+        from pwl.system.matrices import status_matrix
 
         m = self.m
         return status_matrix(status, sgn, m.mu, m.kn, m.kt).toarray()
@@ -225,7 +225,7 @@ class _Dense:
 
 
 def _changes(s0, s1):
-    from pwl.contacts import Status
+    from pwl.system.contacts import Status
 
     return np.flatnonzero((s0.status != s1.status) |
                           ((s1.status == Status.SLIP) & (s0.sgn != s1.sgn)))
@@ -238,8 +238,8 @@ def tie_events(model, protocol, events, states, *, eq30=eq30_numeric):
     ``AssertionError`` if the states do not fit the log (the contact not
     sticking before / sliding after, or a different slip sign).
     """
-    from pwl.contacts import Status
-    from pwl.rates import carry
+    from pwl.path.rates import carry
+    from pwl.system.contacts import Status
 
     d = _Dense(model)
     m = model
@@ -368,7 +368,7 @@ def check(disks=100, seed=1, cycles=1.0, amplitude=0.2, min_events=10):
     """Run the tie on a fresh packing; a list of ``(label, ok, text)``, never raises."""
     try:
         import pwl
-        from pwl.protocol import sine
+        from pwl.system.protocol import sine
 
         packing = pwl.prepare(disks, seed=seed)
         proto = sine(amplitude * packing.pressure, cycles)
@@ -391,7 +391,7 @@ def _table(rep: TieReport) -> None:
 
 def main(argv=None) -> int:
     import pwl
-    from pwl.protocol import sine
+    from pwl.system.protocol import sine
 
     packing = pwl.prepare(100, seed=1)
     proto = sine(0.2 * packing.pressure, 1)

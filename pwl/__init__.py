@@ -7,23 +7,23 @@ The public API:
 * :class:`Packing`, :class:`Material`, :class:`Box` — the frozen state;
 * :class:`Tolerances` — every numerical tolerance, in one place.
 """
-from .errors import DegeneracyWarning, PwlInputError, SolverError
-from .packing import Box, Material, Packing
-from .prepare import PrepareOptions, prepare
-from .tolerances import DEFAULT as DEFAULT_TOLERANCES, Tolerances
-
-__version__ = "0.1.0"
+from pwl.build.prepare import PrepareOptions, prepare
+from pwl.errors import DegeneracyWarning, PwlInputError, SolverError
+from pwl.system.packing import Box, Material, Packing
+from pwl.tolerances import DEFAULT as DEFAULT_TOLERANCES
+from pwl.tolerances import Tolerances
+from pwl.version import __version__
 
 
 def load_packing(path):
     """Read and validate a packing JSON file (see docs/formats.md)."""
-    from .io import load_packing as _load
+    from pwl.io import load_packing as _load
     return _load(path)
 
 
 def save_packing(packing, path):
     """Write a packing JSON file (floats round-trip bit for bit)."""
-    from .io import save_packing as _save
+    from pwl.io import save_packing as _save
     return _save(packing, path)
 
 

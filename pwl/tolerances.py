@@ -3,9 +3,13 @@
 Contract
 --------
 All tolerances are *relative* and each names the scale it is relative to.
-Nothing in pwl compares floats against a literal; it asks a
-:class:`Tolerances` instance.  Tests use the same instance (``DEFAULT``) and
-never loosen it.
+Nothing in pwl compares floats against a literal: a threshold a run may
+tune is a field of :class:`Tolerances` (the instance travels with the run
+and is recorded in ``run.json``); a threshold of a numerical method, which
+no run tunes, is a named constant of this module, documented with its scale
+below.  Integer work caps (iteration counts, enumeration sizes, cache sizes)
+are not tolerances: they live beside the loop they bound.  Tests use the
+same instance (``DEFAULT``) and the same constants, and never loosen them.
 
 Scales
 ------
@@ -20,7 +24,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Tolerances", "DEFAULT"]
+__all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITANCE_CONDITION", "LSTSQ_RCOND",
+           "SCREEN_MARGIN", "LCP_TOL", "LCP_SINGULAR_RCOND", "LCP_PIVOT_RTOL", "LCP_SCREEN_TOL", "LCP_REROOT_RCOND",
+           "SETTLE", "BISECTION_RTOL", "NEWTON_REGULARISATION", "POLISHABLE", "DIVERGED", "LBFGS_FTOL",
+           "LBFGS_GTOL", "RATTLER_CLEARANCE", "RATTLER_GAP", "QUARTER_TOL", "ENERGY_BALANCE", "ENERGY_MATCH",
+           "ROW_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL", "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE",
+           "REPLAY_CONSISTENCY"]
 
 
 @dataclass(frozen=True)
@@ -63,7 +72,7 @@ class Tolerances:
         onto its cone, a contact opened, each within ``critical`` of its
         threshold), the solver removes that force by the piece's own linear
         response at the same load, and logs a ``rebalance`` row
-        (:func:`pwl.solver._rebalance`); after a relaxation, the whole
+        (:func:`pwl.path.solver._rebalance`); after a relaxation, the whole
         residual its end state has.  Without it a few such snaps on one
         disk (after a relaxation, hundreds of contacts are critical) add up
         past ``equilibrium``, which equals ``critical``.  It sits below the
@@ -76,10 +85,10 @@ class Tolerances:
         of 6400 disks.
     jump_step : float
         After a genuine instability the load is pushed by this times ``P0``
-        before the relaxation to the new equilibrium (:mod:`pwl.relax`).
+        before the relaxation to the new equilibrium (:mod:`pwl.path.relax`).
         When the state a relaxation reaches has no consistent status set
         either, the next relaxation pushes ``JUMP_GROWTH`` (10) times
-        further (:func:`pwl.solver._jump_step`), up to ``jump_step_max``:
+        further (:func:`pwl.path.solver._jump_step`), up to ``jump_step_max``:
         a push this small moves the contacts it changes by about as much as
         ``critical``, so they stay critical and the same degenerate status
         problem comes back (10^4 disks, seed 1: 20 relaxations in a row at
@@ -122,3 +131,120 @@ class Tolerances:
 
 
 DEFAULT = Tolerances()
+
+
+# ---------------------------------------------------------------------------
+# Thresholds of the numerical methods (not tuned per run)
+# ---------------------------------------------------------------------------
+
+#: Floor of a scale that divides or multiplies a tolerance (absolute; far
+#: below any physical scale): a scale that is exactly zero (no sliding
+#: contact, no rate) then gives a tolerance of zero instead of NaN.
+SCALE_FLOOR = 1e-300
+
+# linear algebra (pwl.linalg, pwl.path.rates)
+
+#: The sparse LU counts its matrix as singular when a pivot is below this
+#: times the largest pivot (dimensionless, relative).
+LU_SINGULAR_RTOL = 1e-12
+#: The Woodbury capacitance ``C = I + W^T A^-1 U`` of a rate update is
+#: refactored instead of updated when ``cond(C)`` exceeds this (dimensionless).
+CAPACITANCE_CONDITION = 1e8
+#: Cut-off of the least-squares fallback for the slip rates of a free
+#: rotation: singular values below this times the largest are dropped.
+LSTSQ_RCOND = 1e-12
+#: The condition screen of the slip-rate capacitance decides it regular only
+#: below this fraction of ``1 / Tolerances.pivot``: the margin covers the
+#: rounding of the estimate and of the SVD it replaces (both relative errors
+#: about ``cond * eps``).
+SCREEN_MARGIN = 0.5
+
+# linear complementarity (pwl.linalg.lcp): q and M are scaled to unit size
+# before these apply
+
+#: Complementarity and sign violations accepted in an LCP solution, relative
+#: to the size of ``q`` and ``M``.
+LCP_TOL = 1e-10
+#: A principal minor with reciprocal condition number below this is singular.
+LCP_SINGULAR_RCOND = 1e-12
+#: A pivot of the enumeration tree below this times its column's size is not trusted.
+LCP_PIVOT_RTOL = 1e-3
+#: Loosest tolerance of the enumeration screen (candidates are re-checked at ``LCP_TOL``).
+LCP_SCREEN_TOL = 1e-7
+#: A broken node of the enumeration tree is re-rooted only if its tableau,
+#: recomputed directly, has a reciprocal condition number at least this.
+LCP_REROOT_RCOND = 1e-8
+
+# relaxation after an instability (pwl.path.relax)
+
+#: The load-rate iteration has settled when the force change is below this
+#: times the mean contact force.
+SETTLE = 1e-13
+#: The bisection for the step length stops when the bracket is below this
+#: times its upper end (about 5 ulp).
+BISECTION_RTOL = 1e-15
+#: Regularisation of the Newton Hessian, times the mean Kn: it fixes the
+#: flat directions of rattlers.
+NEWTON_REGULARISATION = 1e-12
+#: Gradient, relative to the mean contact force, from which the Newton
+#: polish can finish.
+POLISHABLE = 1e-9
+#: Displacements beyond this many mean radii: the linearised model has no
+#: minimum (the relaxation diverged).
+DIVERGED = 10.0
+
+# preparation (pwl.build.prepare)
+
+#: L-BFGS stops when the relative enthalpy change of a step is below this.
+LBFGS_FTOL = 1e-16
+#: L-BFGS stops when the largest gradient component is below this times P0
+#: (the Newton polish then brings the residual to the round-off floor).
+LBFGS_GTOL = 1e-12
+#: A rattler is moved off an overlap by the overlap times ``1 +`` this
+#: (relative) ...
+RATTLER_CLEARANCE = 1e-6
+#: ... plus this times the mean radius.
+RATTLER_GAP = 1e-9
+
+# protocol (pwl.system.protocol)
+
+#: ``cycles`` of a sine protocol must be a whole number of quarter cycles
+#: within this (in quarter cycles).
+QUARTER_TOL = 1e-9
+
+# verification (pwl.analysis.verify) and analysis of the logs
+
+#: Energy balance of the logs, relative to the initial elastic energy.
+ENERGY_BALANCE = 1e-9
+#: A recomputed elastic energy against the logged one, relative.
+ENERGY_MATCH = 1e-12
+#: A value recomputed from the other values of the same log row, relative.
+ROW_MATCH = 1e-12
+#: Two times of the logs (in protocol cycles) are one when they differ by
+#: less than this times ``max(1, |t|)``.
+TIME_TIE = 1e-12
+
+# independent references (pwl.validation)
+
+#: Tether stiffness of every disk dof in the small-step reference, times the
+#: mean Kn (:mod:`pwl.validation.reference`).
+TETHER = 1e-10
+#: A shift of the reference's step below this times the step's largest
+#: displacement is round-off.
+SHIFT_TOL = 1e-12
+#: The reference step's Coulomb decision: a contact with
+#: ``Kt |Dt_trial| - mu Fn <= REFERENCE_TOL * force_scale`` sticks.
+REFERENCE_TOL = 1e-10
+#: The kink bound of ``pwl check-reference`` is widened by this (relative)
+#: for its own rounding ...
+KINK_MARGIN = 1e-6
+#: ... plus this times the largest ``|gamma|`` of the run.
+KINK_FLOOR = 1e-9
+#: Candidate events of the high-precision replay within this times the
+#: load range of the earliest root are one (:mod:`pwl.validation.replay`);
+#: the replay's event loads may differ from the float64 path's by this,
+#: relative.
+REPLAY_TIE = 1e-10
+#: The replay accepts consistency and admissibility margins down to minus
+#: this (relative to the rate scale of the replayed event).
+REPLAY_CONSISTENCY = 1e-9

@@ -1,14 +1,14 @@
 """An independent dense route to the rates of a state (shared by solver tests).
 
-It assembles H = c K S c^T with pwl.matrices (Eq. 17 as printed: the status
-matrix S of Eq. 15, not the slip-rate/Woodbury formulation of pwl.rates) and
+It assembles H = c K S c^T with pwl.system.matrices (Eq. 17 as printed: the status
+matrix S of Eq. 15, not the slip-rate/Woodbury formulation of pwl.path.rates) and
 solves it with numpy.linalg, then checks the consistency conditions of
 DESIGN.md section 4 for the critical contacts.
 """
 import numpy as np
 
-from pwl.contacts import Status
-from pwl.matrices import status_matrix, stiffness_diagonal
+from pwl.system.contacts import Status
+from pwl.system.matrices import status_matrix, stiffness_diagonal
 
 
 def dense_c(model):

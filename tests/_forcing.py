@@ -4,7 +4,7 @@ instability path (relaxations, their rows and counts) runs whatever the
 packing."""
 from dataclasses import replace
 
-import pwl.solver as solver
+import pwl.path.solver as solver
 
 
 def force_no_consistent_set(monkeypatch, once: bool = True) -> None:

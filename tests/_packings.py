@@ -2,7 +2,7 @@
 
 Why
 ---
-:func:`pwl.prepare` minimises by L-BFGS, whose path is chaotic in the last
+:func:`pwl.build.prepare` minimises by L-BFGS, whose path is chaotic in the last
 bits of its dot products; those come from OpenBLAS, whose kernels differ
 between CPUs (Haswell and SkylakeX kernels give different packings of 25
 disks already).  The solver itself is not sensitive: on one packing the two
@@ -10,7 +10,7 @@ kernels give the same events, with loads within 1e-13 P0.  But many tests
 check what happens on a given seed (a reversal that keeps a slider, the
 branch point of seed 13, the instabilities of 25 disks, seed 7), so the suite
 loads its packings from ``tests/packings/`` instead of preparing them.
-Tests of :func:`pwl.prepare` itself, and property tests over drawn seeds,
+Tests of :func:`pwl.build.prepare` itself, and property tests over drawn seeds,
 still prepare.
 
 Files

@@ -2,7 +2,7 @@
 
 Runs are on small packings (at most 30 disks) so that a loop would show as
 a ``max_events``/stall SolverError, not as a hang.  CLI cases go through
-:func:`pwl.cli.main` in-process; a user mistake must return 2 with a single
+:func:`pwl.cli.main.main` in-process; a user mistake must return 2 with a single
 ``pwl: error:`` line on stderr.
 """
 import dataclasses
@@ -11,14 +11,15 @@ import json
 import numpy as np
 import pytest
 
-from _packings import prepared
 import pwl
-from pwl.cli import main
-from pwl.contacts import Wall
+from pwl.analysis.verify import verify_run
+from pwl.cli.main import main
 from pwl.errors import PwlInputError
-from pwl.protocol import sine
-from pwl.runner import run
-from pwl.verify import verify_run
+from pwl.path.runner import run
+from pwl.system.contacts import Wall
+from pwl.system.protocol import sine
+
+from _packings import prepared
 
 
 @pytest.fixture(scope="module")

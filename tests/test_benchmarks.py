@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 import pwl
-from pwl.protocol import sine
-from pwl.runner import run
-from pwl.solver import RunOptions
+from pwl.path.runner import run
+from pwl.path.solver import RunOptions
+from pwl.system.protocol import sine
 
 from _forcing import force_no_consistent_set
 

@@ -16,18 +16,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from _packings import prepared
 import pwl
-import pwl.consistency as consistency
-from pwl.contacts import Status
-from pwl.lcp import _principal_pivoting, is_solution
-from pwl.matrices import status_matrix, stiffness_diagonal
-from pwl.model import build_model
-from pwl.protocol import sine
-from pwl.rates import RateSolver
-from pwl.runner import run
+import pwl.path.consistency as consistency
+from pwl.linalg.lcp import _principal_pivoting, is_solution
+from pwl.path.rates import RateSolver
+from pwl.path.runner import run
+from pwl.system.contacts import Status
+from pwl.system.matrices import status_matrix, stiffness_diagonal
+from pwl.system.model import build_model
+from pwl.system.protocol import sine
 
 from _dense import dense_c, dense_rates, violations
+from _packings import prepared
 
 
 def _recorded_run(packing, cycles=1):
@@ -47,7 +47,7 @@ def _recorded_run(packing, cycles=1):
 
     mp = pytest.MonkeyPatch()
     mp.setattr(consistency, "solve_lcp", lcp)
-    mp.setattr("pwl.solver.resolve", resolve)
+    mp.setattr("pwl.path.solver.resolve", resolve)
     try:
         model = build_model(packing)
         C = dense_c(model)
@@ -190,8 +190,9 @@ def test_400_disk_seed5_passes_its_instabilities():
     """400 disks, seed 5: on the first loading no consistent status set exists
     (2^17 friction sets enumerated), and the relaxation's Coulomb fixed point
     only settles with damped steps; the run must go on through it and verify."""
-    from pwl.verify import verify_run
     import tempfile
+
+    from pwl.analysis.verify import verify_run
     p = prepared(400, seed=5)
     with tempfile.TemporaryDirectory() as d:
         result = run(p, sine(0.2 * p.pressure, 2), outdir=d)
@@ -204,13 +205,13 @@ def test_400_disk_seed5_passes_its_instabilities():
 def test_a_disk_unloaded_onto_two_contacts_outside_the_cones_is_carried(seed25_7):
     """25 disks, seed 7: at -0.153 P0 disk 21 loses its load onto two
     frictional contacts whose chord leaves a friction cone, a rattler from
-    then on (pwl.contacts).  The event is solved, not an instability: one of
+    then on (pwl.system.contacts).  The event is solved, not an instability: one of
     the two contacts opens with the rattler held still, but the rattler,
     carried by the other, runs into it (consistency._run_into).  Checked by
     a dense route: the held-still rates of Eq. 17 (tests/_dense.py), and the
     rattler's translation that keeps both gaps shut, by numpy.linalg.solve on
     the two normals' rows; with it no open contact of the disk closes."""
-    from pwl.contacts import find_rattlers_fast
+    from pwl.system.contacts import find_rattlers_fast
     result, _, _, _, states = seed25_7
     p = prepared(25, seed=7)
     m = build_model(p)

@@ -1,14 +1,16 @@
-"""``pwl check-reference RUNDIR`` (pwl.check_cli): a finished run against the small-step reference."""
+"""``pwl check-reference RUNDIR``: a finished run against the small-step reference (pwl.validation.branch)."""
 import argparse
 import csv
 
 import pytest
 
-from _packings import prepared
-from pwl.check_cli import Branch, add_check_reference, check_reference, first_branch, judged_grid
+from pwl.cli.check import add_check_reference
 from pwl.errors import PwlInputError
-from pwl.protocol import sine, turning_points
-from pwl.runner import run
+from pwl.path.runner import run
+from pwl.system.protocol import sine, turning_points
+from pwl.validation.branch import Branch, check_reference, first_branch, judged_grid
+
+from _packings import prepared
 
 
 @pytest.fixture(scope="module")
@@ -73,8 +75,8 @@ def test_user_mistakes(rundir, tmp_path, monkeypatch):
         _parser().parse_args(["check-reference", str(rundir), "--steps", "0"])
     with pytest.raises(PwlInputError, match="--steps"):
         check_reference(rundir, steps=0)
-    import pwl.check_cli
-    monkeypatch.setattr(pwl.check_cli, "MAX_DISKS", 10)
+    import pwl.validation.branch
+    monkeypatch.setattr(pwl.validation.branch, "MAX_DISKS", 10)
     with pytest.raises(PwlInputError, match="smaller run"):
         _main(["check-reference", str(rundir)])
 
@@ -92,7 +94,7 @@ def test_refuses_an_unfinished_run(rundir, tmp_path):
 def branching_run(tmp_path_factory):
     """25 disks, seed 13, full cycle: disk 1 loses its load at -0.112 P0 on the way
     to -A, so the path may branch there (the known limits in the docstring of
-    pwl.reference).  Since a disk held by two contacts of which one is
+    pwl.validation.reference).  Since a disk held by two contacts of which one is
     frictionless counts as a rattler, the two solvers take the same branch."""
     p = prepared(25, seed=13)
     out = tmp_path_factory.mktemp("branch") / "run"

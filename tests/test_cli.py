@@ -1,6 +1,6 @@
 """The command line: ``pwl prepare``, ``pwl info`` and their error handling.
 
-Run in-process through :func:`pwl.cli.main` (fast), and once as a real
+Run in-process through :func:`pwl.cli.main.main` (fast), and once as a real
 subprocess (``python -m pwl --help``) to check the entry point itself.
 """
 import json
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import pwl
-from pwl.cli import main
+from pwl.cli.main import main
 from pwl.io import FORMAT_VERSION, packing_to_dict
 
 

@@ -1,4 +1,4 @@
-"""pwl.consistency's search over the normal assignments of the apex contacts.
+"""pwl.path.consistency's search over the normal assignments of the apex contacts.
 
 The statuses it finds are checked against a dense solve of Eq. 17 at every
 event in tests/test_solver.py and on the hand-built cases of
@@ -7,12 +7,12 @@ friction LCP has a solution.
 """
 import numpy as np
 
-import pwl.consistency as consistency
-from pwl.contacts import Status
-from pwl.events import forces
-from pwl.lcp import LCPResult
-from pwl.model import build_model
-from pwl.rates import Rates, RateSolver
+import pwl.path.consistency as consistency
+from pwl.linalg.lcp import LCPResult
+from pwl.path.events import forces
+from pwl.path.rates import Rates, RateSolver
+from pwl.system.contacts import Status
+from pwl.system.model import build_model
 from pwl.tolerances import DEFAULT
 
 
@@ -45,8 +45,7 @@ def _failing_search(packing, n_apex, monkeypatch):
     tries = []
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
 
-    def lcp_fails(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
-                  warm=None):
+    def lcp_fails(step, apex_closed, warm):
         tries.append(apex_closed.copy())
         return None, failed, "ray", None
 
@@ -77,7 +76,7 @@ def test_few_apex_contacts_are_enumerated_in_full(packing50, monkeypatch):
 
 
 def test_warm_start_is_the_last_solved_sliding_set_on_the_new_variables():
-    """:func:`pwl.consistency._warm_start`: the variables (contact, branch) that
+    """:func:`pwl.path.consistency._warm_start`: the variables (contact, branch) that
     slid in the last solved friction LCP start in the basis, new ones out
     (an apex contact closed in this assignment only: both branches out)."""
     a = np.array([4, 7, 9, 12, 12])
@@ -105,8 +104,8 @@ def _cold_search(packing, monkeypatch, natural_solves_warm: bool):
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
     solved = LCPResult(np.ones(1), np.zeros(1), np.ones(1, bool), True, "lemke", 2, (0, 0), "")
 
-    def lcp(model, rs, status, sgn, fric, branch, apex, apex_closed, direction, tol, local=None,
-            warm=None):
+    def lcp(step, apex_closed, warm):
+        apex, local = step.apex, step.local
         coupled = apex_closed[~local]
         tries.append((coupled.copy(), bool(warm)))
         flipped = np.flatnonzero(coupled != natural)

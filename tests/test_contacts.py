@@ -1,6 +1,6 @@
 """Contact identities and rattler detection on hand-made contact graphs.
 
-:func:`pwl.contacts.find_rattlers` is given the ``i``/``j``/``loaded``
+:func:`pwl.system.contacts.find_rattlers` is given the ``i``/``j``/``loaded``
 arrays directly (no geometry), so each test states its graph explicitly.
 """
 from enum import IntEnum
@@ -8,7 +8,7 @@ from enum import IntEnum
 import numpy as np
 import pytest
 
-from pwl.contacts import WALL_NAMES, Status, Wall, find_rattlers, find_rattlers_fast, wall_code
+from pwl.system.contacts import WALL_NAMES, Status, Wall, find_rattlers, find_rattlers_fast, wall_code
 
 L, R, B, T = int(Wall.LEFT), int(Wall.RIGHT), int(Wall.BOTTOM), int(Wall.TOP)
 
@@ -162,7 +162,7 @@ def test_two_contacts_hold_a_disk_only_if_their_chord_is_inside_both_cones():
     and touches disk 2 (contact b).  Two forces on a disk balance only along
     the chord of their points, at (pi - phi)/2 from each normal (phi the
     central angle): held iff that is within atan(mu) of both normals."""
-    from pwl.contacts import find_rattlers, find_rattlers_fast
+    from pwl.system.contacts import find_rattlers, find_rattlers_fast
     mu = 0.5
     limit = np.pi - 2 * np.arctan(mu)  # smallest central angle that holds: 126.87 degrees
     # disks 1 and 2 each touch three walls (held whatever disk 0 does); disk 0 rests on both
@@ -185,7 +185,7 @@ def test_two_contacts_hold_a_disk_only_if_their_chord_is_inside_both_cones():
 
 def test_touching_by_hand():
     """Contacts 0-1, 1-2, 2-left wall, 0-bottom wall; disk 1 flagged: the two contacts of disk 1."""
-    from pwl.contacts import touching
+    from pwl.system.contacts import touching
     i = np.array([0, 1, 2, 0])
     j = np.array([1, 2, L, B])
     assert touching(np.array([False, True, False]), i, j).tolist() == [True, True, False, False]
@@ -217,7 +217,7 @@ def test_local_rattler_update_agrees_with_a_fresh_search():
     version that always declines would pass the first check alone): a fifth
     here, where many flips touch rattlers and decline (in the 400-disk
     benchmark it decides about three calls in five)."""
-    from pwl.contacts import disk_incidence, rattlers_after
+    from pwl.system.contacts import disk_incidence, rattlers_after
     rng = np.random.default_rng(11)
     decided = steps = 0
     for trial in range(60):
@@ -249,7 +249,7 @@ def test_local_rattler_update_declines_at_a_bridge():
     every disk with two or more contacts, yet cuts the second ring off the
     walls (it floats: three rattlers), so no local test may keep the old
     rattlers."""
-    from pwl.contacts import disk_incidence, rattlers_after
+    from pwl.system.contacts import disk_incidence, rattlers_after
     # ring A: 0-1, 1-2, 2-0, with 0 and 1 on the bottom; ring B: 3-4, 4-5, 5-3, floating but for 2-3
     i = np.array([0, 1, 0, 0, 1, 2, 3, 4, 3])
     j = np.array([1, 2, 2, B, B, 3, 4, 5, 5])

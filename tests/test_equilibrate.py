@@ -1,16 +1,17 @@
-"""pwl.equilibrate: a perturbed prepared packing back to exact equilibrium."""
+"""pwl.build.equilibrate: a perturbed prepared packing back to exact equilibrium."""
 import argparse
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from _packings import prepared
 import pwl
-from pwl.equilibrate import equilibrate
+from pwl.build.equilibrate import equilibrate
+from pwl.cli.interop import add_equilibrate
 from pwl.errors import PwlInputError
-from pwl.interop_cli import add_equilibrate
 from pwl.io import load_packing, save_packing
+
+from _packings import prepared
 
 NOISE = 1e-6
 
@@ -77,9 +78,9 @@ def test_equilibrate_restores_exact_equilibrium(base, perturbed):
 
 
 def test_equilibrated_packing_runs_and_verifies(perturbed, tmp_path):
-    from pwl.protocol import sine
-    from pwl.runner import run
-    from pwl.verify import verify_run
+    from pwl.analysis.verify import verify_run
+    from pwl.path.runner import run
+    from pwl.system.protocol import sine
     out, _ = equilibrate(perturbed)
     res = run(out, sine(0.1 * out.pressure, cycles=1), outdir=tmp_path / "run")
     assert res.summary["finished"]
@@ -116,9 +117,9 @@ def test_cli(perturbed, tmp_path, capsys):
 
 
 def test_run_refuses_a_packing_out_of_equilibrium_and_names_equilibrate(tmp_path, capsys):
-    from pwl.cli import main
-    from pwl.protocol import sine
-    from pwl.runner import run
+    from pwl.cli.main import main
+    from pwl.path.runner import run
+    from pwl.system.protocol import sine
     p = prepared(30, seed=3)
     bad = replace(p, dn=p.dn * (1 + 1e-6 * np.arange(p.n_contacts) / p.n_contacts))
     with pytest.raises(PwlInputError, match="pwl equilibrate"):

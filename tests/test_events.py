@@ -1,15 +1,15 @@
-"""pwl.events: candidate roots by hand, and the first event of a packing
+"""pwl.path.events: candidate roots by hand, and the first event of a packing
 checked against the forces recomputed at its load."""
 import numpy as np
 import pytest
 
-from _packings import prepared
-
-from pwl.contacts import OPEN, STICK
-from pwl.events import KINDS, _roots, candidate_steps, forces, next_event
-from pwl.model import build_model
-from pwl.rates import RateSolver
+from pwl.path.events import KINDS, _roots, candidate_steps, forces, next_event
+from pwl.path.rates import RateSolver
+from pwl.system.contacts import OPEN, STICK
+from pwl.system.model import build_model
 from pwl.tolerances import DEFAULT
+
+from _packings import prepared
 
 
 def test_roots_by_hand():

@@ -1,15 +1,16 @@
-"""Tests of pwl.factor.LowRankLU (sparse LU + Woodbury corrections)."""
+"""Tests of pwl.linalg.factor.LowRankLU (sparse LU + Woodbury corrections)."""
 from __future__ import annotations
 
 from functools import partial
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 import scipy.linalg as sla
-from hypothesis import given, settings, strategies as st
+import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from pwl.factor import LowRankLU
+from pwl.linalg.factor import LowRankLU
 
 
 # ---------------------------------------------------------------- helpers
@@ -91,13 +92,12 @@ def test_matches_dense_over_sequence(kind, n, scale, mode):
         f.update(U, W)
         b = rng.standard_normal(n)
         assert rel(f.solve(b), ref(b)) < 1e-10
-        assert rel(f.solve_transpose(b), ref(b, 1)) < 1e-10
         M = f.matrix()
         assert isinstance(M, sp.csc_matrix)
         assert np.abs(M.toarray() - dense).max() <= 1e-12 * np.abs(dense).max()
     if mode == "woodbury":
         assert f.n_refactors == 0 and f.rank > 30
-        assert 1.0 <= f.condition_estimate() < 1e8
+        assert 1.0 <= f._cond < 1e8
     else:
         assert f.n_refactors == 30 and f.rank == 0
 
@@ -114,7 +114,6 @@ def test_woodbury_agrees_with_refactor(kind, n, scale):
         fr.update(U, W)
         b = rng.standard_normal(n)
         assert rel(fw.solve(b), fr.solve(b)) < 1e-12
-        assert rel(fw.solve_transpose(b), fr.solve_transpose(b)) < 1e-12
 
 
 @pytest.mark.parametrize("mode", ["woodbury", "refactor"])
@@ -161,7 +160,6 @@ def test_refactor_rule_max_rank():
         assert f.rank <= 4
         b = rng.standard_normal(100)
         assert rel(f.solve(b), ref(b)) < 1e-10
-        assert rel(f.solve_transpose(b), ref(b, 1)) < 1e-10
     assert f.n_refactors > 0 and f.rank <= 4
 
 
@@ -179,12 +177,11 @@ def test_refactor_rule_condition():
     assert np.isclose(x[4], 10.0)
     f.update(0.5 * e, e)                    # C = 1 + 0.5 / 0.1 = 6 < 10
     assert f.n_refactors == 1 and f.rank == 1
-    assert np.isclose(f.condition_estimate(), 6.0)
+    assert np.isclose(f._cond, 6.0)
     assert np.isclose(f.solve(b)[4], 1.0 / 0.6)
     f.update(-(0.6 - 6e-9) * e, e)          # A[4,4] -> 6e-9: legit, refactor
     assert f.n_refactors == 2 and f.rank == 0 and not f.singular
     assert np.isclose(f.solve(b)[4], 1.0 / 6e-9, rtol=1e-6)
-    assert np.isclose(f.solve_transpose(b)[4], 1.0 / 6e-9, rtol=1e-6)
 
 
 @pytest.mark.parametrize("mode", ["woodbury", "refactor"])
@@ -200,8 +197,6 @@ def test_singular_update_raises(mode):
     assert f.singular
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
         f.solve(b)
-    with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        f.solve_transpose(b)
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
         f.refactor()
     assert f.matrix()[7, 7] == 0.0
@@ -243,13 +238,12 @@ def test_update_then_negation(mode):
     n = A0.shape[0]
     f = LowRankLU(A0, mode=mode)
     B = rng.standard_normal((n, 3))
-    x0, y0 = f.solve(B), f.solve_transpose(B)
+    x0 = f.solve(B)
     for U, W, _, _ in update_sequence(A0, 5, rng, 2.0):
         f.update(U, W)
         assert rel(f.solve(B), x0) > 1e-6
         f.update(-U, W)
         assert rel(f.solve(B), x0) < 1e-12
-        assert rel(f.solve_transpose(B), y0) < 1e-12
     assert np.abs((f.matrix() - A0).toarray()).max() < 1e-12
 
 
@@ -261,10 +255,9 @@ def test_multiple_rhs(mode):
     for U, W, _, ref in update_sequence(A0, 6, rng, 30.0):
         f.update(U, W)
     B = rng.standard_normal((80, 5))
-    X, Y = f.solve(B), f.solve_transpose(B)
-    assert X.shape == Y.shape == (80, 5)
+    X = f.solve(B)
+    assert X.shape == (80, 5)
     assert rel(X, ref(B)) < 1e-10
-    assert rel(Y, ref(B, 1)) < 1e-10
     for k in range(5):
         assert rel(f.solve(B[:, k]), X[:, k]) < 1e-13
     assert f.solve(B[:, :1]).shape == (80, 1)
@@ -299,14 +292,13 @@ def test_property_random_sequences(seed, n, max_rank):
         assert f.rank <= max(max_rank, 0)
     b = rng.standard_normal(n)
     assert rel(f.solve(b), ref(b)) < 1e-10
-    assert rel(f.solve_transpose(b), ref(b, 1)) < 1e-10
 
 
 def test_nonzero_rows_product_is_the_dense_product():
     """W^T x from the correction columns' nonzero rows only equals the dense
     product, over appends that bring new rows and appends that bring none,
     for one and several right-hand sides and from a first column on."""
-    from pwl.factor import _NonzeroRows
+    from pwl.linalg.factor import _NonzeroRows
     rng = np.random.default_rng(3)
     n = 80
     X = np.zeros((n, 12), order="F")
@@ -331,7 +323,7 @@ def test_nonzero_rows_product_is_the_dense_product():
 @pytest.mark.parametrize("order", ["F", "C"])
 def test_minus_product_in_place_or_not(order):
     """x - Z s: in place for Fortran-ordered x (and vectors), a new array otherwise."""
-    from pwl.factor import _minus_product
+    from pwl.linalg.factor import _minus_product
     rng = np.random.default_rng(4)
     Z = np.asfortranarray(rng.standard_normal((30, 5)))
     for m in (None, 3):

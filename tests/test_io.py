@@ -10,11 +10,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pwl.contacts import Wall
 from pwl.errors import PwlInputError
-from pwl.io import (FORMAT_VERSION, load_packing, packing_from_dict, packing_to_dict,
-                    save_packing)
-from pwl.packing import Box, Material, Packing
+from pwl.io import FORMAT_VERSION, load_packing, packing_from_dict, packing_to_dict, save_packing
+from pwl.system.contacts import Wall
+from pwl.system.packing import Box, Material, Packing
 
 
 def make_packing(**over) -> Packing:

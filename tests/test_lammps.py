@@ -4,12 +4,12 @@ import argparse
 import numpy as np
 import pytest
 
-from pwl.contacts import find_rattlers
+from pwl.cli.interop import add_import
 from pwl.errors import PwlInputError
-from pwl.geometry import contact_geometry
-from pwl.interop_cli import add_import
 from pwl.io import load_packing
 from pwl.io.lammps import read_lammps_data, read_lammps_dump, write_lammps_data
+from pwl.system.contacts import find_rattlers
+from pwl.system.geometry import contact_geometry
 
 MAT = dict(kn=1.0, kt=0.5, mu=0.5, mu_wall=0.0, pressure=1e-3)
 
@@ -34,7 +34,8 @@ def _dump_text(p, cols=("id", "type", "x", "y", "radius"), order=None, step=100)
     order = np.arange(p.n_disks) if order is None else order
     b = p.box
     out = ["ITEM: TIMESTEP", str(step), "ITEM: NUMBER OF ATOMS", str(p.n_disks),
-           "ITEM: BOX BOUNDS ff ff pp", f"{float(b.x_left)!r} {float(b.x_right)!r}", f"{float(b.y_bottom)!r} {float(b.y_top)!r}",
+           "ITEM: BOX BOUNDS ff ff pp", f"{float(b.x_left)!r} {float(b.x_right)!r}",
+           f"{float(b.y_bottom)!r} {float(b.y_top)!r}",
            "-0.5 0.5", "ITEM: ATOMS " + " ".join(cols)]
     for k in order:
         val = {"id": str(k + 1), "type": "1", "x": repr(float(p.positions[k, 0])),
@@ -129,7 +130,7 @@ def test_bad_material(packing30, tmp_path):
 
 
 def test_import_cli_then_equilibrate(packing30, tmp_path, capsys):
-    from pwl.equilibrate import equilibrate
+    from pwl.build.equilibrate import equilibrate
     src = tmp_path / "in.dump"
     src.write_text(_dump_text(packing30))
     parser = argparse.ArgumentParser()
@@ -150,13 +151,14 @@ def test_dem_state_imported_equilibrated_runs_and_verifies(packing30, tmp_path):
     LAMMPS data file -> equilibrate -> pwl run -> pwl verify."""
     from dataclasses import replace
 
-    from pwl.equilibrate import equilibrate
-    from pwl.protocol import sine
-    from pwl.runner import run
-    from pwl.verify import verify_run
+    from pwl.analysis.verify import verify_run
+    from pwl.build.equilibrate import equilibrate
+    from pwl.path.runner import run
+    from pwl.system.protocol import sine
 
     rng = np.random.default_rng(4)
-    noisy = replace(packing30, positions=packing30.positions * (1 + 1e-6 * rng.standard_normal(packing30.positions.shape)))
+    jitter = 1 + 1e-6 * rng.standard_normal(packing30.positions.shape)
+    noisy = replace(packing30, positions=packing30.positions * jitter)
     path = tmp_path / "dem.data"
     write_lammps_data(noisy, path)
     m = packing30.material

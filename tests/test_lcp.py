@@ -1,4 +1,4 @@
-"""Tests of pwl.lcp: hand-solved cases, P-matrices against brute force,
+"""Tests of pwl.linalg.lcp: hand-solved cases, P-matrices against brute force,
 cycling of a naive pivot rule, unsolvable problems and properties."""
 from __future__ import annotations
 
@@ -6,14 +6,14 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import example, given, settings, strategies as st
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
-from pwl import lcp
-from pwl.lcp import all_solutions, is_solution, solve_lcp
-
+from pwl.linalg import lcp
+from pwl.linalg.lcp import all_solutions, is_solution, solve_lcp
 
 # ----------------------------------------------------------------------------
-# Independent helpers (no code shared with pwl.lcp)
+# Independent helpers (no code shared with pwl.linalg.lcp)
 # ----------------------------------------------------------------------------
 
 def check_solution(q, M, z, atol=1e-8):
@@ -320,7 +320,7 @@ def test_restart_reaches_a_solution_pivoting_and_lemke_miss():
     """``restarts``: principal pivoting from other bases, after every other method failed.
 
     A basis one flip from a solution's (a neighbouring problem's solution, as
-    :mod:`pwl.consistency` passes) reaches it; a start that cycles again is
+    :mod:`pwl.path.consistency` passes) reaches it; a start that cycles again is
     named in the reason.
     """
     q, M, undecided = _cycle_and_ray()

@@ -8,11 +8,17 @@
 """
 import numpy as np
 
-from pwl.contacts import Status
-from pwl.geometry import contact_geometry, tangents
-from pwl.matrices import (DofMap, contact_matrix, external_force, stiffness_diagonal,
-                          status_matrix, stiffness_matrix)
-from pwl.packing import Box
+from pwl.system.contacts import Status
+from pwl.system.geometry import contact_geometry, tangents
+from pwl.system.matrices import (
+    DofMap,
+    contact_matrix,
+    external_force,
+    status_matrix,
+    stiffness_diagonal,
+    stiffness_matrix,
+)
+from pwl.system.packing import Box
 
 
 def _rot(v, angle):
@@ -82,7 +88,8 @@ def test_free_pair_force_and_torque_balance():
     # torques from the generalised forces on r*theta dofs, and the moment of the
     # forces about the origin, applied at the centres
     tau = radii[0] * f[2] + radii[1] * f[5]
-    cross = lambda a, b: a[0] * b[1] - a[1] * b[0]
+    def cross(a, b):
+        return a[0] * b[1] - a[1] * b[0]
     moment = cross(pos[0], fi) + cross(pos[1], fj)
     np.testing.assert_allclose(tau + moment, 0.0, atol=1e-14)
     # the force on i is Fn n + Ft t (Eq. 9) with t = (n_y, -n_x)

@@ -1,4 +1,4 @@
-"""pwl.model: the linearised model, and the prepared rattlers in it.
+"""pwl.system.model: the linearised model, and the prepared rattlers in it.
 
 The prepared packing's rattlers carry no load, so every disk gets dofs and a
 rattler is a dynamic rattler from the start: when a wall or a neighbour
@@ -9,11 +9,12 @@ obstacle (the defect this replaces) the same close event stiffened the sample.
 import numpy as np
 import pytest
 
+from pwl.path.runner import run
+from pwl.system.contacts import Status
+from pwl.system.model import build_model
+from pwl.system.protocol import sine
+
 from _packings import prepared
-from pwl.contacts import Status
-from pwl.model import build_model
-from pwl.protocol import sine
-from pwl.runner import run
 
 
 @pytest.fixture(scope="module")

@@ -1,14 +1,15 @@
-"""pwl.observables.unloaded_disks: disks in the structure that carry no load."""
+"""pwl.path.observables.unloaded_disks: disks in the structure that carry no load."""
 import dataclasses
 
 import numpy as np
 import pytest
 
-from _packings import prepared
 import pwl
-from pwl.contacts import Status
-from pwl.model import build_model
-from pwl.observables import unloaded_disks
+from pwl.path.observables import unloaded_disks
+from pwl.system.contacts import Status
+from pwl.system.model import build_model
+
+from _packings import prepared
 
 
 @pytest.fixture(scope="module")

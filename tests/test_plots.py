@@ -1,13 +1,15 @@
-"""Figures of a run directory (pwl.plots) and ``pwl plot``."""
+"""Figures of a run directory (pwl.analysis.plots) and ``pwl plot``."""
 import numpy as np
 import pytest
 
-from _packings import prepared
-from pwl.cli import main
+from pwl.analysis.plots import FIGURES, classify, fit_parabola, last_cycle, slip_points
+from pwl.analysis.rundir import load_run
+from pwl.cli.main import main
 from pwl.errors import PwlInputError
-from pwl.plots import FIGURES, classify, fit_parabola, last_cycle, load_run, slip_points
-from pwl.protocol import sine
-from pwl.runner import run
+from pwl.path.runner import run
+from pwl.system.protocol import sine
+
+from _packings import prepared
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

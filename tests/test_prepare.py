@@ -2,7 +2,7 @@
 
 The check reads the written JSON with plain :func:`json.load` (not pwl's
 loader) and recomputes gaps, forces and balances from the positions, radii,
-walls and ``kn`` alone with code written here (not :mod:`pwl.geometry`), so a
+walls and ``kn`` alone with code written here (not :mod:`pwl.system.geometry`), so a
 sign or convention error shared by pwl's modules cannot hide itself.
 
 Tolerances
@@ -25,14 +25,13 @@ import time
 
 import numpy as np
 import pytest
-
 from threadpoolctl import threadpool_limits
 
 import pwl
-from pwl.cli import main as cli_main
-from pwl.contacts import find_rattlers
+from pwl.cli.main import main as cli_main
 from pwl.errors import PwlInputError, SolverError
-from pwl.packing import Box
+from pwl.system.contacts import find_rattlers
+from pwl.system.packing import Box
 from pwl.tolerances import DEFAULT
 
 DN_TOL = 1e-12          # in mean radii, see the module docstring
@@ -247,7 +246,7 @@ def test_radii_in_range_custom():
 # Newton polish: the wall-consistent phase, the error on failure, BLAS threads
 # ----------------------------------------------------------------------------
 
-_prepare_mod = importlib.import_module("pwl.prepare")  # pwl.prepare is the function
+_prepare_mod = importlib.import_module("pwl.build.prepare")  # pwl.prepare is the function
 
 
 @pytest.fixture(scope="module")
@@ -273,7 +272,7 @@ def test_wall_consistent_step_moves_walls_by_representable_amounts(minimised25):
     rattler = find_rattlers(radii.size, i, j, np.ones(i.size, bool))
     live = ~rattler[i] & ((j < 0) | ~rattler[np.maximum(j, 0)])
     i, j, act = i[live], j[live], ~rattler
-    grad, hess, _ = _prepare_mod._newton_system(pos, radii, box, i, j, opts.kn, opts.pressure, act)
+    grad, hess, _ = _prepare_mod.newton_system(pos, radii, box, i, j, opts.kn, opts.pressure, act)
     nd = 2 * int(act.sum())
     step = _prepare_mod._wall_consistent_step(hess, grad, box, nd)
     full = np.linalg.solve(hess.toarray(), -grad)

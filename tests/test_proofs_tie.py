@@ -6,7 +6,7 @@ from the solver's own matrices (dense ``H = c K S c^T`` with the model's pins)
 and
 
 * (a) the proved Eq. 30 (``eq30_numeric``) and (b) ``V*^T K (S'-S) V*`` from
-  ``pwl.matrices.status_matrix`` equal the logged ``dk_eq30`` to 1e-12
+  ``pwl.system.matrices.status_matrix`` equal the logged ``dk_eq30`` to 1e-12
   relative (cond(H) ~ 1e3 here, so two backward-stable solves agree to
   ~1e-13 in V*);
 * (c) the proved exact change (``exact_dk_numeric``, ``exact_dk_gamma_numeric``)
@@ -26,10 +26,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from _packings import prepared
 from proofs import tie
 from proofs.eq28_30 import exact_dk_numeric
-from pwl.protocol import sine
+from pwl.system.protocol import sine
+
+from _packings import prepared
 
 MIN_EVENTS = 10  # the run has 21 stick_to_slip events, 16 of them single-change
 RTOL_EQ30 = 1e-12
@@ -162,7 +163,7 @@ def test_exact_formula_needs_per_lambda_inputs(report):
 
 def test_cli_proofs_exit_codes(monkeypatch, capsys, report):
     import proofs.__main__ as pm
-    from pwl.cli import main
+    from pwl.cli.main import main
 
     monkeypatch.setattr(pm, "MODULES", ["eq15"])  # one fast module; the full run is test_proofs.py's
     assert main(["proofs"]) == 0

@@ -17,14 +17,16 @@ import tempfile
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import pwl
+from pwl.analysis.verify import verify_run
+from pwl.path.runner import run
+from pwl.system.contacts import Wall
+from pwl.system.protocol import sine
 
 from _packings import prepared
-import pwl
-from pwl.contacts import Wall
-from pwl.protocol import sine
-from pwl.runner import run
-from pwl.verify import verify_run
 
 FAST = settings(max_examples=10, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,

@@ -1,4 +1,4 @@
-"""Shortcuts of pwl.rates give the very numbers of the plain computation.
+"""Shortcuts of pwl.path.rates give the very numbers of the plain computation.
 
 The rate solver forms only the rows of ``cn^T Z`` the LCP needs, screens the
 slip-rate capacitance with a condition estimate before an SVD and keeps its last
@@ -7,17 +7,18 @@ carry; each is checked here against the computation it replaces, bit for bit
 cluster of rattlers: it must keep every carried gap shut.
 """
 import copy
+from functools import partial
 
 import numpy as np
 import pytest
 from scipy.linalg import lapack
 
-from _packings import spread_sliders
-
-from pwl.contacts import Status, touching
-from pwl.model import build_model
-from pwl.rates import RateSolver, _CsrRows, _regular_lu, _SolveBlock, carry
+from pwl.path.rates import RateSolver, _CsrRows, _regular_lu, _SolveBlock, carry
+from pwl.system.contacts import Status, touching
+from pwl.system.model import build_model
 from pwl.tolerances import DEFAULT
+
+from _packings import spread_sliders
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +46,25 @@ def test_row_products_equal_the_rows_of_the_full_product(model):
             assert np.array_equal(np.unique(T[rows].indices), dofs)
 
 
+def lcp_full(rs, a, s, direction):
+    """``lcp_data`` afresh from the full products ``cn^T Z``, ``ct^T Z`` (Z: n_dof x k)."""
+    ve = direction * rs.v_elastic()
+    q = -rs.p_dot(a, s, ve)
+    if a.size == 0:
+        return q, np.eye(0)
+    cols = rs.zs(a)  # may grow the block: index it after
+    Z = rs._z.block[:, cols]
+    return q, np.eye(a.size) - rs.p_dot(a, s, Z) * (s * rs.model.kt[a])[None, :]
+
+
+def lcp_rows(rs, a, s, direction):
+    """``lcp_data`` afresh from the rows ``a`` only (the solves gathered at the dofs of ``a``)."""
+    if a.size == 0:
+        return np.zeros(0), np.eye(0)
+    q, B = rs._lcp_block(a, s, a, s)
+    return direction * q, np.eye(a.size) - B
+
+
 def test_lcp_data_equals_the_stacked_full_products(model, solver):
     rs, _ = solver
     a = np.flatnonzero(model.frictional & (model.dn0 < 0))[:25]
@@ -55,7 +75,7 @@ def test_lcp_data_equals_the_stacked_full_products(model, solver):
     ratio = model.mu[a] * model.kn[a] / model.kt[a]
     p_ve = (model.cnT @ ve)[a] * ratio + (model.ctT @ ve)[a] * s
     p_z = (model.cnT @ Z)[a] * ratio[:, None] + (model.ctT @ Z)[a] * s[:, None]
-    for route in (rs.lcp_data, rs._lcp_rows, rs._lcp_full):
+    for route in (rs.lcp_data, partial(lcp_rows, rs), partial(lcp_full, rs)):
         q, M = route(a, s, -1.0)
         assert np.array_equal(q, -p_ve)
         assert np.array_equal(M, np.eye(a.size) - p_z * (s * model.kt[a])[None, :])
@@ -80,7 +100,7 @@ def test_the_lcp_cache_gives_the_numbers_of_a_fresh_computation(model):
         other = RateSolver(model, status)
         if solves is not None:
             other._z = copy.deepcopy(solves)
-        return other._lcp_full(aa, ss, direction), other._lcp_rows(aa, ss, direction)
+        return lcp_full(other, aa, ss, direction), lcp_rows(other, aa, ss, direction)
 
     def same(got, aa, ss, direction):
         for q, M in fresh(aa, ss, direction, rs._z):
@@ -98,7 +118,7 @@ def test_the_lcp_cache_gives_the_numbers_of_a_fresh_computation(model):
     rs.set_closed(*change)
     assert len(rs._lcp.index) == 0  # H_e changed
     got = rs.lcp_data(grown, sg, 1.0)  # against this solver's own routes (its solves were carried)
-    for q, M in (rs._lcp_full(grown, sg, 1.0), rs._lcp_rows(grown, sg, 1.0)):
+    for q, M in (lcp_full(rs, grown, sg, 1.0), lcp_rows(rs, grown, sg, 1.0)):
         assert np.array_equal(got[0], q) and np.array_equal(got[1], M)
     before = fresh(grown, sg, 1.0)[0]
     assert np.abs(got[1] - before[1]).max() > 1e-6  # the change of H_e shows
@@ -250,7 +270,7 @@ def test_carry_is_one_least_squares_over_all_rattlers(model, rattler_tree):
 
 
 def test_carry_positions_seats_the_cluster(model, rattler_tree):
-    """On positions (offset dn0, as pwl.relax seats rattlers) the gaps become zero."""
+    """On positions (offset dn0, as pwl.path.relax seats rattlers) the gaps become zero."""
     closed, rattler, tree = rattler_tree
     carried = closed & ~model.structure(closed)[0]
     u = np.zeros(model.dofs.n_dof)
@@ -261,10 +281,10 @@ def test_carry_positions_seats_the_cluster(model, rattler_tree):
 
 
 def test_clusters_by_hand():
-    from pwl.rates import _clusters
+    from pwl.path.rates import clusters
     # 0-1, 3-4-5 (given as 5-4 and 4-3), 2 alone
-    assert _clusters(6, np.array([0, 5, 4]), np.array([1, 4, 3])).tolist() == [0, 0, 2, 3, 3, 3]
-    assert _clusters(3, np.array([], dtype=int), np.array([], dtype=int)).tolist() == [0, 1, 2]
+    assert clusters(6, np.array([0, 5, 4]), np.array([1, 4, 3])).tolist() == [0, 0, 2, 3, 3, 3]
+    assert clusters(3, np.array([], dtype=int), np.array([], dtype=int)).tolist() == [0, 1, 2]
 
 
 def _second_cluster(model, closed, away):
@@ -293,7 +313,7 @@ def _second_cluster(model, closed, away):
 
 def test_carry_of_clusters_of_several_shapes_is_one_least_squares(model, rattler_tree):
     """Clusters of different sizes are solved in separate stacks of padded
-    blocks (:func:`pwl.rates._cluster_pinv`): here the three-disk tree and
+    blocks (:func:`pwl.path.rates._cluster_pinv`): here the three-disk tree and
     the clusters that cutting off a second pair of disks leaves (padded
     shapes 2 x 2, 4 x 8 and 32 x 32 on packing50).  With lone rattlers
     beside them the result is still the one minimum-norm least squares of
@@ -321,7 +341,7 @@ def test_carry_of_clusters_of_several_shapes_is_one_least_squares(model, rattler
 def test_the_kept_carry_maps_give_the_carry_of_each_set(model, rattler_tree):
     """RateSolver.carry keeps the last few carry maps: cycling through more
     carried sets than it keeps, each answer is the fresh carry of its set."""
-    from pwl.rates import _CARRY_OPERATORS
+    from pwl.path.rates import _CARRY_OPERATORS
     closed, rattler, tree = rattler_tree
     rs = RateSolver(model, np.where(closed, Status.STICK, Status.OPEN).astype(np.int8))
     assert np.array_equal(rs.rattler, rattler)

@@ -2,7 +2,7 @@
 
 What is checked, and why this form
 ----------------------------------
-The reference (:mod:`pwl.reference`) is backward Euler with a Coulomb return
+The reference (:mod:`pwl.validation.reference`) is backward Euler with a Coulomb return
 mapping.  On a piecewise-linear exact path it is *exact at its grid points*
 for every step that contains no status change, and also for steps that
 contain only stick->slip changes, openings, or reversals on a grid point
@@ -35,7 +35,7 @@ scale).  Seed 7 needs the joint flip (contact 0 slides as contact 42
 sticks); seeds 2 and 10 the most-sticking choice (a wedged disk locks as a
 strut, as in the event solver); seed 9 a contact whose slip sign flips back
 and forth to be tried stuck.  Full cycles: see the known limits in the
-docstring of :mod:`pwl.reference` (17 of the 20 agree; seed 7 settles only
+docstring of :mod:`pwl.validation.reference` (17 of the 20 agree; seed 7 settles only
 with the enumeration of its critical contacts, and its gamma agrees, but
 its sliding counts differ on zero-force disks, like seed 6; on seeds 6, 7
 and 13 the paths agree up to the first branch point, where such a disk
@@ -46,11 +46,12 @@ they part after it, on 7 no longer:
 import numpy as np
 import pytest
 
+from pwl.path.runner import run
+from pwl.system.protocol import turning_points
+from pwl.validation.branch import first_branch, judged_grid
+from pwl.validation.reference import counts_compared, incremental_path, protocol_loads
+
 from _packings import prepared
-from pwl.protocol import turning_points
-from pwl.check_cli import first_branch, judged_grid
-from pwl.reference import counts_compared, incremental_path, protocol_loads
-from pwl.runner import run
 
 STEPS = (50, 100, 200)
 
@@ -180,8 +181,8 @@ def test_counts_compared_skips_the_event_steps_and_their_neighbours():
 
 def test_fixed_step_errors_clearly(case):
     from pwl.errors import SolverError
-    from pwl.reference import incremental_step
-    from pwl.model import build_model
+    from pwl.system.model import build_model
+    from pwl.validation.reference import incremental_step
     packing = case[0]
     m = build_model(packing)
     status = np.where(m.dn0 < 0, 1, 0).astype(np.int8)
@@ -207,7 +208,7 @@ def test_wedged_disk_takes_the_most_sticking_branch(monkeypatch):
     step the reference takes the other branch, 16 % off in gamma: the check
     can fail, and the choice is what decides it.
     """
-    import pwl.reference as ref_mod
+    import pwl.validation.reference as ref_mod
     packing = prepared(25, seed=10)
     protocol = turning_points([0.0, 0.2 * packing.pressure, 0.0])
     result = run(packing, protocol)
@@ -261,7 +262,7 @@ def test_reference_full_cycle(seed):
     contact must open, not drag it back); seed 11 a swap of two contacts far
     apart (10 sticks as 44 slides); seed 19 a contact whose slip sign alone
     flips, tried stuck."""
-    from pwl.protocol import sine
+    from pwl.system.protocol import sine
     packing = prepared(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
@@ -286,7 +287,7 @@ def _agree_before_the_branch(packing, protocol, c, branch):
 @pytest.mark.parametrize("seed, disk, load, parts", [(6, 11, -0.191, True), (13, 1, -0.112, True)])
 def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load, parts):
     """Seeds 6 and 13: a disk loses its load, and the path may branch there
-    (known limits in the docstring of pwl.reference, where the disk and the
+    (known limits in the docstring of pwl.validation.reference, where the disk and the
     load were found).  The path agrees up to that branch point at every step
     size.  On seed 6 the two solvers keep different contacts of the disk shut
     and part after it (in gamma): the restriction to the unique part is
@@ -296,11 +297,11 @@ def test_reference_full_cycle_up_to_the_branch_point(seed, disk, load, parts):
     two contacts of which one is frictionless (a wall) counted as a rattler,
     then took the same branch at every step size; since a disk on two
     frictional contacts whose chord leaves a friction cone counts as a
-    rattler too (pwl.contacts), they part again after it, in Ms: the event
+    rattler too (pwl.system.contacts), they part again after it, in Ms: the event
     solver carries disk 1 on both its contacts (contact 4, to disk 3, shut at
     zero force) where the reference's tether opens contact 4, one closed
     contact fewer (-0.152 to -0.168 P0 at 50 steps)."""
-    from pwl.protocol import sine
+    from pwl.system.protocol import sine
     packing = prepared(25, seed=seed)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)
@@ -321,19 +322,19 @@ def test_reference_full_cycle_settles_where_four_contacts_change_at_once(monkeyp
     From the start statuses the full updates put the structure near a
     mechanism and change most contacts at every iterate, so no status set
     repeats; the step's critical contacts are enumerated instead
-    (:func:`pwl.reference._enumerate`).  Without it the path cannot follow;
+    (:func:`pwl.validation.reference._enumerate`).  Without it the path cannot follow;
     with it gamma is within the O(h) bound at every step size (measured
     2.7e-3, 3.7e-4, 3.4e-4 of the scale at 50/100/200 steps).  The sliding
     counts agree up to the branch point, where disk 21 loses its load
     (-0.153 P0).  They differed after it on the zero-force disks 11 and 21
-    (known limits in the docstring of :mod:`pwl.reference`) until a disk on
+    (known limits in the docstring of :mod:`pwl.validation.reference`) until a disk on
     two frictional contacts whose chord leaves a friction cone counted as a
-    rattler (pwl.contacts): disk 21 is one after the branch point, and the
+    rattler (pwl.system.contacts): disk 21 is one after the branch point, and the
     two paths now agree after it too, at every step size.
     """
-    import pwl.reference as ref_mod
+    import pwl.validation.reference as ref_mod
     from pwl.errors import SolverError
-    from pwl.protocol import sine
+    from pwl.system.protocol import sine
     packing = prepared(25, seed=7)
     protocol = sine(0.2 * packing.pressure, 1)
     result = run(packing, protocol)

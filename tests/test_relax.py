@@ -1,4 +1,4 @@
-"""The relaxation of pwl.relax and the solver's instability path.
+"""The relaxation of pwl.path.relax and the solver's instability path.
 
 Genuine instabilities are rare at A = 0.2 P0 (one 25-disk packing of the
 scans has two, tested in test_cases.py), so the path is also exercised in
@@ -16,14 +16,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import pwl.solver as solver
-from pwl.contacts import Status
-from pwl.model import build_model
-from pwl.observables import elastic_energy, equilibrium_residual
-from pwl.protocol import sine
-import pwl.relax as relax_module
-from pwl.relax import relax
-from pwl.runner import run
+import pwl.path.relax as relax_module
+import pwl.path.solver as solver
+from pwl.path.observables import elastic_energy, equilibrium_residual
+from pwl.path.relax import relax
+from pwl.path.runner import run
+from pwl.system.contacts import Status
+from pwl.system.model import build_model
+from pwl.system.protocol import sine
 
 
 @pytest.fixture(scope="module")
@@ -234,7 +234,8 @@ def test_the_updated_newton_factor_solves_the_fresh_hessian(packing50):
     then back) it factors the Hessian assembled afresh from the sets, and
     solves it as accurately as a fresh sparse LU does."""
     import scipy.sparse as sp
-    from pwl.factor import sparse_lu
+
+    from pwl.linalg.factor import sparse_lu
     m = build_model(packing50)
     free = np.ones(m.dofs.n_dof, dtype=bool)
     keep = sp.diags(free.astype(float))

@@ -1,4 +1,4 @@
-"""High-precision replay of the float64 event path (issue 6; pwl.replay).
+"""High-precision replay of the float64 event path (issue 6; pwl.validation.replay).
 
 The float64 run's statuses are replayed at 50 digits (mpmath, dense H =
 c K S c^T); the event sequence must be the same (every logged crossing is
@@ -9,11 +9,12 @@ precision.
 import numpy as np
 import pytest
 
-from _packings import prepared
 from pwl.io import packing_from_dict
-from pwl.model import build_model
-from pwl.protocol import turning_points
-from pwl.replay import ReplayError, float_run, replay, states_from_events
+from pwl.system.model import build_model
+from pwl.system.protocol import turning_points
+from pwl.validation.replay import ReplayError, float_run, replay, states_from_events
+
+from _packings import prepared
 
 LOAD_TOL = 1e-10
 
@@ -150,9 +151,9 @@ def test_higher_precision_changes_nothing():
 
 
 def test_refuses_large_and_failed_runs(monkeypatch):
-    import pwl.replay
+    import pwl.validation.replay
     p = disk_between_walls()
-    monkeypatch.setattr(pwl.replay, "MAX_DISKS", 0)
+    monkeypatch.setattr(pwl.validation.replay, "MAX_DISKS", 0)
     with pytest.raises(ReplayError, match="disks"):
         replay(p, turning_points([0.0, 1e-4]), [])
     monkeypatch.undo()
@@ -174,11 +175,11 @@ def test_detects_a_wrong_event_load():
 
 def test_the_high_precision_carry_agrees_with_the_float_carry(packing50, rattler_tree):
     """A cluster of three rattlers carried by two routes: float least squares
-    (pwl.rates.carry) and the 50-digit minimum-norm solve of the replay."""
+    (pwl.path.rates.carry) and the 50-digit minimum-norm solve of the replay."""
     import mpmath
 
-    from pwl.rates import carry
-    from pwl.replay import _Mp
+    from pwl.path.rates import carry
+    from pwl.validation.replay import _Mp
 
     closed, rattler, tree = rattler_tree
     model = build_model(packing50)

@@ -1,16 +1,24 @@
-"""The measured claims of a run (pwl.report) and ``pwl report``."""
+"""The measured claims of a run (pwl.analysis.report) and ``pwl report``."""
 import json
 import math
 
 import numpy as np
 import pytest
 
+from pwl.analysis.report import (
+    _measure_loop,
+    loop_asymmetry,
+    measure,
+    shoelace_area,
+    sign_split,
+    weighted_line,
+    write_report,
+)
+from pwl.cli.main import main
+from pwl.path.runner import run
+from pwl.system.protocol import sine
+
 from _packings import prepared
-from pwl.cli import main
-from pwl.report import (_measure_loop, loop_asymmetry, measure, shoelace_area, sign_split,
-                        weighted_line, write_report)
-from pwl.protocol import sine
-from pwl.runner import run
 
 KEYS = ("asymmetry", "parabola", "stiffness", "reversals", "ms_monotonic", "slip_events", "energy", "dem_ms")
 

@@ -1,7 +1,7 @@
 """The event-driven path against independent routes.
 
 * at every event the chosen statuses are consistent, checked with a dense
-  solve of Eq. 17 as printed (tests/_dense.py), not with pwl.rates;
+  solve of Eq. 17 as printed (tests/_dense.py), not with pwl.path.rates;
 * equilibrium and the energy balance hold (exact identities);
 * Woodbury and refactor modes give the same event sequence;
 * a resumed run writes the same bytes as an uninterrupted one;
@@ -16,18 +16,18 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from _forcing import force_no_consistent_set
-from _packings import prepared, spread_sliders
-from pwl.contacts import Status
-from pwl.model import build_model
-from pwl.observables import gamma as gamma_of
-from pwl.rates import carry
-from pwl.protocol import sine, turning_points
-from pwl.runner import resume, run
-from pwl.solver import RunOptions
+from pwl.path.observables import gamma as gamma_of
+from pwl.path.rates import carry
+from pwl.path.runner import resume, run
+from pwl.path.solver import RunOptions
+from pwl.system.contacts import Status
+from pwl.system.model import build_model
+from pwl.system.protocol import sine, turning_points
 from pwl.tolerances import DEFAULT
 
 from _dense import dense_c, dense_rates, violations
+from _forcing import force_no_consistent_set
+from _packings import prepared, spread_sliders
 
 
 def _checked_run(packing, protocol, every_event=True, **kw):
@@ -246,12 +246,12 @@ def test_gv_links_vksv_and_k_on_every_piece(run50):
 def _rebalance_context(packing, status=None):
     """(model, ctx, s): the prepared state of ``packing`` and a solver context
     factored for ``status`` (default: the prepared statuses), for
-    :func:`pwl.solver._rebalance`."""
-    from pwl.solver import _Context, initial_state
+    :func:`pwl.path.solver._rebalance`."""
+    from pwl.path.solver import Context, initial_state
 
     model = build_model(packing)
     protocol = sine(0.2 * packing.pressure, 1)
-    ctx = _Context(model, protocol, RunOptions(), sink=None)
+    ctx = Context(model, protocol, RunOptions(), sink=None)
     s = initial_state(model, protocol)
     ctx.refresh(s if status is None else replace(s, status=status))
     return model, ctx, s
@@ -259,14 +259,14 @@ def _rebalance_context(packing, status=None):
 
 def test_a_rebalance_takes_away_the_force_of_a_snap(packing50):
     """Three sticking contacts of the prepared packing are made to slide, so
-    their springs snap onto the cone (:func:`pwl.solver._apply`'s step, here
+    their springs snap onto the cone (:func:`pwl.path.solver._apply`'s step, here
     a force change of the order of the contact forces, far more than the
     ``critical`` an event allows).  The rebalance must leave the prepared
     residual (no more than ``rebalance`` added), the sliders on their cones,
     the load where it was, and log one ``rebalance`` row at the state before
     it whose ``released`` is what the energies and the walls' work say."""
-    from pwl.observables import elastic_energy, equilibrium_residual
-    from pwl.solver import _rebalance, _snap_sliding
+    from pwl.path.observables import elastic_energy, equilibrium_residual
+    from pwl.path.solver import _rebalance, _snap_sliding
 
     model, ctx, s = _rebalance_context(packing50)
     dn = model.dn0 + model.cnT @ s.u
@@ -298,8 +298,8 @@ def test_after_a_jump_a_rebalance_takes_away_the_whole_residual(packing50):
     ``_rebalance(ctx, None, s)`` removes the whole residual, the prepared
     packing's round-off with it, down to ``rebalance``, with three contacts
     sliding on their cones."""
-    from pwl.observables import equilibrium_residual
-    from pwl.solver import _rebalance, _snap_sliding
+    from pwl.path.observables import equilibrium_residual
+    from pwl.path.solver import _rebalance, _snap_sliding
 
     model = build_model(packing50)
     status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN).astype(np.int8)
@@ -325,8 +325,8 @@ def test_a_rebalance_seats_the_dynamic_rattlers(packing50, rattler_tree):
     no force from the response (its dofs are pinned in H_e): the rebalance
     seats it (every carried gap zero) and the residual goes below
     ``rebalance``, the rattlers' dofs included."""
-    from pwl.observables import equilibrium_residual
-    from pwl.solver import _rebalance
+    from pwl.path.observables import equilibrium_residual
+    from pwl.path.solver import _rebalance
 
     closed, rattler, tree = rattler_tree
     status = np.where(closed, Status.STICK, Status.OPEN).astype(np.int8)
@@ -353,7 +353,7 @@ def test_the_accepted_try_gives_the_rates_a_fresh_solve_gives(packing50, monkeyp
     new solve of the sliders' system: at every event where they do, they
     equal the fresh solve to the rate tolerance (the relative size below
     which no decision of the solver tells rates apart)."""
-    from pwl.rates import RateSolver
+    from pwl.path.rates import RateSolver
     fresh_rates, reused = RateSolver.rates, []
 
     def compared(self, status, sgn, direction, velocities=None):
@@ -377,8 +377,8 @@ def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(pack
     here three states in a row are refused (a stub of the consistency
     step), so the pushes are 1, 10, 100 and 1000 times ``jump_step * P0``,
     and the load ends at their sum.  Each relaxation is a real one
-    (pwl.relax), logged as an instability row with its release."""
-    import pwl.solver as solver_mod
+    (pwl.path.relax), logged as an instability row with its release."""
+    import pwl.path.solver as solver_mod
 
     model, ctx, s = _rebalance_context(packing50)
     real_resolve, real_relax, pushes = solver_mod.resolve, solver_mod.relax, []
@@ -439,7 +439,7 @@ def test_relaxations_that_never_reach_a_consistent_state_stop_the_run_not_the_sa
     of which the path can leave, and after ``MAX_JUMPS`` of them the run ends.
     Its failure names that, and does not call it the sample's failure (a
     relaxation that finds no equilibrium at all does)."""
-    import pwl.solver as solver
+    import pwl.path.solver as solver
     force_no_consistent_set(monkeypatch, once=False)
     p = packing50
     result = run(p, sine(0.2 * p.pressure, 0.75))
@@ -460,11 +460,11 @@ def _same_rows(a, b):
 
 def test_a_relaxation_posing_an_earlier_status_problem_is_not_searched_again(packing50, monkeypatch):
     """After a relaxation, the consistency step is a function of the statuses
-    and the critical sets (pwl.solver._problem_key).  With every step on the
+    and the critical sets (pwl.path.solver._problem_key).  With every step on the
     way down forced to fail, the real answers of equal keys are equal, the
     repeated ones are not searched again, and the run is the same, row for
     row, as one that searches after every relaxation."""
-    import pwl.solver as solver
+    import pwl.path.solver as solver
     real, real_relax, key_of, seen, relaxed = solver.resolve, solver.relax, solver._problem_key, [], []
 
     def relaxing(*args):

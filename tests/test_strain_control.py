@@ -10,10 +10,11 @@ both.
 import numpy as np
 import pytest
 
+from pwl.path.runner import run
+from pwl.path.solver import RunOptions
+from pwl.system.protocol import turning_points
+
 from _packings import prepared
-from pwl.protocol import turning_points
-from pwl.runner import run
-from pwl.solver import RunOptions
 
 
 def test_monotone_loading_same_path_under_both_controls(packing50):
@@ -37,8 +38,8 @@ def test_monotone_loading_same_path_under_both_controls(packing50):
 
 
 def test_strain_control_cycles_and_verifies(packing50, tmp_path):
-    from pwl.protocol import sine
-    from pwl.verify import verify_run
+    from pwl.analysis.verify import verify_run
+    from pwl.system.protocol import sine
     p = packing50
     out = tmp_path / "strain"
     result = run(p, sine(2e-4, 1), outdir=out, options=RunOptions(control="strain"))
@@ -55,7 +56,7 @@ def test_strain_control_passes_a_stress_peak_where_stress_control_stops():
     seed-1 one of the other tests reaches no peak by eps = 1e-2, and on the
     seed-2 one the relaxation finds no equilibrium at eps = 7.2e-3: README,
     Known limitations.)"""
-    from pwl.protocol import turning_points
+    from pwl.system.protocol import turning_points
     p = prepared(50, seed=3)
     stress = run(p, turning_points([0.0, 3 * p.pressure]))
     assert stress.summary["finished"] and stress.summary["failure"]

@@ -8,8 +8,8 @@ from pwl.errors import PwlInputError
 
 pytest.importorskip("distributed")
 
-from pwl.sweep import plot_columns, read_table, run_key, sweep  # noqa: E402
-from pwl.sweep_cli import add_sweep, parse_list  # noqa: E402
+from pwl.analysis.sweep import plot_columns, read_table, run_key, sweep  # noqa: E402
+from pwl.cli.sweep import add_sweep, parse_list  # noqa: E402
 
 GRID = {"seed": [1, 2], "n_disks": [12], "mu": [0.3, 0.5], "cycles": [0.5]}
 

@@ -10,15 +10,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from _packings import prepared
 import pwl
-import pwl.protocol
-import pwl.runner
-from pwl.cli import main
+import pwl.path.runner
+import pwl.system.protocol
+from pwl.analysis.verify import CHECKS, verify_run
+from pwl.cli.main import main
 from pwl.errors import PwlInputError
-from pwl.solver import RunOptions
+from pwl.path.solver import RunOptions
 from pwl.tolerances import Tolerances
-from pwl.verify import CHECKS, verify_run
+
+from _packings import prepared
 
 NAMES = [name for name, _ in CHECKS]
 
@@ -31,7 +32,7 @@ def packing40():
 @pytest.fixture(scope="module")
 def rundir(packing40, tmp_path_factory):
     d = tmp_path_factory.mktemp("verify") / "run"
-    pwl.runner.run(packing40, pwl.protocol.sine(0.2 * packing40.pressure, 1), outdir=d)
+    pwl.path.runner.run(packing40, pwl.system.protocol.sine(0.2 * packing40.pressure, 1), outdir=d)
     return d
 
 
@@ -225,14 +226,14 @@ def test_a_killed_run_and_its_resume_verify(packing40, tmp_path):
             raise _Kill
 
     with pytest.raises(_Kill):
-        pwl.runner.run(packing40, pwl.protocol.sine(0.2 * packing40.pressure, 1), outdir=d,
+        pwl.path.runner.run(packing40, pwl.system.protocol.sine(0.2 * packing40.pressure, 1), outdir=d,
                        options=RunOptions(checkpoint_every=3), progress=progress)
     sc = json.loads((d / "checkpoint.json").read_text())
     rows = len((d / "pieces.csv").read_text().splitlines()) - 1
     assert 0 < sc["n_piece_rows"] < rows
     report = verify_run(d)
     assert report.ok, report.first_failure
-    pwl.runner.resume(d)
+    pwl.path.runner.resume(d)
     report = verify_run(d)
     assert report.ok, report.first_failure
 
@@ -257,7 +258,7 @@ def rebalanced(packing50_5, tmp_path_factory):
     statuses move a force at all is rebalanced (the default leaves round-off
     alone), 17 events on this packing, 8 of which move ``gamma``."""
     d = tmp_path_factory.mktemp("verify") / "rebalanced"
-    pwl.runner.run(packing50_5, pwl.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
+    pwl.path.runner.run(packing50_5, pwl.system.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
                    options=REBALANCE_ALWAYS)
     return d
 
@@ -307,7 +308,7 @@ def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, rebalan
             raise _Kill
 
     with pytest.raises(_Kill):
-        pwl.runner.run(packing50_5, pwl.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
+        pwl.path.runner.run(packing50_5, pwl.system.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
                        options=replace(REBALANCE_ALWAYS, checkpoint_every=1), progress=progress)
     sc = json.loads((d / "checkpoint.json").read_text())
     assert sc["n_events"] == first + 1
@@ -315,6 +316,6 @@ def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, rebalan
     assert last["kind"] == "rebalance" and int(last["event"]) == first
     report = verify_run(d)
     assert report.ok, report.first_failure
-    pwl.runner.resume(d)
+    pwl.path.runner.resume(d)
     report = verify_run(d)
     assert report.ok, report.first_failure

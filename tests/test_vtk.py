@@ -5,13 +5,14 @@ import csv
 import numpy as np
 import pytest
 
-from _packings import prepared
-from pwl.contacts import WALL_NAMES
+from pwl.cli.interop import add_export
 from pwl.errors import PwlInputError
-from pwl.interop_cli import add_export
 from pwl.io import save_packing
 from pwl.io.vtk import write_contacts_csv, write_packing_vtk
-from pwl.model import build_model
+from pwl.system.contacts import WALL_NAMES
+from pwl.system.model import build_model
+
+from _packings import prepared
 
 
 def read_vtk(path):
@@ -95,8 +96,8 @@ def test_packing_vtk(packing30, tmp_path):
 
 @pytest.fixture(scope="module")
 def run_result(packing30, tmp_path_factory):
-    from pwl.protocol import sine
-    from pwl.runner import run
+    from pwl.path.runner import run
+    from pwl.system.protocol import sine
     outdir = tmp_path_factory.mktemp("vtkrun") / "run"
     return run(packing30, sine(0.3 * packing30.pressure, cycles=0.25), outdir=outdir), outdir
 
@@ -160,9 +161,9 @@ def test_export_of_any_event_is_the_state_of_that_event(tmp_path):
     """pwl export --event N replays the run: its statuses are those logged at event N."""
     import csv as _csv
 
-    from pwl.cli import main
-    from pwl.protocol import sine
-    from pwl.runner import run, state_at_event
+    from pwl.cli.main import main
+    from pwl.path.runner import run, state_at_event
+    from pwl.system.protocol import sine
 
     p = prepared(30, seed=3)
     states = []

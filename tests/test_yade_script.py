@@ -33,7 +33,8 @@ def test_runs_inside_yade(tmp_path):  # pragma: no cover - needs Yade
     out = tmp_path / "packing.json"
     scene.write_text(
         "from yade import *\n"
-        "O.bodies.append([utils.wall(0, axis=0), utils.wall(4, axis=0), utils.wall(0, axis=1), utils.wall(4, axis=1)])\n"
+        "O.bodies.append([utils.wall(0, axis=0), utils.wall(4, axis=0),"
+        " utils.wall(0, axis=1), utils.wall(4, axis=1)])\n"
         "O.bodies.append([utils.sphere((1, 1, 0), 1.0), utils.sphere((2.95, 1, 0), 1.0)])\n"
         "O.engines = [ForceResetter(), InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb()]),"
         " InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom()], [Ip2_FrictMat_FrictMat_FrictPhys()],"

@@ -1,4 +1,4 @@
-"""Read 2D LAMMPS packings (data file, dump) as a :class:`~pwl.packing.Packing`.
+"""Read 2D LAMMPS packings (data file, dump) as a :class:`~pwl.system.packing.Packing`.
 
 Contract
 --------
@@ -32,7 +32,7 @@ Mapping and conventions
   ``delta = r_i + r_j - |x_i - x_j| > 0`` with the force on atom i along
   ``x_i - x_j``.  pwl uses ``dn = -delta`` (``dn < 0`` is overlap) and the
   normal from j to i, i.e. the same direction: ``dn`` is recomputed from the
-  positions by :func:`pwl.geometry.contact_geometry` and ``Fn = -kn dn``.
+  positions by :func:`pwl.system.geometry.contact_geometry` and ``Fn = -kn dn``.
 * **Tangential spring.** Neither file holds the shear history (it lives in
   LAMMPS restart files only), so no tangential elongation is imported:
   ``dt = 0`` on every contact.  The material (``kn``, ``kt``, ``mu``,
@@ -41,10 +41,10 @@ Mapping and conventions
   gran/hooke/history`` ``kn`` is LAMMPS's ``Kn`` and ``kt`` its ``Kt``).
 * **Contacts.** Potential contacts are every pair (and disk-wall pair) with
   a gap below ``gap_cutoff`` mean radii (default 0.1, as ``pwl prepare``),
-  from :func:`pwl.geometry.potential_contacts`; rattlers are flagged by
-  :func:`pwl.contacts.find_rattlers` on the closed ones.  A DEM state is not
+  from :func:`pwl.system.geometry.potential_contacts`; rattlers are flagged by
+  :func:`pwl.system.contacts.find_rattlers` on the closed ones.  A DEM state is not
   in exact equilibrium and its rattlers may still touch: run
-  :func:`pwl.equilibrate.equilibrate` (``pwl equilibrate``) before ``pwl run``.
+  :func:`pwl.build.equilibrate.equilibrate` (``pwl equilibrate``) before ``pwl run``.
 
 Errors (bad numbers, missing sections, a centre outside the box, a bad
 count) raise :class:`~pwl.errors.PwlInputError` whose field is
@@ -58,10 +58,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contacts import find_rattlers
-from ..errors import PwlInputError
-from ..geometry import contact_geometry, potential_contacts
-from ..packing import Box, Material, Packing
+from pwl.errors import PwlInputError
+from pwl.system.contacts import find_rattlers
+from pwl.system.geometry import contact_geometry, potential_contacts
+from pwl.system.packing import Box, Material, Packing
 
 __all__ = ["read_lammps_data", "read_lammps_dump", "write_lammps_data", "packing_from_arrays"]
 

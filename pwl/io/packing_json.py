@@ -1,4 +1,4 @@
-"""Read and write a :class:`pwl.packing.Packing` as a JSON file ("pwl.packing").
+"""Read and write a :class:`pwl.system.packing.Packing` as a JSON file ("pwl.system.packing").
 
 Contract
 --------
@@ -8,7 +8,7 @@ Contract
   infinities are never written, and the file is replaced atomically (a
   temporary file in the same directory, then :func:`os.replace`).
 * In the file a wall is a name ("left", "right", "bottom", "top"); in memory
-  it is the negative code of :class:`pwl.contacts.Wall`.
+  it is the negative code of :class:`pwl.system.contacts.Wall`.
 * :func:`load_packing` / :func:`packing_from_dict` validate everything and
   raise :class:`pwl.errors.PwlInputError` naming the offending field (e.g.
   ``"disks[3].r"``) with a hint on how to fix it.  ``dn`` and ``dt`` are
@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from ..contacts import WALL_NAMES, wall_code
-from ..errors import PwlInputError
-from ..packing import Box, Material, Packing
+from pwl.errors import PwlInputError
+from pwl.system.contacts import WALL_NAMES, wall_code
+from pwl.system.packing import Box, Material, Packing
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "save_packing", "load_packing",
            "packing_to_dict", "packing_from_dict"]
@@ -131,7 +131,7 @@ def packing_to_dict(packing: Packing) -> dict:
         if j < 0:
             if j not in WALL_NAMES:
                 raise PwlInputError(f"contacts[{a}].j", f"unknown wall code {j}",
-                                    "wall codes are those of pwl.contacts.Wall")
+                                    "wall codes are those of pwl.system.contacts.Wall")
             j_out: int | str = WALL_NAMES[j]
         else:
             j_out = j

@@ -9,8 +9,8 @@ Contract
     status 1 (stick) where ``dn < 0`` and 0 (open) elsewhere, the disks at
     ``positions``;
   - with a solver state (``u``, ``dt``, ``status`` as in a checkpoint, given
-    as a :class:`pwl.solver.State`, a dict or an ``.npz`` mapping):
-    ``Dn = dn0 + cn^T u`` from :func:`pwl.model.build_model`, the state's
+    as a :class:`pwl.path.solver.State`, a dict or an ``.npz`` mapping):
+    ``Dn = dn0 + cn^T u`` from :func:`pwl.system.model.build_model`, the state's
     ``dt`` and ``status``, the disks displaced by ``u`` (small strain; the
     rotation is not drawn), the right and top walls moved by their dofs.
 
@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contacts import WALL_NAMES, Status, Wall
+from pwl.system.contacts import WALL_NAMES, Status, Wall
 
 __all__ = ["contact_table", "write_packing_vtk", "write_contacts_csv", "state_arrays"]
 
@@ -69,12 +69,12 @@ def contact_table(packing, state=None) -> dict:
         kt = np.where(p.mu_per_contact() > 0, p.material.kt, 0.0)
         kn = np.full(i.size, p.material.kn)
     else:
-        from ..model import build_model
+        from pwl.system.model import build_model
         s = state_arrays(state)
         model = build_model(p)
         if s["u"].shape != (model.dofs.n_dof,) or s["dt"].shape != (i.size,) \
                 or s["status"].shape != (i.size,):
-            from ..errors import PwlInputError
+            from pwl.errors import PwlInputError
             raise PwlInputError("state", f"shapes u {s['u'].shape}, dt {s['dt'].shape}, status "
                                 f"{s['status'].shape} do not match the packing ({model.dofs.n_dof} "
                                 f"dofs, {i.size} contacts)", "pass the state of a run of this packing")

@@ -58,7 +58,8 @@ def _material(O, Sphere, walls):
             ks.append(i.phys.ks)
     if not kn:
         raise SystemExit("yade_to_pwl: no sphere-sphere interaction: run the compaction first")
-    mean = lambda v: sum(v) / len(v)
+    def mean(v):
+        return sum(v) / len(v)
     return {"kn": mean(kn), "kt": mean(ks), "mu": mean(mu), "mu_wall": mean(mu_wall) if mu_wall else 0.0}
 
 

@@ -1,0 +1,383 @@
+"""Figures of a run directory: the paper's Figures 1-3, the stiffness, the packing.
+
+Contract
+--------
+* A run is read by :func:`pwl.analysis.rundir.load_run` into a
+  :class:`~pwl.analysis.rundir.RunData`: CSV columns become numpy arrays
+  (float, ``nan`` for empty fields; the text columns ``kind``, ``cause``,
+  ``status``, ``j``, ``method`` stay strings).
+* Every figure function ``figure_*(data, stem)`` takes the loaded run and an
+  output path *stem* (no suffix), writes ``stem.png`` and ``stem.svg`` and
+  returns the list of the two paths.  It never shows a window (Agg backend).
+* :func:`plot_run` writes all figures into ``RUNDIR/figures`` (or ``outdir``)
+  and returns the paths written, in order.
+* Pure helpers, tested on their own: :func:`fit_parabola` (least-squares
+  ``y = c2 x^2 + c1 x + c0`` and its R^2), :func:`classify` (the regions of
+  the paper's Figure 3), :func:`last_cycle` (the pieces of the last full
+  loop), :func:`slip_points` (stick-to-slip events oriented so that
+  ``Vs >= 0`` per travelled load).
+
+Conventions (docs/formats.md): ``gamma = dLx/Lx0 - dLy/Ly0``; ``dsig`` and
+``k`` in F/L, shown as ``dsig/P0`` and ``k/Kn``; ``V*`` is per unit gamma, so
+on unloading branches every ``V*`` has the opposite sign of the motion per
+travelled load -- Figure 3 multiplies each event by ``sign(vs)`` (a contact
+that starts to slide has ``Vs >= 0`` per travelled load), which leaves the
+sign of ``dk_eq30 = -Kt vt vs sgn_dt`` unchanged.  The ``Vs = 0`` line uses
+the disk-disk ``mu`` (walls are frictionless by default).
+
+Limitation: a run directory keeps only its last checkpoint, so the packing
+picture shows the end state of the run.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from pwl.analysis.rundir import RunData, load_run  # noqa: E402
+from pwl.tolerances import TIME_TIE  # noqa: E402
+
+__all__ = ["fit_parabola", "classify", "last_cycle", "slip_points",
+           "figure_loop", "figure_ms", "figure_slip_events", "figure_stiffness",
+           "figure_packing", "plot_run"]
+
+LOAD_COLOUR, UNLOAD_COLOUR = "tab:red", "tab:blue"
+SOFT_COLOUR, HARD_COLOUR = "tab:red", "tab:blue"
+GAMMA_LABEL = "γ = ΔLx/Lx0 − ΔLy/Ly0"
+DSIG_LABEL = "Δσ / P0"
+
+
+# ---------------------------------------------------------------- pure helpers
+
+def fit_parabola(x, y):
+    """Least-squares ``y = c[0] x^2 + c[1] x + c[2]``; returns ``(c, r2)``.
+
+    ``r2 = 1 - SS_res/SS_tot`` (1.0 when ``y`` is constant and fitted exactly).
+    Needs at least 3 points with distinct ``x``.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    c = np.polyfit(x, y, 2)
+    res = y - np.polyval(c, x)
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    ss_res = float(np.sum(res ** 2))
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else (1.0 if ss_res == 0 else 0.0)
+    return c, r2
+
+
+def classify(x, y, a):
+    """Region of the paper's Figure 3 of a point ``(x, y) = (Vt sgnDt, Vn)``.
+
+    ``a = Kt / (mu Kn)``.  Since ``Vs = (mu Kn / Kt)(y + a x)``, the point is
+    ``"non-sliding"`` when ``y + a x < 0`` (Vs < 0); otherwise Eq. 30,
+    ``dk = -Kt x Vs``, makes it ``"softening"`` for ``x > 0`` and
+    ``"hardening"`` for ``x < 0`` (``x == 0`` counts as hardening: dk = 0).
+    """
+    if y + a * x < 0:
+        return "non-sliding"
+    return "softening" if x > 0 else "hardening"
+
+
+def last_cycle(data: RunData) -> np.ndarray:
+    """Indices of the pieces of the last full loop (between the 3rd-last and last reversal).
+
+    With fewer than three reversals (no complete loop) all pieces are returned.
+    """
+    p, ev = data.pieces, data.events
+    n = p["t0"].size
+    t_rev = np.sort(ev["t"][ev["kind"] == "reversal"]) if "kind" in ev else np.array([])
+    if t_rev.size < 3:
+        return np.arange(n)
+    ta, tb = t_rev[-3], t_rev[-1]
+    eps = TIME_TIE * max(1.0, abs(tb))
+    return np.nonzero((p["t0"] >= ta - eps) & (p["t1"] <= tb + eps))[0]
+
+
+def slip_points(data: RunData) -> dict:
+    """Stick-to-slip events oriented per travelled load: ``x = Vt sgnDt``, ``y = Vn``.
+
+    Each row is multiplied by ``sign(vs)`` (``+1`` where ``vs == 0``), so
+    every point has ``Vs >= 0``; ``dk_eq30`` and ``dk_exact`` are unchanged.
+    """
+    ev = data.events
+    if "kind" not in ev:
+        empty = np.zeros(0)
+        return {"x": empty, "y": empty, "vs": empty, "dk_eq30": empty, "dk_exact": empty}
+    m = ev["kind"] == "stick_to_slip"
+    vs = ev["vs"][m]
+    s = np.where(vs < 0, -1.0, 1.0)
+    return {"x": s * ev["vt"][m] * ev["sgn_dt"][m], "y": s * ev["vn"][m], "vs": s * vs,
+            "dk_eq30": ev["dk_eq30"][m], "dk_exact": ev["dk_exact"][m]}
+
+
+def _loading(p: dict, idx) -> np.ndarray:
+    return p["dsig1"][idx] > p["dsig0"][idx]
+
+
+def _save(fig, stem) -> list[Path]:
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    out = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
+    fig.savefig(out[0], dpi=150)
+    fig.savefig(out[1])
+    plt.close(fig)
+    return out
+
+
+def _branch_runs(mask: np.ndarray):
+    """(start, stop) of the maximal runs of equal values in a boolean array."""
+    if mask.size == 0:
+        return []
+    cut = np.nonzero(mask[1:] != mask[:-1])[0] + 1
+    edges = np.concatenate([[0], cut, [mask.size]])
+    return list(zip(edges[:-1], edges[1:]))
+
+
+# ---------------------------------------------------------------- Figure 1
+
+def figure_loop(data: RunData, stem) -> list[Path]:
+    """Figure 1: dsig/P0 against gamma over the last full cycle, with a parabola per side."""
+    p, p0 = data.pieces, data.pressure
+    idx = last_cycle(data)
+    load = _loading(p, idx)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    for side, colour, name in ((True, LOAD_COLOUR, "loading"), (False, UNLOAD_COLOUR, "unloading")):
+        sel = idx[load == side]
+        if sel.size == 0:
+            continue
+        segs = np.stack([np.column_stack([p["gamma0"][sel], p["dsig0"][sel] / p0]),
+                         np.column_stack([p["gamma1"][sel], p["dsig1"][sel] / p0])], axis=1)
+        ax.add_collection(LineCollection(segs, colors=colour, linewidths=2.0, label=f"{name} (exact path)"))
+        gx = np.concatenate([p["gamma0"][sel], p["gamma1"][sel]])
+        gy = np.concatenate([p["dsig0"][sel], p["dsig1"][sel]]) / p0
+        if np.unique(gx).size >= 3:
+            c, r2 = fit_parabola(gx, gy)
+            xs = np.linspace(gx.min(), gx.max(), 200)
+            ax.plot(xs, np.polyval(c, xs), "--", color="k" if side else "0.45", lw=1.2,
+                    label=f"{name} parabola fit, R² = {r2:.5f}")
+    ax.autoscale_view()
+    ax.set_xlabel(GAMMA_LABEL)
+    ax.set_ylabel(DSIG_LABEL)
+    ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 3))
+    ax.set_title("Stress-strain loop over the last full cycle")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    return _save(fig, stem)
+
+
+# ---------------------------------------------------------------- Figure 2
+
+def figure_ms(data: RunData, stem) -> list[Path]:
+    """Figure 2: Ms against cycle time t (step function) over just over one cycle."""
+    p, ev = data.pieces, data.events
+    t_end = float(np.nanmax(p["t1"])) if p["t1"].size else 0.0
+    t_start = max(0.0, t_end - 1.1)
+    sel = np.nonzero(p["t1"] >= t_start)[0]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), constrained_layout=True)
+    if sel.size:
+        edges = np.concatenate([p["t0"][sel], [p["t1"][sel[-1]]]])
+        edges[0] = max(edges[0], t_start)
+        ax.stairs(p["ms"][sel], edges, color="k", lw=1.3, label="Ms (exact)")
+    t_rev = ev["t"][ev["kind"] == "reversal"] if "kind" in ev else np.array([])
+    first = True
+    for t in t_rev[(t_rev >= t_start) & (t_rev <= t_end)]:
+        ax.axvline(t, ls="--", color="tab:gray", lw=1.0, label="extremum of Δσ" if first else None)
+        first = False
+    ax.set_xlim(t_start, t_end)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("cycle time t  (Δσ = A sin 2πt)")
+    ax.set_ylabel("Ms = sliding / closed frictional contacts")
+    ax.set_title("Fraction of sliding contacts")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    return _save(fig, stem)
+
+
+# ---------------------------------------------------------------- Figure 3
+
+def _slip_panel(ax, pts, dk, a, name):
+    x, y = pts["x"], pts["y"]
+    n = x.size
+    soft, hard = int(np.sum(dk < 0)), int(np.sum(dk > 0))
+    xl = 1.1 * float(np.max(np.abs(x))) if n and np.max(np.abs(x)) > 0 else 1.0
+    yl = 1.1 * float(np.max(np.abs(y))) if n and np.max(np.abs(y)) > 0 else 1.0
+    xs = np.array([-xl, xl])
+    # regions: Vs < 0 below the line y = -a x; softening x > 0 above it; hardening x < 0 above it
+    ax.fill_between(xs, -a * xs, -yl * 10, color="0.85", label="non-sliding (Vs < 0)", zorder=0)
+    ax.fill_between([0, xl], [0, -a * xl], yl * 10, color=SOFT_COLOUR, alpha=0.08,
+                    label="softening (Vt sgnDt > 0)", zorder=0)
+    ax.fill_between([-xl, 0], [a * xl, 0], yl * 10, color=HARD_COLOUR, alpha=0.08,
+                    label="hardening (Vt sgnDt < 0, Vs > 0)", zorder=0)
+    ax.plot(xs, -a * xs, "k-", lw=1.0, label="Vs = 0: Vn = −(Kt/μKn) Vt sgnDt")
+    ax.axvline(0, color="k", lw=0.5, ls=":")
+    ax.scatter(x[dk < 0], y[dk < 0], s=14, c=SOFT_COLOUR, label=f"Δk < 0 ({soft})", zorder=3)
+    ax.scatter(x[dk > 0], y[dk > 0], s=14, c=HARD_COLOUR, label=f"Δk > 0 ({hard})", zorder=3)
+    other = ~((dk < 0) | (dk > 0))
+    if np.any(other):
+        ax.scatter(x[other], y[other], s=14, c="0.4", marker="x", label=f"Δk = 0 ({int(other.sum())})",
+                   zorder=3)
+    ax.set_xlim(-xl, xl)
+    ax.set_ylim(-yl, yl)
+    def frac(c):
+        return (c / n if n else 0.0)
+    ax.set_title(f"{name}: soft {frac(soft):.2f}, hard {frac(hard):.2f}  (n = {n})", fontsize=10)
+    ax.set_xlabel("Vt* sgnDt  (L per unit |γ|)")
+    ax.set_ylabel("Vn*  (L per unit |γ|)")
+    ax.ticklabel_format(style="sci", scilimits=(-2, 3))
+    ax.legend(fontsize=6.5, loc="lower left")
+
+
+def figure_slip_events(data: RunData, stem) -> list[Path]:
+    """Figure 3: stick-to-slip events in the (Vt sgnDt, Vn) plane, by Eq. 30 and by the exact dk."""
+    mat = data.packing.material
+    a = mat.kt / (mat.mu * mat.kn) if mat.mu > 0 and mat.kn > 0 else np.inf
+    pts = slip_points(data)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), constrained_layout=True)
+    _slip_panel(axes[0], pts, pts["dk_eq30"], a, "Δk of Eq. 30")
+    _slip_panel(axes[1], pts, pts["dk_exact"], a, "exact Δk")
+    fig.suptitle("Stick-to-slip events (V* oriented so that Vs ≥ 0)")
+    return _save(fig, stem)
+
+
+# ---------------------------------------------------------------- stiffness
+
+def figure_stiffness(data: RunData, stem) -> list[Path]:
+    """Stiffness k/Kn against gamma (one step per piece) and against Ms, last full cycle."""
+    p, kn = data.pieces, data.packing.material.kn
+    idx = last_cycle(data)
+    load = _loading(p, idx)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    labelled = set()
+    for start, stop in _branch_runs(load):
+        sel = idx[start:stop]
+        side = bool(load[start])
+        colour = LOAD_COLOUR if side else UNLOAD_COLOUR
+        name = "loading" if side else "unloading"
+        xs = np.column_stack([p["gamma0"][sel], p["gamma1"][sel]]).ravel()
+        ys = np.repeat(p["k"][sel] / kn, 2)
+        ax1.plot(xs, ys, color=colour, lw=1.3, label=None if name in labelled else name)
+        ax2.scatter(p["ms"][sel], p["k"][sel] / kn, s=12, c=colour, label=None if name in labelled else name)
+        labelled.add(name)
+    ax1.set_xlabel(GAMMA_LABEL)
+    ax1.set_ylabel("k / Kn   (k = dΔσ/dγ)")
+    ax1.ticklabel_format(axis="x", style="sci", scilimits=(-3, 3))
+    ax1.set_title("Stiffness along the last full cycle")
+    ax2.set_xlabel("Ms")
+    ax2.set_ylabel("k / Kn")
+    ax2.set_title("Stiffness against the sliding fraction")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, stem)
+
+
+# ---------------------------------------------------------------- packing picture
+
+def end_state_geometry(data: RunData) -> dict:
+    """Disk centres, walls, contact segments, Fn and sliding flags at the checkpoint state."""
+    from pwl.system.model import build_model
+
+    pk = data.packing
+    model = build_model(pk)
+    n_dof = model.dofs.n_dof
+    st = data.state or {}
+    u = np.asarray(st.get("u", np.zeros(n_dof)), float)
+    status = np.asarray(st.get("status", (model.dn0 < 0).astype(np.int8)))
+    pos = np.array(pk.positions, float).copy()
+    dd = model.dofs.disk_dof
+    act = dd >= 0
+    pos[act, 0] += u[dd[act]]
+    pos[act, 1] += u[dd[act] + 1]
+    box = pk.box
+    walls = {"left": box.x_left, "right": box.x_right + u[model.dofs.right],
+             "bottom": box.y_bottom, "top": box.y_top + u[model.dofs.top]}
+    dn = model.dn0 + model.cnT @ u
+    closed = status != 0
+    fn = np.where(closed, -model.kn * dn, 0.0)
+    ci, cj = np.asarray(pk.contacts_i), np.asarray(pk.contacts_j)
+    a = pos[ci]
+    b = np.empty_like(a)
+    disk = cj >= 0
+    b[disk] = pos[cj[disk]]
+    wall_foot = {-1: lambda q: (walls["left"], q[1]), -2: lambda q: (walls["right"], q[1]),
+                 -3: lambda q: (q[0], walls["bottom"]), -4: lambda q: (q[0], walls["top"])}
+    for k in np.nonzero(~disk)[0]:
+        b[k] = wall_foot[int(cj[k])](a[k])
+    return {"positions": pos, "radii": np.asarray(pk.radii, float), "rattler": np.asarray(pk.rattler, bool),
+            "walls": walls, "seg_a": a, "seg_b": b, "fn": fn, "closed": closed, "sliding": status == 2}
+
+
+def figure_packing(data: RunData, stem, title: str = "End state") -> list[Path]:
+    """The packing at ``data.state``: disks (rattlers grey), force network (width by Fn), sliding in red."""
+    g = end_state_geometry(data)
+    fig, ax = plt.subplots(figsize=(7.5, 7.5), constrained_layout=True)
+    circles = [Circle(c, r) for c, r in zip(g["positions"], g["radii"])]
+    face = np.where(g["rattler"][:, None], np.array([[0.6, 0.6, 0.6, 1.0]]), np.array([[0.85, 0.9, 1.0, 1.0]]))
+    ax.add_collection(PatchCollection(circles, facecolors=face, edgecolors="0.35", linewidths=0.4))
+    m = g["closed"] & (g["fn"] > 0)
+    fmax = float(g["fn"][m].max()) if np.any(m) else 1.0
+    segs = np.stack([g["seg_a"], g["seg_b"]], axis=1)
+    for sel, colour, label, wmin in ((m & ~g["sliding"], "k", "force chain (width ∝ Fn)", 0.3),
+                                     (m & g["sliding"], "red", "sliding contact", 2.5)):
+        if np.any(sel):
+            widths = np.maximum(wmin, 0.3 + 3.5 * g["fn"][sel] / fmax)
+            ax.add_collection(LineCollection(segs[sel], linewidths=widths, colors=colour, label=label,
+                                             capstyle="round", zorder=3 if colour == "red" else 2))
+    w = g["walls"]
+    ax.plot([w["left"], w["right"], w["right"], w["left"], w["left"]],
+            [w["bottom"], w["bottom"], w["top"], w["top"], w["bottom"]], color="k", lw=2.0)
+    ax.set_aspect("equal")
+    pad = 0.02 * max(w["right"] - w["left"], w["top"] - w["bottom"])
+    ax.set_xlim(w["left"] - pad, w["right"] + pad)
+    ax.set_ylim(w["bottom"] - pad, w["top"] + pad)
+    n_sl = int(np.sum(m & g["sliding"]))
+    ax.set_title(f"{title}: {int(m.sum())} closed contacts, {n_sl} sliding "
+                 f"(red), rattlers grey", fontsize=10)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, frameon=False)
+    return _save(fig, stem)
+
+
+# ---------------------------------------------------------------- all
+
+FIGURES = (("fig1_loop", figure_loop), ("fig2_ms", figure_ms), ("fig3_slip_events", figure_slip_events),
+           ("stiffness", figure_stiffness), ("packing", figure_packing))
+
+
+def plot_run(rundir, outdir=None, events=(), extrema=False) -> list[Path]:
+    """Write every figure of a run (PNG and SVG) into ``outdir`` (default ``RUNDIR/figures``).
+
+    ``events`` (event numbers) and ``extrema`` (every reversal) add pictures
+    of the packing right after those events, ``packing-eventN``; the states
+    come from replaying the run (:func:`pwl.path.runner.state_at_event`).
+    """
+    data = load_run(rundir)
+    outdir = Path(outdir) if outdir is not None else Path(rundir) / "figures"
+    os.makedirs(outdir, exist_ok=True)
+    files: list[Path] = []
+    for name, func in FIGURES:
+        files += func(data, outdir / name)
+    chosen = list(events)
+    if extrema:
+        ev = data.events
+        chosen += [int(e) for e, k in zip(ev.get("event", []), ev.get("kind", [])) if k == "reversal"]
+    for n in sorted(set(chosen)):
+        files += _packing_at_event(rundir, data, n, outdir)
+    return files
+
+
+def _packing_at_event(rundir, data: RunData, n: int, outdir: Path) -> list[Path]:
+    from dataclasses import replace
+
+    from pwl.path.runner import state_at_event
+    st = state_at_event(rundir, n)
+    state = {"u": st.u, "dt": st.dt, "status": st.status, "sgn": st.sgn}
+    return figure_packing(replace(data, state=state), outdir / f"packing-event{n}",
+                          title=f"After event {n} (dsig/P0 = {st.dsig / data.packing.pressure:+.4f})")

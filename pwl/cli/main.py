@@ -1,0 +1,403 @@
+"""Command-line interface: ``pwl <subcommand> ...``.
+
+Contract
+--------
+Every subcommand validates its arguments, does its work through the public
+Python API, prints a short summary on stdout and returns 0.  A user mistake
+(:class:`pwl.errors.PwlInputError`: bad file, bad option) prints one line
+``pwl: error: <field>: <problem> (<fix>)`` on stderr and returns 2; no
+traceback.  Progress goes to stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from pwl.cli.args import check_writable as _check_writable
+from pwl.cli.args import finite_float as _finite_float
+from pwl.cli.args import positive_int as _positive_int
+from pwl.errors import PwlInputError, SolverError
+
+__all__ = ["main", "build_parser"]
+
+
+def _cmd_prepare(args) -> int:
+    from pwl.build.prepare import prepare
+    from pwl.io import save_packing
+    from pwl.progress import Progress
+
+    _check_writable(args.output, "--output")
+    bar = Progress("prepare", enabled=not args.quiet)
+
+    def progress(stage, value):
+        bar.update(f"{stage} ({value} evaluations)" if stage == "minimise" else stage)
+
+    t0 = time.perf_counter()
+    packing = prepare(args.disks, args.seed, pressure=args.pressure, kn=args.kn,
+                      kt=args.kt_ratio * args.kn, mu=args.mu, mu_wall=args.mu_wall,
+                      polydispersity=args.polydispersity, radius=args.radius,
+                      gap_cutoff=args.gap_cutoff, progress=progress)
+    bar.close()
+    save_packing(packing, args.output)
+    closed = int((packing.dn < 0).sum())
+    print(f"wrote {args.output}: {packing.n_disks} disks ({int(packing.rattler.sum())} rattlers), "
+          f"{closed} closed + {packing.n_contacts - closed} open potential contacts, "
+          f"residual {packing.meta['residual']:.2e} of the mean contact force, "
+          f"{time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _add_prepare(sub) -> None:
+    p = sub.add_parser("prepare", help="compress N random disks to pressure P0 in exact equilibrium",
+                       description="Prepare a packing in exact static equilibrium at pressure P0 "
+                                   "(frictionless compression, Newton polish) and write it as JSON.")
+    p.add_argument("--disks", type=_positive_int, default=400, help="number of disks (default 400)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--pressure", type=_finite_float, default=1e-3, help="P0 in units of kn (default 1e-3)")
+    p.add_argument("--kn", type=_finite_float, default=1.0, help="normal stiffness (default 1)")
+    p.add_argument("--kt-ratio", type=_finite_float, default=0.5, help="Kt/Kn (default 0.5)")
+    p.add_argument("--mu", type=_finite_float, default=0.5, help="disk-disk friction (default 0.5)")
+    p.add_argument("--mu-wall", type=_finite_float, default=0.0, help="disk-wall friction (default 0)")
+    p.add_argument("--polydispersity", type=_finite_float, default=0.2,
+                   help="radii uniform in [1-p, 1+p] x radius (default 0.2)")
+    p.add_argument("--radius", type=_finite_float, default=1.0, help="mean radius (default 1)")
+    p.add_argument("--gap-cutoff", type=_finite_float, default=0.1,
+                   help="list open pairs with gap below this many mean radii (default 0.1)")
+    p.add_argument("-o", "--output", default="packing.json", help="output file (default packing.json)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_prepare)
+
+
+def _cmd_info(args) -> int:
+    import numpy as np
+
+    from pwl.build.prepare import force_residual
+    from pwl.io import load_packing
+
+    packing = load_packing(args.packing)
+    rattler = np.asarray(packing.rattler, dtype=bool)
+    i, j = packing.contacts_i, packing.contacts_j
+    disk_res, wall_res, fn = force_residual(packing.positions, packing.radii, packing.box, i, j,
+                                            packing.material.kn, packing.pressure, rattler)
+    loaded = fn > 0
+    mean_f = float(fn[loaded].mean()) if loaded.any() else float("nan")
+    worst = max(float(np.abs(disk_res[~rattler]).max(initial=0.0)), float(np.abs(wall_res).max()))
+    residual = worst / mean_f if loaded.any() else float("nan")
+    closed = packing.closed
+    n_closed = int(closed.sum())
+    # coordination: closed contacts (disk-disk counted for both disks, disk-wall
+    # once) of each non-rattler disk, averaged over the non-rattlers
+    touches = np.zeros(packing.n_disks, dtype=np.int64)
+    np.add.at(touches, i[closed], 1)
+    pair = closed & (j >= 0)
+    np.add.at(touches, j[pair], 1)
+    n_live = int((~rattler).sum())
+    z = float(touches[~rattler].mean()) if n_live else float("nan")
+    box = packing.box
+    phi = float(np.pi * np.dot(packing.radii, packing.radii) / (box.lx * box.ly))
+    print(f"{args.packing}: {packing.n_disks} disks ({int(rattler.sum())} rattlers), "
+          f"{n_closed} closed + {packing.n_contacts - n_closed} open potential contacts")
+    print(f"box {box.lx:.6g} x {box.ly:.6g}, packing fraction {phi:.4f}, "
+          f"mean coordination of non-rattlers {z:.3f}, pressure {packing.pressure:g}")
+    print(f"residual {residual:.2e} of the mean contact force {mean_f:.3e} "
+          f"(recomputed from the geometry: non-rattler disks, right and top walls)")
+    return 0
+
+
+def _add_info(sub) -> None:
+    p = sub.add_parser("info", help="summarise a packing file and recompute its force residual",
+                       description="Load and validate a packing JSON file, print its size, box, "
+                                   "packing fraction, coordination and the equilibrium residual "
+                                   "recomputed from the geometry (positions, radii, walls, kn).")
+    p.add_argument("packing", metavar="PACKING", help="packing JSON file")
+    p.set_defaults(func=_cmd_info)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pwl", description="Exact event-driven quasi-static solver for frictional disk packings.")
+    from pwl.version import __version__
+    parser.add_argument("--version", action="version", version=f"pwl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for add in _SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def _run_progress(bar, protocol, pressure):
+    points = protocol.points
+    total = sum(abs(b - a) for a, b in zip(points, points[1:]))
+
+    def progress(state):
+        seg = min(state.segment, protocol.n_segments)
+        done = sum(abs(b - a) for a, b in zip(points[:seg], points[1:seg + 1]))
+        if seg < protocol.n_segments:
+            done += abs(state.dsig - points[seg])
+        bar.update(f"{state.n_events} events, dsig/P0 = {state.dsig / pressure:+.4f}", done / total)
+    return progress
+
+
+def _run_note(bar):
+    """The run's ``note``: the progress line says what a long event is doing."""
+    return lambda text: bar.update(text, force=True)
+
+
+def _print_run_summary(outdir, summary) -> None:
+    c = summary["counts"]
+    print(f"wrote {outdir}: {summary['events']} events ({c.get('stick_to_slip', 0)} stick->slip, "
+          f"{c.get('slip_to_stick', 0)} slip->stick, {c.get('open', 0)} open, {c.get('close', 0)} close, "
+          f"{summary['instabilities']} instabilities"
+          + (f", {c['rebalance']} rebalance{'s' * (c['rebalance'] != 1)}" if c.get("rebalance") else "")
+          + f"), {summary['pieces']} pieces, "
+          f"max residual {summary['max_residual']:.1e}, energy balance {summary['energy_balance_error']:.1e}, "
+          f"{summary['seconds']:.2f} s")
+    if summary.get("failure"):
+        print(f"the run ended early: {summary['failure']}")
+
+
+def _cmd_run(args) -> int:
+    from pwl.path.runner import resume, run
+    from pwl.path.solver import RunOptions
+    from pwl.progress import Progress
+
+    bar = Progress("run", enabled=not args.quiet)
+    if args.resume:
+        from pathlib import Path
+
+        from pwl.path.runner import run_setup
+        packing, proto, _ = run_setup(Path(args.resume))
+        result = resume(args.resume, progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
+                        note=_run_note(bar))
+        outdir = args.resume
+    else:
+        if args.packing is None:
+            raise PwlInputError("PACKING", "missing", "give a packing file, or --resume RUNDIR")
+        from pwl.io import load_packing
+        packing = load_packing(args.packing)
+        proto = _protocol(args, packing.pressure)
+        if args.output is None:
+            raise PwlInputError("--output", "missing", "give a run directory with -o RUNDIR")
+        options = RunOptions(linear_algebra=args.linear_algebra, control=args.control)
+        result = run(packing, proto, outdir=args.output, options=options,
+                     progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
+                     note=_run_note(bar))
+        outdir = args.output
+    bar.close()
+    _print_run_summary(outdir, result.summary)
+    return 0
+
+
+def _protocol(args, pressure):
+    """The sine of --amplitude/--cycles, or the turning points of --points.
+
+    Stress control: loads in units of P0.  Strain control: absolute strains
+    ``eps = -dLy/Ly0``.
+    """
+    from pwl.system.protocol import sine, turning_points
+    unit = pressure if args.control == "stress" else 1.0
+    if args.points:
+        try:
+            pts = [float(x) * unit for x in args.points.split(",")]
+        except ValueError:
+            raise PwlInputError("--points", f"not a comma-separated list of numbers: {args.points!r}",
+                                "e.g. --points 0,0.2,-0.2,0") from None
+        return turning_points(pts)
+    return sine(args.amplitude * unit, args.cycles)
+
+
+def _add_run(sub) -> None:
+    p = sub.add_parser("run", help="follow the exact quasi-static path under cyclic stress control",
+                       description="Run the paper's protocol dsig = A sin(2 pi t) on a packing and "
+                                   "write events.csv, pieces.csv, summary.json and a checkpoint.")
+    p.add_argument("packing", nargs="?", help="packing JSON file (from pwl prepare)")
+    p.add_argument("--amplitude", type=_finite_float, default=0.2,
+                   help="A = dsig_max / P0 (default 0.2); under --control strain the strain amplitude")
+    p.add_argument("--cycles", type=_finite_float, default=2.0,
+                   help="number of cycles, a multiple of 0.25 (default 2)")
+    p.add_argument("--control", choices=("stress", "strain"), default="stress",
+                   help="stress: loads in units of P0 (the paper); strain: the top wall's axial "
+                        "strain -dLy/Ly0 is prescribed, so a run can pass a stress peak")
+    p.add_argument("--points", help="turning points instead of the sine, comma separated "
+                                    "(units of P0, or strains under --control strain)")
+    p.add_argument("--linear-algebra", choices=("woodbury", "refactor"), default="woodbury",
+                   help="low-rank updates (default) or refactor at every change (reference)")
+    p.add_argument("-o", "--output", help="run directory to create")
+    p.add_argument("--resume", metavar="RUNDIR", help="continue a killed run from its checkpoint")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_verify(args) -> int:
+    from pwl.analysis.verify import verify_run
+    report = verify_run(args.rundir)
+    for name, ok, detail in report.checks:
+        print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}")
+    if not report.ok:
+        print(f"pwl verify: first failure: {report.first_failure}", file=sys.stderr)
+        return 1
+    print("all invariants hold")
+    return 0
+
+
+def _add_verify(sub) -> None:
+    p = sub.add_parser("verify", help="recompute a run's invariants from its checkpoint and logs",
+                       description="Check equilibrium, Fn >= 0 and Fs >= 0, Vs >= 0, monotone "
+                                   "dissipation, energy balance and Eq. 30 in a run directory.")
+    p.add_argument("rundir", help="run directory written by pwl run")
+    p.set_defaults(func=_cmd_verify)
+
+
+def _cmd_demo(args) -> int:
+    import os
+
+    from pwl.build.prepare import prepare
+    from pwl.io import save_packing
+    from pwl.path.runner import run
+    from pwl.progress import Progress
+    from pwl.system.protocol import sine
+
+    out = args.output
+    if os.path.exists(os.path.join(out, "run", "run.json")):
+        raise PwlInputError(out, "already holds a demo run", "choose a new directory with -o")
+    os.makedirs(out, exist_ok=True)
+    bar = Progress("demo", enabled=not args.quiet)
+    packing = prepare(400, 1, progress=lambda stage, v: bar.update(f"prepare: {stage}"))
+    save_packing(packing, os.path.join(out, "packing.json"))
+    proto = sine(0.2 * packing.pressure, args.cycles)
+    result = run(packing, proto, outdir=os.path.join(out, "run"),
+                 progress=_run_progress(bar, proto, packing.pressure), note=_run_note(bar))
+    bar.close()
+    print(f"prepared {os.path.join(out, 'packing.json')}: 400 disks at P0 = 1e-3 Kn "
+          f"(residual {packing.meta['residual']:.1e})")
+    _print_run_summary(os.path.join(out, "run"), result.summary)
+    from pwl.analysis.verify import verify_run
+    report = verify_run(os.path.join(out, "run"))
+    print("pwl verify:", "all invariants hold" if report.ok else f"FAILED: {report.first_failure}")
+    from pwl.analysis.plots import plot_run
+    files = plot_run(os.path.join(out, "run"))
+    print(f"figures: {os.path.dirname(str(files[0]))}/ ({len(files)} files)")
+    from pwl.analysis.report import write_report
+    print(f"report: {write_report(os.path.join(out, 'run'))}")
+    return 0 if report.ok else 1
+
+
+def _add_demo(sub) -> None:
+    p = sub.add_parser("demo", help="the paper's study on built-in defaults: prepare, cycle, verify",
+                       description="Prepare the default 400-disk packing, run dsig = 0.2 P0 sin(2 pi t), "
+                                   "verify the run's invariants and draw the paper's figures.")
+    p.add_argument("-o", "--output", default="pwl-demo", help="output directory (default pwl-demo)")
+    p.add_argument("--cycles", type=_finite_float, default=2.0, help="cycles (default 2)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_proofs(args) -> int:
+    if args.tie:
+        from pwl.system.protocol import sine
+        sine(1.0, args.cycles)  # a bad --cycles is a usage error before the long work
+    try:
+        import proofs.__main__ as proofs_main
+    except ImportError as exc:
+        print(f"pwl proofs: the proofs package is not importable ({exc})", file=sys.stderr)
+        return 1
+    failed = proofs_main.main([]) != 0
+    if args.tie:
+        from proofs import tie
+        results = tie.check(disks=args.disks, seed=args.seed, cycles=args.cycles,
+                            min_events=args.min_events)
+        bad = sum(not ok for _, ok, _ in results)
+        for label, ok, text in results:
+            print(f"{'PASS' if ok else 'FAIL'}  {'tie':8s} {label}: {text}")
+        print(f"tie: {len(results) - bad}/{len(results)} passed" + (f", {bad} FAILED" if bad else ""))
+        failed = failed or bad > 0
+    return 1 if failed else 0
+
+
+def _add_proofs(sub) -> None:
+    p = sub.add_parser("proofs", help="run the symbolic derivations of proofs/ (one verdict per equation)",
+                       description="Run every sympy derivation of proofs/ in-process (as python -m "
+                                   "proofs) and print one PASS/FAIL line per equation; with --tie "
+                                   "also tie the proved Eq. 30 and exact stiffness change to the "
+                                   "logged values of a fresh run. Exit 0 iff everything passes.")
+    p.add_argument("--tie", action="store_true",
+                   help="also run proofs.tie on a prepared packing (about 5-15 s at 100 disks)")
+    p.add_argument("--disks", type=_positive_int, default=100, help="--tie: number of disks (default 100)")
+    p.add_argument("--seed", type=int, default=1, help="--tie: packing seed (default 1)")
+    p.add_argument("--cycles", type=_finite_float, default=1.0, help="--tie: cycles (default 1)")
+    p.add_argument("--min-events", type=int, default=10,
+                   help="--tie: fewest single-change stick->slip events to compare (default 10)")
+    p.set_defaults(func=_cmd_proofs)
+
+
+def _cmd_plot(args) -> int:
+    from pwl.analysis.plots import plot_run
+    for path in plot_run(args.rundir, args.output, events=args.event, extrema=args.extrema):
+        print(path)
+    return 0
+
+
+def _add_plot(sub) -> None:
+    p = sub.add_parser("plot", help="draw a run's figures (Figures 1-3, stiffness, packing) as PNG and SVG",
+                       description="Read a run directory and write the paper's Figures 1-3, the "
+                                   "stiffness plots and a picture of the packing's force network "
+                                   "(PNG and SVG) into RUNDIR/figures, or the directory of -o.")
+    p.add_argument("rundir", metavar="RUNDIR", help="run directory written by pwl run")
+    p.add_argument("-o", "--output", metavar="DIR", help="output directory (default RUNDIR/figures)")
+    p.add_argument("--event", type=int, action="append", default=[], metavar="N",
+                   help="also draw the packing right after event N (repeatable; replays the run)")
+    p.add_argument("--extrema", action="store_true",
+                   help="also draw the packing at every reversal (the extrema of dsig)")
+    p.set_defaults(func=_cmd_plot)
+
+
+def _cmd_report(args) -> int:
+    from pwl.analysis.report import write_report
+    path = write_report(args.rundir, args.eps)
+    print(path)
+    print(path.with_name("report.json"))
+    return 0
+
+
+def _add_report(sub) -> None:
+    p = sub.add_parser("report", help="measure the paper's quantitative claims on a run (report.md, report.json)",
+                       description="Measure the loop symmetry, parabola fits, stiffness, Ms at reversals, "
+                                   "softening/hardening fractions, energy per cycle and a DEM-style Ms "
+                                   "on a run directory; write RUNDIR/report.md and RUNDIR/report.json.")
+    p.add_argument("rundir", metavar="RUNDIR", help="run directory written by pwl run")
+    p.add_argument("--eps", type=_finite_float, default=None,
+                   help="DEM threshold: count a contact as sliding if Fs < eps x mean contact force")
+    p.set_defaults(func=_cmd_report)
+
+
+def _add_interop(sub) -> None:
+    from pwl.cli.check import add_check_reference
+    from pwl.cli.interop import add_equilibrate, add_export, add_import
+    from pwl.cli.sweep import add_sweep
+    for add in (add_sweep, add_equilibrate, add_import, add_export, add_check_reference):
+        add(sub)
+
+
+_SUBCOMMANDS = [_add_demo, _add_prepare, _add_info, _add_run, _add_verify, _add_proofs, _add_plot,
+                _add_report, _add_interop]
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except PwlInputError as exc:
+        print(f"pwl: error: {exc}", file=sys.stderr)
+        return 2
+    except SolverError as exc:
+        print(f"pwl: the solver stopped: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("pwl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,848 @@
+"""A small dense solver for the linear complementarity problem (LCP).
+
+Contract
+--------
+Given ``q`` of shape (k,) and a dense ``M`` of shape (k, k) -- any sign
+pattern, not necessarily symmetric, not necessarily a P-matrix, possibly with
+negative diagonal entries -- :func:`solve_lcp` looks for ``z`` with::
+
+    z >= 0,   w = q + M z >= 0,   z_i w_i = 0 for every i.
+
+It tries three methods in this order and records the one that decided in
+:attr:`LCPResult.method`:
+
+1. ``"pivoting"``: single principal pivoting from the ``start`` basis with
+   Murty's least-index rule.  Every pivot flips one index in or out of the
+   basis B (the set where z is basic, i.e. the "flipped"/sliding set).  It
+   stops on a repeated basis (``"cycle"``), on a singular principal minor
+   ``M_BB`` or after ``max_pivots`` flips.  For a P-matrix it always
+   terminates with the unique solution.
+2. ``"lemke"``: Lemke's complementary pivoting with covering vector
+   ``e = ones`` and a lexicographic ratio test (so degenerate problems do
+   not cycle), on a float64 tableau.  Its final basis is re-solved directly
+   from ``q`` and ``M``.  Ending on a secondary ray (``"ray"``) is *not* a
+   proof that no solution exists, since M need not be copositive-plus.
+3. ``"enumeration"``: if ``k <= enumerate_max``, all 2^k complementary
+   bases, as the leaves of a binary tree of principal pivots vectorised over
+   the frontier (about ``2^(k+1) k`` flops in all; k = 20 takes about a
+   second for a generic M).  A node whose pivot is untrusted (small, or a
+   singular minor) is re-rooted on a tableau computed directly from ``q``
+   and ``M``; where that is impossible its leaves are solved directly (slow
+   when most minors are singular: a few seconds at k = 20).  Leaves that pass
+   a loose screen are re-solved directly and checked exactly, so the tree
+   only prunes and never decides.  The first feasible basis in order of
+   increasing ``|B|`` and then lexicographic order of the sorted basic
+   indices is returned.
+4. ``"pivoting"`` again, from each of the caller's ``restarts`` (other
+   initial bases, e.g. the solution of a neighbouring problem), only when
+   all of the above failed.
+
+Guarantees:
+
+* ``solved=True`` implies ``is_solution(q, M, z, tol)`` (checked on the
+  original data before returning).
+* ``solved=False`` with ``method="enumeration"`` means that no basis with a
+  nonsingular ``M_BB`` gives a solution, and neither does the minimum-norm
+  (pseudo-inverse) point of any basis with a singular ``M_BB``.  A feasible
+  point elsewhere in the affine solution set of a singular ``M_BB`` can be
+  missed.
+* ``solved=False`` with ``method="none"`` means undecided: pivoting and Lemke
+  both failed and ``k > enumerate_max``.
+
+Tolerances
+----------
+``tol`` is relative.  For a problem (q, M) and a candidate ``z``:
+
+* ``s_q = max(1, max|q|)`` is the scale of every q-like quantity (q, w):
+  ``q`` counts as ``>= 0`` (trivial solution ``z = 0``) when
+  ``q_i >= -tol * s_q`` for all i, and ``w`` is feasible when
+  ``w_i >= -tol * s_q``.
+* ``s_z(z) = max(1, max|z|)`` is the scale of z-like quantities:
+  ``z`` is feasible when ``z_i >= -tol * s_z``.
+
+``z`` solves the LCP iff ``|min(z_i / s_z, w_i / s_q)| <= tol`` for every i,
+with ``w = q + M z`` recomputed from the data, i.e. ``z`` and ``w`` are
+feasible and for every i either ``z_i`` or ``w_i`` is within tolerance of
+zero.  (The w-scale deliberately ignores ``|M| |z|``: a huge ``z`` from a
+nearly singular minor must not pass by its own size.)
+
+A principal minor ``M_BB`` is singular (pivoting stops there) when its
+reciprocal 1-norm condition number (LAPACK estimate) is below
+:data:`SINGULAR_RCOND`; this threshold does not depend on ``tol``.  Lemke
+runs on ``q / s_q`` and ``M / max|M|`` (the LCP is invariant under these
+scalings up to a rescaling of z), and accepts a pivot element when it exceeds
+``tol`` times ``max(1, max|column|)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.linalg import blas, lapack
+
+from pwl.tolerances import DEFAULT, LCP_PIVOT_RTOL, LCP_REROOT_RCOND, LCP_SCREEN_TOL, LCP_SINGULAR_RCOND, LCP_TOL
+
+__all__ = ["LCPResult", "solve_lcp", "is_solution", "all_solutions",
+           "SINGULAR_RCOND", "ALL_SOLUTIONS_MAX_K"]
+
+#: A principal minor with reciprocal condition number below this is singular.
+SINGULAR_RCOND = LCP_SINGULAR_RCOND
+
+#: ``all_solutions`` refuses problems larger than this (cost is 2^k solves).
+ALL_SOLUTIONS_MAX_K = 20
+
+# Target number of array entries per batch in the enumeration.
+_CHUNK_ENTRIES = 2 ** 21
+
+
+# A broken node of the enumeration tree with at least this many levels below
+# it is re-rooted: its tableau is recomputed directly, if that is
+# well-conditioned (reciprocal condition number >= LCPLCP_REROOT_RCOND).
+_REROOT_MIN_DEPTH = 3
+
+
+@dataclass(frozen=True)
+class LCPResult:
+    """Outcome of :func:`solve_lcp`.
+
+    Attributes
+    ----------
+    z : ndarray, shape (k,)
+        The solution if ``solved``, else zeros.
+    w : ndarray, shape (k,)
+        ``q + M z`` for the ``z`` above.
+    basis : ndarray of bool, shape (k,)
+        True where z is basic (the flipped/sliding set).  On failure, the
+        ``start`` basis.
+    solved : bool
+        True iff ``is_solution(q, M, z, tol)`` holds.
+    method : str
+        ``"pivoting"``, ``"lemke"``, ``"enumeration"`` (the method that
+        decided, including an enumeration that proved there is no
+        solution) or ``"none"`` (undecided).
+    pivots : int
+        Number of single pivots made by the deciding method: principal
+        pivots (status flips) for ``"pivoting"`` and for failures, tableau
+        pivots of complementary variables (``z0`` excluded) for ``"lemke"``,
+        0 for ``"enumeration"``.
+    history : tuple of int
+        The indices flipped (for Lemke: the index of each entering
+        variable), in order; ``len(history) == pivots``.
+    reason : str
+        ``''`` if solved, else why not, e.g. ``"cycle"``, ``"ray"`` or
+        ``"no solution (enumerated 2^k sets)"`` with the reasons of the
+        earlier methods appended.
+    """
+
+    z: np.ndarray
+    w: np.ndarray
+    basis: np.ndarray
+    solved: bool
+    method: str
+    pivots: int
+    history: tuple
+    reason: str
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """Private outcome of one method: ``z`` is None on failure."""
+
+    z: np.ndarray | None
+    basis: np.ndarray
+    history: tuple
+    reason: str
+
+
+# ----------------------------------------------------------------------------
+# Scales and the solution test
+# ----------------------------------------------------------------------------
+
+def _q_scale(q):
+    """``max(1, max|q|)`` for q of shape (k,)."""
+    return max(1.0, float(np.max(np.abs(q), initial=0.0)))
+
+
+def _scaled(q, M, Z):
+    """Scaled z and w of candidate solutions.
+
+    Parameters
+    ----------
+    q : ndarray, shape (k,)
+    M : ndarray, shape (k, k)
+    Z : ndarray, shape (n, k)
+        One candidate z per row.
+
+    Returns
+    -------
+    Zs, Ws : ndarray, shape (n, k)
+        ``z / s_z`` and ``w / s_q`` per candidate (scales of the module
+        docstring); NaN where a candidate is not finite.
+    """
+    with np.errstate(all="ignore"):
+        W = q + Z @ M.T
+        s_z = np.maximum(1.0, np.max(np.abs(Z), axis=1, initial=0.0))
+        return Z / s_z[:, None], W / _q_scale(q)
+
+
+def _minmap(q, M, Z):
+    """Scaled min-map residual ``min(z / s_z, w / s_q)``, shape (n, k)."""
+    return np.minimum(*_scaled(q, M, Z))
+
+
+def _feasible_rows(q, M, Z, tol):
+    """Bool (n,): which rows of Z (n, k) solve the LCP to tolerance ``tol``."""
+    return np.all(np.abs(_minmap(q, M, Z)) <= tol, axis=1)
+
+
+def is_solution(q, M, z, tol=LCP_TOL):
+    """Check feasibility and complementarity of ``z``.
+
+    Parameters
+    ----------
+    q : array_like, shape (k,)
+    M : array_like, shape (k, k)
+    z : array_like, shape (k,)
+    tol : float
+        Relative tolerance, scaled as in the module docstring.
+
+    Returns
+    -------
+    bool
+        True iff ``z >= -tol s_z``, ``w = q + M z >= -tol s_q`` and, for
+        every i, ``min(z_i / s_z, w_i / s_q) <= tol``.
+    """
+    q, M = _as_problem(q, M)
+    z = np.asarray(z, dtype=float).reshape(1, -1)
+    if z.shape[1] != q.size:
+        raise ValueError(f"z has {z.shape[1]} entries, expected {q.size}")
+    return bool(_feasible_rows(q, M, z, tol)[0])
+
+
+# ----------------------------------------------------------------------------
+# Input checks and results
+# ----------------------------------------------------------------------------
+
+def _as_problem(q, M):
+    """Float64 copies of q (k,) and M (k, k); ValueError if they are bad."""
+    q = np.array(q, dtype=float).reshape(-1)
+    M = np.array(M, dtype=float)
+    k = q.size
+    if M.size == 0 and k == 0:
+        return q, M.reshape(0, 0)
+    if M.shape != (k, k):
+        raise ValueError(f"M has shape {M.shape}, expected ({k}, {k})")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(M))):
+        raise ValueError("q and M must be finite")
+    return q, M
+
+
+def _as_start(start, k):
+    """Return the start basis as a bool array (k,) (default all False)."""
+    if start is None:
+        return np.zeros(k, dtype=bool)
+    start = np.asarray(start, dtype=bool).reshape(-1)
+    if start.size != k:
+        raise ValueError(f"start has {start.size} entries, expected {k}")
+    return start.copy()
+
+
+def _result(q, M, attempt, method, solved, reason):
+    """Build an :class:`LCPResult` from a private attempt."""
+    k = q.size
+    z = attempt.z if solved else np.zeros(k)
+    return LCPResult(z=z, w=q + M @ z, basis=attempt.basis.copy(),
+                     solved=solved, method=method,
+                     pivots=len(attempt.history),
+                     history=tuple(attempt.history), reason=reason)
+
+
+# ----------------------------------------------------------------------------
+# Complementary basic solutions and principal pivoting
+# ----------------------------------------------------------------------------
+
+def _complementary_solution(q, M, basis):
+    """Complementary basic solution of a basis, or None if M_BB is singular.
+
+    Parameters
+    ----------
+    q : ndarray, shape (k,)
+    M : ndarray, shape (k, k)
+    basis : ndarray of bool, shape (k,)
+
+    Returns
+    -------
+    ndarray, shape (k,) or None
+        ``z`` with ``z_B = -M_BB^{-1} q_B`` and ``z_N = 0``.
+    """
+    z = np.zeros(q.size)
+    idx = np.flatnonzero(basis)
+    if idx.size == 0:
+        return z
+    A = M.T[np.ix_(idx, idx)].T  # M_BB, gathered straight into Fortran order (one copy, not two)
+    lu, piv, info = lapack.dgetrf(A)
+    if info != 0:
+        return None
+    rcond, _ = lapack.dgecon(lu, np.linalg.norm(A, 1))
+    if not rcond >= SINGULAR_RCOND:
+        return None
+    x, _ = lapack.dgetrs(lu, piv, -q[idx])
+    z[idx] = x
+    return z
+
+
+def _least_violation(q, M, z, basis, tol):
+    """Least index whose status is inconsistent, or -1 if none; and whether
+    ``z`` solves the LCP to ``tol`` (:func:`_feasible_rows`, from the same
+    scaled z and w).
+
+    An index i in B is inconsistent if ``z_i < -tol s_z``, one not in B if
+    ``w_i < -tol s_q`` (scales of the module docstring).
+    """
+    zs, ws = _scaled(q, M, z[None, :])
+    bad = np.flatnonzero(np.where(basis, zs[0], ws[0]) < -tol)
+    if bad.size:
+        return int(bad[0]), False
+    return -1, bool(np.all(np.abs(np.minimum(zs[0], ws[0])) <= tol))
+
+
+_BRIEF = 8  # basis members a failure reason names before it abbreviates
+
+
+def _brief(basis):
+    """``basis`` as the text of a failure reason: its members, or, for a
+    basis of more than ``_BRIEF`` members, the first ones and the count, so
+    that a reason stays one readable line at any problem size."""
+    members = [int(i) for i in np.flatnonzero(basis)]
+    if len(members) <= _BRIEF:
+        return "(" + ", ".join(map(str, members)) + ")"
+    head = ", ".join(map(str, members[:_BRIEF]))
+    return f"({head}, ... {len(members)} indices in all)"
+
+
+def _principal_pivoting(q, M, start, tol, max_pivots):
+    """Murty's least-index single principal pivoting from ``start``.
+
+    Returns
+    -------
+    _Attempt
+        ``z`` is the verified solution, or None with the reason.
+    """
+    basis = start.copy()
+    seen, history = set(), []
+    while True:
+        key = basis.tobytes()
+        if key in seen:
+            return _Attempt(None, basis, tuple(history), "cycle")
+        seen.add(key)
+        z = _complementary_solution(q, M, basis)
+        if z is None:
+            return _Attempt(None, basis, tuple(history),
+                            f"singular principal minor M_BB, B={_brief(basis)}")
+        i, ok = _least_violation(q, M, z, basis, tol)
+        if i < 0:
+            return _Attempt(z if ok else None, basis, tuple(history),
+                            "" if ok else "ill-conditioned basis")
+        if len(history) >= max_pivots:
+            return _Attempt(None, basis, tuple(history),
+                            f"pivot limit ({max_pivots})")
+        basis[i] = not basis[i]
+        history.append(i)
+
+
+# ----------------------------------------------------------------------------
+# Lemke's method
+# ----------------------------------------------------------------------------
+
+def _pivot(T, row, col):
+    """Gauss-Jordan pivot of tableau T (k, n), C-contiguous, on entry (row, col), in place.
+
+    The rank-one elimination is one BLAS ``dger`` on ``T.T`` (Fortran
+    order), which writes into ``T`` without an outer-product temporary.
+    """
+    T[row] /= T[row, col]
+    factors = T[:, col].copy()
+    factors[row] = 0.0
+    out = blas.dger(-1.0, T[row].copy(), factors, a=T.T, overwrite_a=True)
+    if not np.shares_memory(out, T):  # (dger copies an a it cannot overwrite)
+        T[...] = out.T
+
+
+def _lex_min_row(R, rows, tol):
+    """Entry of ``rows`` whose row of R (len(rows), n) is lexicographically
+    least.
+
+    Values within ``tol * max(1, |min|)`` of the column minimum tie.
+    """
+    keep = np.arange(rows.size)
+    for j in range(R.shape[1]):
+        vals = R[keep, j]
+        low = vals.min()
+        keep = keep[vals <= low + tol * max(1.0, abs(low))]
+        if keep.size == 1:
+            break
+    return int(rows[keep[0]])
+
+
+def _lemke_ratio_row(T, col, basic, tol):
+    """Leaving row for entering column ``col``, or -1 on a ray.
+
+    Lexicographic minimum ratio test on ``[rhs, B^{-1}]``; a row holding
+    ``z0`` wins every tie in the rhs ratio (it ends the method).
+    """
+    k = T.shape[0]
+    d = T[:, col]
+    rows = np.flatnonzero(d > tol * max(1.0, float(np.max(np.abs(d)))))
+    if rows.size == 0:
+        return -1
+    ratio = T[rows, -1] / d[rows]
+    low = ratio.min()
+    tied = rows[ratio <= low + tol * max(1.0, abs(low))]
+    z0_rows = tied[basic[tied] == 2 * k]
+    if z0_rows.size:
+        return int(z0_rows[0])
+    if tied.size == 1:
+        return int(tied[0])  # no tie: what the lexicographic test would return
+    R = np.column_stack([T[tied, -1], T[tied, :k]]) / d[tied, None]
+    return _lex_min_row(R, tied, tol)
+
+
+def _lemke_tableau(qn, Mn, tol, max_pivots):
+    """Run Lemke on the tableau ``[I, -M, -e, q]``.
+
+    Returns
+    -------
+    basic : ndarray of int, shape (k,) or None
+        Variable in each row at termination (w_i = i, z_i = k + i,
+        z0 = 2k); None on failure.
+    history : list of int
+    reason : str
+    """
+    k = qn.size
+    T = np.hstack([np.eye(k), -Mn, -np.ones((k, 1)), qn[:, None]])
+    basic = np.arange(k)
+    entering, history = 2 * k, []
+    rows = np.arange(k)
+    row = _lex_min_row(np.column_stack([T[:, -1], T[:, :k]]), rows, tol)
+    for _ in range(max_pivots):
+        leaving = int(basic[row])
+        _pivot(T, row, entering)
+        basic[row] = entering
+        if entering != 2 * k:
+            history.append(entering % k)
+        if leaving == 2 * k:
+            return basic, history, ""
+        entering = leaving + k if leaving < k else leaving - k
+        row = _lemke_ratio_row(T, entering, basic, tol)
+        if row < 0:
+            return None, history, "ray"
+    return None, history, f"pivot limit ({max_pivots})"
+
+
+def _lemke(q, M, tol, max_pivots):
+    """Lemke's method; the final basis is re-solved on the original data.
+
+    Returns
+    -------
+    _Attempt
+    """
+    k = q.size
+    if np.all(q >= -tol * _q_scale(q)):
+        return _Attempt(np.zeros(k), np.zeros(k, bool), (), "")
+    m_scale = float(np.max(np.abs(M), initial=0.0))
+    if m_scale == 0.0:
+        return _Attempt(None, np.zeros(k, bool), (), "M = 0 and q has a "
+                        "negative entry")
+    qn, Mn = q / _q_scale(q), M / m_scale
+    basic, history, reason = _lemke_tableau(qn, Mn, tol, max_pivots)
+    if basic is None:
+        return _Attempt(None, np.zeros(k, bool), tuple(history), reason)
+    basis = np.zeros(k, dtype=bool)
+    basis[basic[(basic >= k) & (basic < 2 * k)] - k] = True
+    z = _complementary_solution(q, M, basis)
+    if z is None or not _feasible_rows(q, M, z[None, :], tol)[0]:
+        return _Attempt(None, basis, tuple(history),
+                        "final basis singular or infeasible on re-solve")
+    return _Attempt(z, basis, tuple(history), "")
+
+
+# ----------------------------------------------------------------------------
+# Enumeration
+# ----------------------------------------------------------------------------
+#
+# All 2^k bases are visited as the leaves of a binary tree: at depth p the
+# membership of index p is decided; flipping it is one principal pivot of the
+# tableau (q_bar, M_bar) on the diagonal entry (p, p), an O(k (k - p)) update
+# vectorised over the whole frontier.  Only the columns of M_bar still to be
+# pivoted on are kept.  A pivot is untrusted when
+# |M_bar_pp| < LCP_PIVOT_RTOL * max|M_bar[:, p]| (in particular a singular
+# principal minor); the node is then broken and, if enough levels remain,
+# re-rooted: its undecided memberships are kept or one is flipped, and its
+# tableau is recomputed directly.  Leaves still broken are solved directly.
+# Every leaf that passes a loose screen on q_bar is re-solved directly from
+# (q, M) and checked with the exact solution test.  The tree runs on the
+# normalised problem (q / s_q, M / max|M|).
+
+
+@dataclass(frozen=True)
+class _Front:
+    """Frontier of the enumeration tree at depth p (indices < p decided).
+
+    Attributes
+    ----------
+    members : ndarray of bool, shape (n, k)
+    qbar : ndarray, shape (n, k)
+        Basic-variable values of each node's complementary basic solution.
+    cols : ndarray, shape (n, k, k - p)
+        Columns p.. of each node's principal pivot transform of M.
+    broken : ndarray of bool, shape (n,)
+    """
+
+    members: np.ndarray
+    qbar: np.ndarray
+    cols: np.ndarray
+    broken: np.ndarray
+
+    def split(self):
+        """The two halves of the frontier (by node)."""
+        h = self.members.shape[0] // 2
+        return [_Front(self.members[s], self.qbar[s], self.cols[s],
+                       self.broken[s]) for s in (slice(0, h), slice(h, None))]
+
+
+def _ppt_step(front, p):
+    """Decide index p for every node: keep its membership, or flip it by one
+    principal pivot on p (the same update whether p enters or leaves)."""
+    c = front.cols[:, :, 0]
+    rest = front.cols[:, :, 1:]
+    piv = c[:, p]
+    ok = np.abs(piv) > LCP_PIVOT_RTOL * np.max(np.abs(c), axis=1)
+    safe = np.where(ok, piv, 1.0)
+    with np.errstate(all="ignore"):
+        qbar = front.qbar - c * (front.qbar[:, p] / safe)[:, None]
+        qbar[:, p] = -front.qbar[:, p] / safe
+        rowp = rest[:, p, :] / safe[:, None]
+        cols = rest - c[:, :, None] * rowp[:, None, :]
+        cols[:, p, :] = -rowp
+    members = front.members.copy()
+    members[:, p] = ~members[:, p]
+    return _Front(np.concatenate([front.members, members]),
+                  np.concatenate([front.qbar, qbar]),
+                  np.concatenate([rest, cols]),
+                  np.concatenate([front.broken, front.broken | ~ok]))
+
+
+def _rooted_tableau(qn, Mn, trial, p):
+    """Principal pivot transforms computed directly for a batch of bases.
+
+    With ``D = diag(basis)`` the basic columns of ``[I, -M]`` form
+    ``B = (I - D) - M D`` and the nonbasic ones ``N = D - M (I - D)``, so
+    ``q_bar = B^{-1} q`` and ``M_bar = -B^{-1} N``.
+
+    Parameters
+    ----------
+    qn : ndarray, shape (k,)
+    Mn : ndarray, shape (k, k)
+    trial : ndarray of bool, shape (n, k)
+        The bases.
+    p : int
+        Only columns p.. of ``M_bar`` are returned.
+
+    Returns
+    -------
+    good : ndarray of bool, shape (n,)
+        Bases with reciprocal condition number of B >= ``LCP_REROOT_RCOND``.
+    qbar : ndarray, shape (n_good, k)
+    cols : ndarray, shape (n_good, k, k - p)
+    """
+    k = qn.size
+    eye = np.eye(k)
+    r = trial[:, None, :]
+    B = np.where(r, -Mn, eye)
+    good = np.linalg.det(B) != 0.0
+    Binv = np.linalg.inv(B[good])
+    norm1 = np.abs(B[good]).sum(axis=1).max(axis=1)
+    rcond = 1.0 / (norm1 * np.abs(Binv).sum(axis=1).max(axis=1))
+    good[good] = rcond >= LCP_REROOT_RCOND
+    Binv = Binv[rcond >= LCP_REROOT_RCOND]
+    N = np.where(r[good][:, :, p:], eye[:, p:], -Mn[:, p:])
+    return good, Binv @ qn, -(Binv @ N)
+
+
+def _reroot(qn, Mn, front, p):
+    """Give broken nodes at depth p fresh tableaux computed from (q, M).
+
+    A broken node keeps its decided indices (< p); its undecided ones are
+    kept or one of them is flipped, whichever first gives a well-conditioned
+    basis.  Nodes where none does stay broken.
+    """
+    todo = np.flatnonzero(front.broken)
+    if todo.size == 0:
+        return front
+    members, qbar = front.members.copy(), front.qbar.copy()
+    cols, broken = front.cols.copy(), front.broken.copy()
+    for flip in [None, *range(p, qn.size)]:
+        trial = members[todo]
+        if flip is not None:
+            trial[:, flip] = ~trial[:, flip]
+        good, qt, ct = _rooted_tableau(qn, Mn, trial, p)
+        hit = todo[good]
+        members[hit], qbar[hit], cols[hit] = trial[good], qt, ct
+        broken[hit] = False
+        todo = todo[~good]
+        if todo.size == 0:
+            break
+    return _Front(members, qbar, cols, broken)
+
+
+def _tree_leaves(qn, Mn, front, p):
+    """Yield the leaf frontiers (all indices decided) below ``front``."""
+    n, k = front.members.shape
+    if p == k:
+        yield front
+    elif n > 1 and 2 * n * k * (k - p) > _CHUNK_ENTRIES:
+        for half in front.split():
+            yield from _tree_leaves(qn, Mn, half, p)
+    else:
+        child = _ppt_step(front, p)
+        if k - 1 - p >= _REROOT_MIN_DEPTH:
+            child = _reroot(qn, Mn, child, p + 1)
+        yield from _tree_leaves(qn, Mn, child, p + 1)
+
+
+def _screen(leaves, tol, z_unit):
+    """Bool (n,): leaves worth re-solving (broken, or q_bar nearly >= 0).
+
+    ``q_bar`` belongs to the normalised problem ``(q / s_q, M / max|M|)``,
+    where z is measured in units of ``z_unit = s_q / max|M|``.  The screen is
+    loose: tolerance ``max(tol, LCP_SCREEN_TOL)`` times
+    ``max(1, 1 / z_unit, max|q_bar|)``, which bounds both scales of the
+    exact test.
+    """
+    with np.errstate(all="ignore"):
+        scale = np.maximum(max(1.0, 1.0 / z_unit),
+                           np.max(np.abs(leaves.qbar), axis=1))
+        low = np.min(leaves.qbar, axis=1, initial=np.inf)
+        near = low >= -max(tol, LCP_SCREEN_TOL) * scale
+    return leaves.broken | near
+
+
+def _chunk_candidates(q, M, idx):
+    """Complementary basic solutions of a batch of bases of one size.
+
+    Parameters
+    ----------
+    q : ndarray, shape (k,)
+    M : ndarray, shape (k, k)
+    idx : ndarray of int, shape (n, m)
+        Each row lists the basic indices of one basis.
+
+    Returns
+    -------
+    ndarray, shape (n, k)
+        ``z`` per basis; a singular ``M_BB`` (reciprocal condition number
+        below :data:`SINGULAR_RCOND`, the test of
+        :func:`_complementary_solution`) gets its minimum-norm
+        (pseudo-inverse) point, checked later like any other candidate.
+        An exactly singular integer minor can have a round-off determinant
+        of 1e-16; ``solve`` would then return some other point of its
+        solution set.
+    """
+    n, m = idx.shape
+    Z = np.zeros((n, q.size))
+    if m == 0:
+        return Z
+    A = M[idx[:, :, None], idx[:, None, :]]
+    b = -q[idx][..., None]
+    x = np.empty((n, m))
+    with np.errstate(all="ignore"):
+        sv = np.linalg.svd(A, compute_uv=False)
+        singular = ~(sv[:, -1] / sv[:, 0] >= SINGULAR_RCOND)  # a zero minor (nan) too
+        x[~singular] = np.linalg.solve(A[~singular], b[~singular])[..., 0]
+        x[singular] = (np.linalg.pinv(A[singular]) @ b[singular])[..., 0]
+    Z[np.arange(n)[:, None], idx] = x
+    return Z
+
+
+def _verify(q, M, members, tol):
+    """Re-solve candidate bases directly and keep the exact solutions.
+
+    Parameters
+    ----------
+    members : ndarray of bool, shape (n, k)
+
+    Returns
+    -------
+    members, Z : ndarray, shapes (n', k)
+        The feasible bases and their solutions.
+    """
+    sizes = members.sum(axis=1)
+    keep_m, keep_z = [members[:0]], [np.zeros((0, q.size))]
+    for m in np.unique(sizes):
+        group = members[sizes == m]
+        step = max(1, _CHUNK_ENTRIES // (m * m + q.size))
+        for start in range(0, group.shape[0], step):
+            chunk = group[start:start + step]
+            idx = np.nonzero(chunk)[1].reshape(chunk.shape[0], m)
+            Z = _chunk_candidates(q, M, idx)
+            ok = _feasible_rows(q, M, Z, tol)
+            keep_m.append(chunk[ok])
+            keep_z.append(Z[ok])
+    return np.concatenate(keep_m), np.concatenate(keep_z)
+
+
+def _feasible_bases(q, M, tol):
+    """Every feasible complementary basis, in order.
+
+    Returns
+    -------
+    members : ndarray of bool, shape (n, k)
+    Z : ndarray, shape (n, k)
+        Ordered by increasing ``|B|``, then lexicographically in the sorted
+        basic indices.
+    """
+    k = q.size
+    m_scale = float(np.max(np.abs(M), initial=0.0)) or 1.0
+    qn, Mn = q / _q_scale(q), M / m_scale
+    root = _Front(np.zeros((1, k), dtype=bool), qn[None, :].copy(),
+                  Mn[None, :, :].copy(), np.zeros(1, dtype=bool))
+    found_m, found_z = [np.zeros((0, k), dtype=bool)], [np.zeros((0, k))]
+    for leaves in _tree_leaves(qn, Mn, root, 0):
+        cand = leaves.members[_screen(leaves, tol, _q_scale(q) / m_scale)]
+        members, Z = _verify(q, M, cand, tol)
+        found_m.append(members)
+        found_z.append(Z)
+    members, Z = np.concatenate(found_m), np.concatenate(found_z)
+    order = np.lexsort((-_lex_code(members), members.sum(axis=1)))
+    return members[order], Z[order]
+
+
+def _lex_code(members):
+    """Integer code (n,) with index 0 as the most significant bit.
+
+    Among bases of equal size, a lexicographically smaller tuple of sorted
+    indices has a larger code.
+    """
+    k = members.shape[1]
+    weights = np.left_shift(np.int64(1), np.arange(k - 1, -1, -1,
+                                                   dtype=np.int64))
+    return members.astype(np.int64) @ weights
+
+
+def all_solutions(q, M, tol=LCP_TOL):
+    """Every complementary basis solution, by enumeration of 2^k bases.
+
+    Meant for tests and small problems (k <= 12 is quick).
+
+    Parameters
+    ----------
+    q : array_like, shape (k,)
+    M : array_like, shape (k, k)
+    tol : float
+        Relative tolerance, as in :func:`is_solution`.
+
+    Returns
+    -------
+    list of LCPResult
+        One per feasible basis (method ``"enumeration"``), in order of
+        increasing ``|B|`` then lexicographic.  A degenerate solution can
+        appear once for each basis that produces it.
+
+    Raises
+    ------
+    ValueError
+        If ``k > ALL_SOLUTIONS_MAX_K``.
+    """
+    q, M = _as_problem(q, M)
+    if q.size > ALL_SOLUTIONS_MAX_K:
+        raise ValueError(f"k={q.size} > {ALL_SOLUTIONS_MAX_K}: 2^k bases")
+    members, Z = _feasible_bases(q, M, tol)
+    return [_result(q, M, _Attempt(z, basis, (), ""), "enumeration", True, "")
+            for basis, z in zip(members, Z)]
+
+
+# ----------------------------------------------------------------------------
+# Driver
+# ----------------------------------------------------------------------------
+
+def solve_lcp(q, M, start=None, *, tol=LCP_TOL, max_pivots=DEFAULT.max_pivots,
+              enumerate_max=20, restarts=()):
+    """Solve ``z >= 0, w = q + M z >= 0, z^T w = 0``.
+
+    Parameters
+    ----------
+    q : array_like, shape (k,)
+    M : array_like, shape (k, k)
+        Dense, any sign pattern.
+    start : array_like of bool, shape (k,), optional
+        Initial basis for principal pivoting (the current statuses, True
+        where z is expected basic).  Default all False.
+    tol : float
+        Relative tolerance (module docstring gives the scales).
+    max_pivots : int
+        Pivot limit for each of principal pivoting and Lemke.
+    enumerate_max : int
+        Enumerate all 2^k bases when the pivoting methods fail and
+        ``k <= enumerate_max``.
+    restarts : sequence of array_like of bool, shape (k,), optional
+        Further initial bases for principal pivoting, tried in order only
+        when every method above failed (so they never change a result that
+        was found without them).  Least-index pivoting is not guaranteed to
+        terminate when ``M`` is not a P-matrix, and Lemke's ray is no proof
+        that no solution exists; a basis near a solution (the caller's
+        solution of a neighbouring problem) can still reach one in a few
+        pivots.  A solution found so has method ``"pivoting"``.
+
+    Returns
+    -------
+    LCPResult
+        ``solved=True`` implies ``is_solution(q, M, result.z, tol)``.  If
+        ``q >= -tol s_q`` (or k = 0) the result is ``z = 0`` with an empty
+        basis and 0 pivots, whatever ``start`` is.
+
+    Raises
+    ------
+    ValueError
+        If the shapes disagree or q, M are not finite.
+    """
+    q, M = _as_problem(q, M)
+    start = _as_start(start, q.size)
+    k = q.size
+    if k == 0 or np.all(q >= -tol * _q_scale(q)):
+        trivial = _Attempt(np.zeros(k), np.zeros(k, dtype=bool), (), "")
+        return _result(q, M, trivial, "pivoting", True, "")
+    piv = _principal_pivoting(q, M, start, tol, max_pivots)
+    if piv.z is not None:
+        return _result(q, M, piv, "pivoting", True, "")
+    lem = _lemke(q, M, tol, max_pivots)
+    if lem.z is not None:
+        return _result(q, M, lem, "lemke", True, "")
+    res = _enumeration_stage(q, M, start, tol, enumerate_max,
+                             f"pivoting: {piv.reason}; lemke: {lem.reason}",
+                             piv.history)
+    if res.solved or len(restarts) == 0:
+        return res
+    reasons = []
+    for other in restarts:
+        again = _principal_pivoting(q, M, _as_start(other, k), tol, max_pivots)
+        if again.z is not None:
+            return _result(q, M, again, "pivoting", True, "")
+        reasons.append(again.reason)
+    return replace(res, reason=f"{res.reason}; pivoting from {len(reasons)} other start(s): "
+                               + ", ".join(reasons))
+
+
+def _enumeration_stage(q, M, start, tol, enumerate_max, earlier, history):
+    """Last stage of :func:`solve_lcp`: enumerate, or give up if k is large."""
+    k = q.size
+    failed = _Attempt(None, start, tuple(history), "")
+    if k > enumerate_max:
+        reason = (f"undecided: {earlier}; enumeration skipped "
+                  f"(k={k} > enumerate_max={enumerate_max})")
+        return _result(q, M, failed, "none", False, reason)
+    members, Z = _feasible_bases(q, M, tol)
+    if members.shape[0] == 0:
+        reason = f"no solution (enumerated 2^{k} sets); {earlier}"
+        return _result(q, M, failed, "enumeration", False, reason)
+    basis, z = members[0].copy(), Z[0].copy()
+    return _result(q, M, _Attempt(z, basis, (), ""), "enumeration", True, "")

@@ -1,0 +1,313 @@
+"""Public entry point of a run: validate, set up the sink, call the solver.
+
+Contract
+--------
+:func:`run` follows a packing along a protocol and returns a
+:class:`RunResult`; with ``outdir`` it streams the logs there (see
+:mod:`pwl.io.runlog` and docs/formats.md) and :func:`resume` continues a killed
+run from its last checkpoint with a bit-identical log.
+"""
+from __future__ import annotations
+
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pwl.errors import PwlInputError
+from pwl.io.runlog import EVENT_COLUMNS, PIECE_COLUMNS, CsvLog, load_checkpoint, read_json, save_checkpoint, write_json
+from pwl.path.observables import elastic_energy
+from pwl.path.solver import Context, RunOptions, State, initial_state, solve
+from pwl.system.model import build_model
+from pwl.system.packing import Packing
+from pwl.system.protocol import Protocol
+from pwl.tolerances import Tolerances
+from pwl.version import __version__
+
+__all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup"]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run returns.
+
+    Attributes
+    ----------
+    events, pieces : list of dict
+        The log rows (as written to events.csv / pieces.csv) of this call:
+        after :func:`resume`, only the rows it added; empty when the run
+        was asked not to keep them (``keep_rows=False``, the logs are then
+        on disk only and memory does not grow with the number of events).
+    summary : dict
+        As written to summary.json.
+    state : State
+        The final solver state.
+    """
+
+    events: list
+    pieces: list
+    summary: dict
+    state: State
+
+
+class _MemorySink:
+    def __init__(self):
+        self.events_rows, self.piece_rows = [], []
+
+    def piece(self, row):
+        row["index"] = len(self.piece_rows)
+        self.piece_rows.append(row)
+
+    def events(self, rows):
+        for r in rows:
+            r["index"] = len(self.events_rows)
+            self.events_rows.append(r)
+
+    def checkpoint(self, state, extra=None):
+        pass
+
+    def close(self):
+        pass
+
+
+class _DirSink(_MemorySink):
+    """Streams rows to CSV (and keeps them if ``keep``), writes checkpoints."""
+
+    def __init__(self, outdir: Path, rows=None, keep=True):
+        super().__init__()
+        self.outdir, self.keep = outdir, keep
+        ev_rows, pc_rows = rows if rows else (None, None)
+        self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows)
+        self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows)
+
+    def piece(self, row):
+        row["index"] = self.pc.rows
+        if self.keep:
+            self.piece_rows.append(row)
+        self.pc.write(row)
+
+    def events(self, rows):
+        for r in rows:
+            r["index"] = self.ev.rows
+            if self.keep:
+                self.events_rows.append(r)
+            self.ev.write(r)
+
+    def checkpoint(self, state: State, extra=None):
+        self.ev.flush()
+        self.pc.flush()
+        arrays = {"u": state.u, "dt": state.dt, "status": state.status, "sgn": state.sgn}
+        scalars = {"dsig": state.dsig, "segment": state.segment, "work": state.work,
+                   "dissipated": state.dissipated, "n_events": state.n_events,
+                   "n_pieces": state.n_pieces, "finished": state.finished,
+                   "n_events_rows": self.ev.rows, "n_piece_rows": self.pc.rows, **(extra or {})}
+        save_checkpoint(self.outdir, arrays, scalars)
+
+    def close(self):
+        self.ev.close()
+        self.pc.close()
+
+
+def _validate(packing, protocol, options):
+    if not isinstance(packing, Packing):
+        raise PwlInputError("packing", f"expected a pwl Packing, got {type(packing).__name__}",
+                            "use pwl.prepare(...) or pwl.load_packing(path)")
+    if not isinstance(protocol, Protocol):
+        raise PwlInputError("protocol", "expected a pwl Protocol", "use pwl.system.protocol.sine(A, cycles)")
+    options.validate()
+
+
+def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOptions | None = None,
+        progress=None, keep_rows: bool = True, note=None) -> RunResult:
+    """Follow the exact quasi-static path of a packing along a protocol.
+
+    Parameters
+    ----------
+    packing : Packing
+        A packing in equilibrium (e.g. from :func:`pwl.build.prepare`).
+    protocol : Protocol
+        Load path of dsig (e.g. :func:`pwl.system.protocol.sine`).
+    outdir : path, optional
+        Run directory; created if missing, must not hold a run already.
+    options : RunOptions, optional
+    progress : callable, optional
+        Called as ``progress(state)`` after every event.
+    keep_rows : bool, default True
+        With ``outdir``, False keeps the log rows on disk only (the CLI's
+        choice), so that memory stays proportional to the packing.
+    note : callable, optional
+        Called as ``note(text)`` inside a long event: before each
+        relaxation of an instability (an event of a large packing can spend
+        minutes in its consistency searches and relaxations, Known
+        limitations of the README), so a progress display can say so.
+
+    Returns
+    -------
+    RunResult
+    """
+    options = options or RunOptions()
+    _validate(packing, protocol, options)
+    model = build_model(packing, options.control)
+    _check_equilibrium(model, options.tolerances)
+    sink = _MemorySink()
+    if outdir is not None:
+        outdir = Path(outdir)
+        if (outdir / "run.json").exists():
+            raise PwlInputError(str(outdir), "already holds a run",
+                                "use --resume to continue it, or choose a new directory")
+        outdir.mkdir(parents=True, exist_ok=True)
+        from pwl.io import packing_to_dict
+        write_json(outdir / "run.json", {"format": "pwl.run", "version": 1, "pwl": __version__,
+                                         "protocol": protocol.to_dict(),
+                                         "options": _options_dict(options),
+                                         "packing": packing_to_dict(packing)})
+        sink = _DirSink(outdir, keep=keep_rows)
+    state = initial_state(model, protocol)
+    sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": ""})
+    return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
+
+
+def _check_equilibrium(model, tol: Tolerances) -> None:
+    """The exact path starts from an equilibrium: refuse a packing that is not in one."""
+    from pwl.path.observables import equilibrium_residual
+    from pwl.system.contacts import Status
+    status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN)
+    res = equilibrium_residual(model, model.dn0, model.dt0, status, 0.0)
+    if res > tol.equilibrium:
+        raise PwlInputError("packing", f"not in equilibrium: force residual {res:.2e} of the mean "
+                            f"contact force > {tol.equilibrium:g}",
+                            "bring it to exact equilibrium first with: pwl equilibrate IN.json -o OUT.json")
+
+
+def _options_dict(options: RunOptions) -> dict:
+    return {"linear_algebra": options.linear_algebra, "checkpoint_every": options.checkpoint_every,
+            "control": options.control, "tolerances": dict(options.tolerances.__dict__)}
+
+
+def _damaged(outdir, exc) -> PwlInputError:
+    return PwlInputError(str(outdir), f"run directory is damaged ({type(exc).__name__}: {exc})",
+                         "start a new run")
+
+
+def run_setup(outdir: Path):
+    """``(packing, protocol, options)`` of a run directory, from its run.json."""
+    from pwl.io import packing_from_dict
+    if not (outdir / "run.json").exists() or not (outdir / "checkpoint.json").exists():
+        raise PwlInputError(str(outdir), "is not a pwl run directory (no run.json/checkpoint.json)",
+                            "give the directory written by pwl run -o")
+    meta = read_json(outdir / "run.json")
+    try:
+        o = meta["options"]
+        options = RunOptions(linear_algebra=o["linear_algebra"], checkpoint_every=o["checkpoint_every"],
+                             control=o.get("control", "stress"), tolerances=Tolerances(**o["tolerances"]))
+        return packing_from_dict(meta["packing"]), Protocol.from_dict(meta["protocol"]), options
+    except PwlInputError:
+        raise
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _damaged(outdir, exc) from None
+
+
+def resume(outdir, progress=None, keep_rows: bool = True, note=None) -> RunResult:
+    """Continue a run from its last checkpoint (logs truncated to it).
+
+    ``progress``, ``keep_rows`` and ``note`` as in :func:`run`; kept rows are
+    those this call adds.
+    """
+    outdir = Path(outdir)
+    packing, protocol, options = run_setup(outdir)
+    try:
+        arrays, sc = load_checkpoint(outdir)
+        state = State(dsig=sc["dsig"], segment=sc["segment"], u=arrays["u"], dt=arrays["dt"],
+                      status=arrays["status"], sgn=arrays["sgn"], work=sc["work"],
+                      dissipated=sc["dissipated"], n_events=sc["n_events"], n_pieces=sc["n_pieces"],
+                      finished=sc["finished"])
+    except PwlInputError:
+        raise
+    except (KeyError, TypeError, ValueError, OSError) as exc:
+        raise _damaged(outdir, exc) from None
+    model = build_model(packing, options.control)
+    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]), keep=keep_rows)
+    return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
+
+
+class _Stop(Exception):
+    pass
+
+
+def state_at_event(rundir, event: int) -> State:
+    """The solver state right after event ``event`` of a run, by replaying it.
+
+    The run is repeated in memory from its run.json (packing, protocol,
+    options) up to that event; the path is deterministic, so the state is
+    the one the run had (to the arithmetic of an uninterrupted run).
+    """
+    packing, protocol, options = run_setup(Path(rundir))
+    found = []
+
+    def stop(state):
+        if state.n_events == event + 1:
+            found.append(state)
+            raise _Stop()
+
+    try:
+        result = run(packing, protocol, options=options, progress=stop)
+    except _Stop:
+        return found[0]
+    raise PwlInputError("--event", f"the run has events 0..{result.state.n_events - 1}, not {event}",
+                        "choose an event number from events.csv")
+
+
+def _finish(model, protocol, options, sink, state, progress, outdir, previous, note=None) -> RunResult:
+    """Run the solver from ``state``; ``previous`` holds the checkpoint's totals."""
+    ctx = Context(model, protocol, options, sink)
+    ctx.note = note
+    ctx.max_residual = float(previous.get("max_residual", 0.0))
+    ctx.failure = previous.get("failure", "")
+    ctx.seconds_before = float(previous.get("seconds", 0.0))
+    ctx.costs.update({k: v for k, v in previous.get("costs", {}).items() if k in ctx.costs})
+    e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status)
+    try:
+        final = state if state.finished else solve(ctx, state, progress)
+        totals = ctx.totals()
+        seconds = totals["seconds"]
+        sink.checkpoint(final, totals)
+    finally:
+        sink.close()
+    kinds = _count_kinds(outdir, sink)
+    summary = _summary(ctx, final, e0, seconds, protocol, options, kinds)
+    if outdir is not None:
+        write_json(Path(outdir) / "summary.json", summary)
+    return RunResult(events=sink.events_rows, pieces=sink.piece_rows, summary=summary, state=final)
+
+
+def _count_kinds(outdir, sink) -> dict:
+    if outdir is not None:
+        from pwl.io.runlog import read_csv
+        kinds_list = read_csv(Path(outdir) / "events.csv").get("kind", [])
+    else:
+        kinds_list = [r["kind"] for r in sink.events_rows]
+    kinds = {}
+    for k in kinds_list:
+        kinds[k] = kinds.get(k, 0) + 1
+    return kinds
+
+
+def _summary(ctx, s: State, e0: float, seconds: float, protocol, options, kinds) -> dict:
+    m = ctx.model
+    dn = m.dn0 + m.cnT @ s.u
+    e1 = elastic_energy(m, dn, s.dt, s.status)
+    return {
+        "format": "pwl.summary", "version": 1, "pwl": __version__,
+        "python": platform.python_version(), "numpy": np.__version__,
+        "finished": bool(s.finished), "failure": ctx.failure,
+        "events": s.n_events, "pieces": s.n_pieces, "counts": kinds,
+        "instabilities": kinds.get("instability", 0),
+        "max_residual": ctx.max_residual,
+        "energy_balance_error": (s.work - (e1 - e0) - s.dissipated) / e0,
+        "work": s.work, "dissipated": s.dissipated, "elastic_energy0": e0, "elastic_energy1": e1,
+        "seconds": seconds,
+        "costs": {**ctx.costs, "seconds_per_event": seconds / max(s.n_events, 1)},
+        "protocol": protocol.to_dict(), "options": _options_dict(options),
+        "n_disks": m.packing.n_disks, "n_contacts": m.n_contacts,
+    }

@@ -1,0 +1,109 @@
+"""Load protocols: the path of the load parameter dsig as a list of turning points.
+
+Contract
+--------
+A :class:`Protocol` is a list of turning points ``points[0] -> points[1] ->
+...`` of the load parameter (dsig under stress control).  The solver walks
+the segments in order; each segment is monotone.  ``t_of(segment, dsig)``
+recovers the cycle time ``t`` of the paper's Figure 2:
+
+* ``kind == "sine"``: ``dsig = A sin(2 pi t)``, turning points
+  ``0, A, -A, A, ..., -A, 0`` for ``cycles`` cycles; ``t`` from the inverse
+  sine on each quarter/half period.
+* ``kind == "points"``: a general list; ``t`` is the segment index plus the
+  fraction of the segment travelled (so turning point k is at ``t = k``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pwl.errors import PwlInputError
+from pwl.tolerances import QUARTER_TOL
+
+__all__ = ["Protocol", "sine", "turning_points"]
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A monotone-segment load path.
+
+    Attributes
+    ----------
+    points : tuple of float
+        Turning points, ``points[0]`` is the start (0 for a fresh packing).
+    kind : str
+        ``"sine"`` or ``"points"``.
+    amplitude : float
+        A for ``"sine"`` (0 otherwise).
+    """
+
+    points: tuple
+    kind: str = "points"
+    amplitude: float = 0.0
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.points) - 1
+
+    def direction(self, segment: int) -> float:
+        """+1 on a loading segment, -1 on an unloading one."""
+        return 1.0 if self.points[segment + 1] > self.points[segment] else -1.0
+
+    def t_of(self, segment: int, dsig: float) -> float:
+        """Cycle time t at load ``dsig`` on ``segment``."""
+        a, b = self.points[segment], self.points[segment + 1]
+        if self.kind != "sine":
+            return segment + (dsig - a) / (b - a)
+        phase = math.asin(min(max(dsig / self.amplitude, -1.0), 1.0)) / (2 * math.pi)  # (numpy's scalar calls cost 10x)
+        if segment == 0:
+            return float(phase)
+        half = (segment - 1) // 2  # segment 1 is A -> -A, 2 is -A -> A, ...
+        if segment % 2 == 1:
+            return float(0.5 + half - phase)
+        return float(1.0 + half + phase)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "amplitude": self.amplitude, "points": list(self.points)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Protocol":
+        return cls(points=tuple(float(x) for x in d["points"]), kind=d["kind"],
+                   amplitude=float(d["amplitude"]))
+
+
+def sine(amplitude: float, cycles: float) -> Protocol:
+    """The paper's ``dsig = A sin(2 pi t)`` for ``t`` in ``[0, cycles]``.
+
+    ``cycles`` is a whole or half-integer number (0.25 = the first loading
+    quarter only).  Turning points: 0, A, -A, A, ... ending at 0 for whole
+    cycles.
+    """
+    if not np.isfinite(amplitude) or amplitude <= 0:
+        raise PwlInputError("amplitude", f"must be a positive number, got {amplitude!r}",
+                            "e.g. --amplitude 0.2 (dsig_max / P0)")
+    quarters = cycles * 4
+    if not np.isfinite(quarters) or quarters < 1 or abs(quarters - round(quarters)) > QUARTER_TOL:
+        raise PwlInputError("cycles", f"must be a positive multiple of 0.25, got {cycles!r}",
+                            "e.g. --cycles 2")
+    q = int(round(quarters))
+    pts = [0.0]
+    for k in range(1, q + 1):  # quarter k ends at sin(pi k / 2)
+        s = [0.0, 1.0, 0.0, -1.0][k % 4]
+        if s != 0.0 or k == q:
+            pts.append(s * amplitude)
+    return Protocol(points=tuple(pts), kind="sine", amplitude=float(amplitude))
+
+
+def turning_points(points) -> Protocol:
+    """A general protocol through the given loads (consecutive points must differ)."""
+    pts = tuple(float(x) for x in points)
+    if len(pts) < 2:
+        raise PwlInputError("points", "need at least two turning points", "e.g. 0,1e-4,-1e-4")
+    for k, (a, b) in enumerate(zip(pts, pts[1:])):
+        if not (np.isfinite(a) and np.isfinite(b)) or a == b:
+            raise PwlInputError(f"points[{k + 1}]", "must be finite and differ from the previous point",
+                                "list distinct consecutive loads")
+    return Protocol(points=pts, kind="points")
