@@ -82,8 +82,12 @@ def test_frictionless_is_a_valid_run_without_slip(tmp_path, mat, seed):
     assert s["counts"].get("open", 0) > 0  # the run did something
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mat", [dict(mu=0.0), dict(kt=0.0)], ids=["mu0", "kt0"])
 def test_frictionless_small_packing_ends_cleanly(packing12, mat):
+    """The 12-disk packing made frictionless passes about 1660 relaxations in one
+    cycle (25 s each way): slow.  The default suite checks frictionless runs on
+    30 disks (:func:`test_frictionless_is_a_valid_run_without_slip`)."""
     result = run(with_material(packing12, **mat), sine(0.2 * packing12.pressure, 1))
     assert result.summary["finished"]
 
