@@ -3,6 +3,7 @@
 One small run (40 disks, one cycle) is made per module; every corruption test
 works on a copy of its directory and changes exactly one thing.
 """
+import hashlib
 import json
 import shutil
 from dataclasses import replace
@@ -44,6 +45,18 @@ def copy(rundir, tmp_path):
 
 
 # -- editing helpers ------------------------------------------------------------
+
+def _reseal(d):
+    """Record in checkpoint.json the digests of the logs as they are now (the first ``rows`` rows of each)."""
+    path = d / "checkpoint.json"
+    sc = json.loads(path.read_text())
+    for name, rec in sc.get("logs", {}).items():
+        data = (d / name).read_bytes()
+        lines = data.split(b"\n")
+        prefix = b"\n".join(lines[:rec["rows"] + 1]) + b"\n" if len(lines) > rec["rows"] + 1 else data
+        rec.update(bytes=len(prefix), sha256=hashlib.sha256(prefix).hexdigest())
+    path.write_text(json.dumps(sc))
+
 
 def _edit_csv(path, edit):
     """``edit(header, rows)`` changes the rows (lists of str) in place or returns new ones."""
@@ -142,7 +155,7 @@ CORRUPTIONS = [
 
 def test_a_real_run_passes_every_check(rundir, capsys):
     report = verify_run(rundir)
-    assert [c[0] for c in report.checks] == NAMES == ["equilibrium", "contact_law", "slip_rates",
+    assert [c[0] for c in report.checks] == NAMES == ["digests", "equilibrium", "contact_law", "slip_rates",
                                                       "dissipation", "energy_balance", "eq30", "logs"]
     assert report.ok, report.first_failure
     assert report.first_failure == ""
@@ -163,7 +176,11 @@ def test_the_run_exercises_what_is_checked(rundir):
 
 @pytest.mark.parametrize("corrupt, name", CORRUPTIONS, ids=[f.__name__.strip("_") for f, _ in CORRUPTIONS])
 def test_each_check_catches_its_corruption(copy, corrupt, name, capsys):
+    """Each physics check on its own: the corrupted logs are resealed, as a tamperer who
+    recomputes the checkpoint's digests would, so that ``digests`` passes (its own
+    cases are in tests/test_damaged_runs.py)."""
     corrupt(copy)
+    _reseal(copy)
     report = verify_run(copy)
     status = {n: ok for n, ok, _ in report.checks}
     assert not report.ok
@@ -177,6 +194,7 @@ def test_each_check_catches_its_corruption(copy, corrupt, name, capsys):
 
 def test_a_header_from_another_version_fails_logs(copy):
     _edit_csv(copy / "events.csv", lambda header, rows: header.__setitem__(header.index("method"), "solver"))
+    _reseal(copy)
     report = verify_run(copy)
     assert report.first_failure.startswith("logs: events.csv: header differs")
     assert "'method'" in report.first_failure and "'solver'" in report.first_failure

@@ -10,6 +10,11 @@ from ``checkpoint.json`` and the ``.npz`` it names, and every force, energy
 and residual of that state is recomputed here from ``u``, ``Dt`` and the
 statuses; the logs are read back as text.  The checks, in this order:
 
+``digests``
+    ``events.csv`` and ``pieces.csv`` hold, byte for byte, what the run
+    wrote up to its checkpoint: the rows, bytes and SHA-256 the checkpoint
+    records for each (``logs``); a finished run has no row after its final
+    checkpoint.  A damaged log is named here, before any physics check.
 ``equilibrium``
     ``max |c K D - f_ext(dsig)|`` of the checkpoint state (closed contacts,
     ``Fn = -Kn Dn``, ``Ft = -Kt Dt``, ``f_ext`` of the linearised Eq. 1),
@@ -68,11 +73,12 @@ run whose invariants fail gives ``VerifyReport.ok = False`` (exit 1).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from pwl.analysis.rundir import Log, open_run, to_float
-from pwl.io.runlog import EVENT_COLUMNS, PIECE_COLUMNS
+from pwl.io.runlog import EVENT_COLUMNS, PIECE_COLUMNS, check_log
 from pwl.system.contacts import WALL_NAMES, Status
 from pwl.system.model import Model
 from pwl.tolerances import DEFAULT, ENERGY_BALANCE, ENERGY_MATCH, ROW_MATCH, Tolerances
@@ -121,6 +127,7 @@ class VerifyReport:
 
 @dataclass(frozen=True)
 class _Run:
+    rundir: Path
     model: Model
     dsig: float
     u: np.ndarray
@@ -136,8 +143,8 @@ def _load(rundir) -> _Run:
     run = open_run(rundir, require=("checkpoint.json",))
     model = run.model()
     ck = run.checkpoint(model)
-    return _Run(model=model, dsig=float(ck.scalars["dsig"]), u=ck.u, dt=ck.dt, status=ck.status, sgn=ck.sgn,
-                scalars=ck.scalars, events=run.log("events"), pieces=run.log("pieces"))
+    return _Run(rundir=run.path, model=model, dsig=float(ck.scalars["dsig"]), u=ck.u, dt=ck.dt, status=ck.status,
+                sgn=ck.sgn, scalars=ck.scalars, events=run.log("events"), pieces=run.log("pieces"))
 
 
 # ----------------------------------------------------------------------------
@@ -453,8 +460,27 @@ def _event_rows(run: _Run) -> list:
     return p
 
 
-#: The checks, in the order they run and are reported.
-CHECKS = (("equilibrium", _check_equilibrium), ("contact_law", _check_contact_law),
+def _check_digests(run: _Run, tol: Tolerances):
+    """The logs hold, byte for byte, what the run wrote up to its checkpoint (the SHA-256 it recorded)."""
+    records = run.scalars.get("logs")
+    if records is None:
+        return True, "the checkpoint records no digests of the logs: not checked"
+    problems = []
+    for name in ("events.csv", "pieces.csv"):
+        rec = records.get(name) if isinstance(records, dict) else None
+        if not isinstance(rec, dict) or not {"rows", "bytes", "sha256"} <= rec.keys():
+            problems.append(f"checkpoint.json: no complete record of {name}")
+            continue
+        why = check_log(run.rundir / name, rec)
+        if why:
+            problems.append(f"{name}: {why}")
+        elif run.scalars.get("finished") and (run.rundir / name).stat().st_size != int(rec["bytes"]):
+            problems.append(f"{name}: rows after the final checkpoint of a finished run")
+    return _result(problems, "events.csv and pieces.csv are the bytes the run wrote (SHA-256 of the checkpoint)")
+
+
+#: The checks, in the order they run and are reported: the logs' integrity first.
+CHECKS = (("digests", _check_digests), ("equilibrium", _check_equilibrium), ("contact_law", _check_contact_law),
           ("slip_rates", _check_slip_rates), ("dissipation", _check_dissipation),
           ("energy_balance", _check_energy_balance), ("eq30", _check_eq30), ("logs", _check_logs))
 

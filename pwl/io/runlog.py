@@ -14,23 +14,28 @@ A run directory holds
 
 Floats are written with ``repr`` (shortest round-trip form), so reading a
 log back with ``float()`` gives the same bits.  Rows are flushed in small
-batches, so a killed run keeps what it had; on resume the logs are
-truncated to the row counts of the checkpoint and the run continues, giving
-the same bytes as an uninterrupted run.  See docs/formats.md.
+batches, so a killed run keeps what it had.  The checkpoint records, for
+each log, the rows and bytes it covers and their SHA-256 (``logs``); on
+resume each log is checked against that record before anything is written
+(a missing, shorter or edited log is refused), cut back to it, and the run
+continues, giving the same bytes as an uninterrupted run.  See
+docs/formats.md.
 """
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pwl.errors import PwlInputError
 
-__all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "CsvLog", "write_json", "read_json",
-           "save_checkpoint", "load_checkpoint", "read_csv"]
+__all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "RECOVER", "CsvLog", "check_log", "resume_at", "log_prefix_digest",
+           "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv"]
 
 EVENT_COLUMNS = ("index", "event", "kind", "cause", "dsig", "load", "gamma", "t", "contact", "i", "j", "status",
                  "vn", "vt", "vs", "sgn_dt", "fn", "ft", "dk_eq30", "dk_exact", "k_before",
@@ -48,19 +53,54 @@ def _fmt(x) -> str:
     return str(x)
 
 
-class CsvLog:
-    """Append-only CSV log with a fixed header, flushed every ``batch`` rows."""
+#: How to recover from a log that does not match its checkpoint.
+RECOVER = ("the run cannot be resumed from it: start it again with pwl run, or resume a copy of the "
+           "run directory whose logs are intact")
 
-    def __init__(self, path: Path, columns, *, rows: int | None = None, batch: int = 64):
+
+class CsvLog:
+    """Append-only CSV log with a fixed header, flushed every ``batch`` rows.
+
+    The log keeps the SHA-256 of every byte it has written; :meth:`record`
+    gives ``{"rows", "bytes", "sha256"}``, which the checkpoint stores.  A
+    log reopened for a resume (``record`` given) is first checked against
+    that record (:func:`resume_at`): a file shorter than the record, or whose
+    first ``bytes`` bytes have another digest, is refused; longer ones (rows
+    written after the checkpoint by a run that was then killed) are cut back
+    to it.
+
+    Parameters
+    ----------
+    path : Path
+    columns : sequence of str
+        The header.
+    rows : int, optional
+        Reopen an existing log holding this many rows (a resume); None starts a new one.
+    record : dict, optional
+        The checkpoint's record of the log (with ``rows``); checked before anything is written.
+        Without it a resume cuts the file to ``rows`` rows unchecked.
+    batch : int
+        Rows between flushes.
+    """
+
+    def __init__(self, path: Path, columns, *, rows: int | None = None, record: dict | None = None,
+                 batch: int = 64):
         self.path, self.columns, self.batch = Path(path), tuple(columns), batch
-        if rows is None or not self.path.exists():
-            with open(self.path, "w", newline="") as fh:
-                fh.write(",".join(self.columns) + "\n")
-            self.rows = 0
+        if rows is None:
+            header = (",".join(self.columns) + "\n").encode()
+            with open(self.path, "wb") as fh:
+                fh.write(header)
+            self._hash, self.bytes, self.rows = hashlib.sha256(header), len(header), 0
+        elif record is not None:
+            self._hash = resume_at(self.path, record)
+            self.bytes, self.rows = int(record["bytes"]), int(record["rows"])
         else:
+            if not self.path.is_file():
+                raise PwlInputError(str(self.path), f"missing: the checkpoint covers {rows} rows of it", RECOVER)
             self._truncate(rows)
-            self.rows = rows
-        self._fh = open(self.path, "a", newline="")
+            data = self.path.read_bytes()
+            self._hash, self.bytes, self.rows = hashlib.sha256(data), len(data), rows
+        self._fh = open(self.path, "ab")
         self._pending = 0
 
     def _truncate(self, rows: int) -> None:
@@ -72,11 +112,18 @@ class CsvLog:
             fh.truncate()
 
     def write(self, row: dict) -> None:
-        self._fh.write(",".join(_fmt(row.get(c, "")) for c in self.columns) + "\n")
+        line = (",".join(_fmt(row.get(c, "")) for c in self.columns) + "\n").encode()
+        self._fh.write(line)
+        self._hash.update(line)
+        self.bytes += len(line)
         self.rows += 1
         self._pending += 1
         if self._pending >= self.batch:
             self.flush()
+
+    def record(self) -> dict:
+        """``{"rows", "bytes", "sha256"}`` of everything written so far (flush first to make it durable)."""
+        return {"rows": self.rows, "bytes": self.bytes, "sha256": self._hash.hexdigest()}
 
     def flush(self) -> None:
         self._fh.flush()
@@ -85,6 +132,64 @@ class CsvLog:
     def close(self) -> None:
         self._fh.flush()
         self._fh.close()
+
+
+def _complete_rows(path: Path) -> int:
+    with open(path, "rb") as fh:
+        return max(fh.read().count(b"\n") - 1, 0)
+
+
+def log_prefix_digest(path: Path, size: int) -> Any:
+    """The SHA-256 (a hashlib object) of the first ``size`` bytes of ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        left = size
+        while left > 0:
+            chunk = fh.read(min(left, 1 << 20))
+            if not chunk:
+                break
+            h.update(chunk)
+            left -= len(chunk)
+    return h
+
+
+def check_log(path: Path, record: dict) -> str:
+    """What is wrong with a log against its checkpoint ``record``; "" when its first ``bytes`` bytes match.
+
+    A missing file, one shorter than the record, or one whose covered bytes
+    have another SHA-256 is damaged; a longer one is not (the rows after the
+    checkpoint are those of a run killed after it).
+    """
+    rows, size = int(record["rows"]), int(record["bytes"])
+    if not path.is_file():
+        return f"missing: the checkpoint covers {rows} rows of it"
+    have = path.stat().st_size
+    if have < size:
+        return (f"holds {_complete_rows(path)} rows ({have} bytes), fewer than the {rows} rows ({size} bytes) "
+                "the checkpoint covers: it was cut or replaced")
+    if log_prefix_digest(path, size).hexdigest() != record["sha256"]:
+        return (f"its first {rows} rows (the {size} bytes the checkpoint covers) are not those the run wrote "
+                "(SHA-256 differs): it was edited or replaced")
+    return ""
+
+
+def resume_at(path: Path, record: dict) -> Any:
+    """Check a log against its checkpoint ``record`` (:func:`check_log`), cut it back to it, return its digest.
+
+    Raises
+    ------
+    PwlInputError
+        If the log is damaged; nothing is written then.
+    """
+    problem = check_log(path, record)
+    if problem:
+        raise PwlInputError(str(path), problem, RECOVER)
+    size = int(record["bytes"])
+    h = log_prefix_digest(path, size)
+    if path.stat().st_size > size:
+        with open(path, "rb+") as fh:
+            fh.truncate(size)
+    return h
 
 
 def write_json(path: Path, obj) -> None:

@@ -16,7 +16,17 @@ from pathlib import Path
 import numpy as np
 
 from pwl.errors import PwlInputError
-from pwl.io.runlog import EVENT_COLUMNS, PIECE_COLUMNS, CsvLog, load_checkpoint, read_json, save_checkpoint, write_json
+from pwl.io.runlog import (
+    EVENT_COLUMNS,
+    PIECE_COLUMNS,
+    RECOVER,
+    CsvLog,
+    check_log,
+    load_checkpoint,
+    read_json,
+    save_checkpoint,
+    write_json,
+)
 from pwl.path.observables import elastic_energy
 from pwl.path.solver import Context, RunOptions, State, initial_state, solve
 from pwl.system.model import build_model
@@ -74,12 +84,14 @@ class _MemorySink:
 class _DirSink(_MemorySink):
     """Streams rows to CSV (and keeps them if ``keep``), writes checkpoints."""
 
-    def __init__(self, outdir: Path, rows=None, keep=True):
+    def __init__(self, outdir: Path, rows=None, keep=True, records: dict | None = None):
         super().__init__()
         self.outdir, self.keep = outdir, keep
         ev_rows, pc_rows = rows if rows else (None, None)
-        self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows)
-        self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows)
+        records = records or {}
+        # both logs are checked before either is cut back or written
+        self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows, record=records.get("events.csv"))
+        self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows, record=records.get("pieces.csv"))
 
     def piece(self, row):
         row["index"] = self.pc.rows
@@ -101,7 +113,8 @@ class _DirSink(_MemorySink):
         scalars = {"dsig": state.dsig, "segment": state.segment, "work": state.work,
                    "dissipated": state.dissipated, "n_events": state.n_events,
                    "n_pieces": state.n_pieces, "finished": state.finished,
-                   "n_events_rows": self.ev.rows, "n_piece_rows": self.pc.rows, **(extra or {})}
+                   "n_events_rows": self.ev.rows, "n_piece_rows": self.pc.rows,
+                   "logs": {"events.csv": self.ev.record(), "pieces.csv": self.pc.record()}, **(extra or {})}
         save_checkpoint(self.outdir, arrays, scalars)
 
     def close(self):
@@ -227,8 +240,23 @@ def resume(outdir, progress=None, keep_rows: bool = True, note=None) -> RunResul
     except (KeyError, TypeError, ValueError, OSError) as exc:
         raise _damaged(outdir, exc) from None
     model = build_model(packing, options.control)
-    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]), keep=keep_rows)
+    records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
+    if records is not None:
+        _check_logs(outdir, records)
+    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]), keep=keep_rows, records=records)
     return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
+
+
+def _check_logs(outdir: Path, records: dict) -> None:
+    """Refuse a resume whose logs do not match the checkpoint's records, before any file is touched."""
+    for name in ("events.csv", "pieces.csv"):
+        record = records.get(name)
+        if not isinstance(record, dict) or not {"rows", "bytes", "sha256"} <= record.keys():
+            raise PwlInputError(str(outdir / "checkpoint.json"), f"logs.{name}: missing or incomplete record",
+                                RECOVER)
+        problem = check_log(outdir / name, record)
+        if problem:
+            raise PwlInputError(str(outdir / name), problem, RECOVER)
 
 
 class _Stop(Exception):
