@@ -7,6 +7,10 @@ The public API:
 * :class:`Packing`, :class:`Material`, :class:`Box` — the frozen state;
 * :class:`Tolerances` — every numerical tolerance, in one place.
 """
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 from pwl.build.prepare import PrepareOptions, prepare
 from pwl.errors import DegeneracyWarning, PwlInputError, SolverError
 from pwl.system.packing import Box, Material, Packing
@@ -14,14 +18,17 @@ from pwl.tolerances import DEFAULT as DEFAULT_TOLERANCES
 from pwl.tolerances import Tolerances
 from pwl.version import __version__
 
+if TYPE_CHECKING:
+    import os
 
-def load_packing(path):
+
+def load_packing(path: str | os.PathLike) -> Packing:
     """Read and validate a packing JSON file (see docs/formats.md)."""
     from pwl.io import load_packing as _load
     return _load(path)
 
 
-def save_packing(packing, path):
+def save_packing(packing: Packing, path: str | os.PathLike) -> None:
     """Write a packing JSON file (floats round-trip bit for bit)."""
     from pwl.io import save_packing as _save
     return _save(packing, path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import TextIO
 
 __all__ = ["Progress"]
 
@@ -18,7 +19,8 @@ __all__ = ["Progress"]
 class Progress:
     """Progress display: ``update(text, fraction=None)``, then ``close()``."""
 
-    def __init__(self, label: str, *, stream=None, enabled: bool = True, interval: float = 2.0):
+    def __init__(self, label: str, *, stream: TextIO | None = None, enabled: bool = True,
+                 interval: float = 2.0) -> None:
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = enabled

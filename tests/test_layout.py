@@ -140,3 +140,61 @@ def test_the_checker_allows_imports_down_and_sideways():
                ("pwl.__main__", "from pwl.cli.main import main")]
     for module, source in allowed:
         assert violations(module, imports_of(source, module, is_package=False)) == []
+
+
+def unannotated(source: str, module: str, everything: bool) -> list[str]:
+    """Functions of a module without a complete annotation (every parameter but self/cls, and the return).
+
+    ``everything``: every function, nested ones too; else the public ones only: module-level
+    functions and methods of module-level classes whose names (and class names) have no leading
+    underscore.
+    """
+    tree = ast.parse(source)
+    out = []
+
+    def check(fn: ast.FunctionDef | ast.AsyncFunctionDef, where: str) -> None:
+        args = fn.args.posonlyargs + fn.args.args + fn.args.kwonlyargs
+        if args and args[0].arg in ("self", "cls"):
+            args = args[1:]
+        args += [a for a in (fn.args.vararg, fn.args.kwarg) if a is not None]
+        missing = [a.arg for a in args if a.annotation is None]
+        if fn.returns is None and fn.name != "__init__":
+            missing.append("return")
+        if missing:
+            out.append(f"{module}.{where}{fn.name}:{fn.lineno}: {', '.join(missing)}")
+
+    if everything:
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                check(node, "")
+        return out
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and not node.name.startswith("_"):
+            check(node, "")
+        elif isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+            for item in node.body:
+                if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef)) and (
+                        not item.name.startswith("_") or item.name == "__init__"):
+                    check(item, f"{node.name}.")
+    return out
+
+
+def test_public_functions_and_the_numerical_core_are_annotated():
+    """Type hints on every public function of pwl, and on every function of pwl.linalg and pwl.path
+    (mypy checks them in .ci/run)."""
+    found = []
+    for path in sorted(ROOT.rglob("*.py")):
+        name = module_name(path)
+        if "scripts" in path.parts:  # run inside Yade, by Yade's Python
+            continue
+        everything = layer(name) in ("pwl.linalg", "pwl.path")
+        found += unannotated(path.read_text(encoding="utf-8"), name, everything)
+    assert not found, f"{len(found)} functions lack annotations:\n" + "\n".join(found)
+
+
+def test_the_annotation_check_can_fail():
+    src = "def f(a, b: int) -> int:\n    return 1\n\nclass C:\n    def m(self, x: int):\n        pass\n"
+    assert unannotated(src, "m", everything=False) == ["m.f:1: a", "m.C.m:5: return"]
+    nested = "def _f() -> None:\n    def g(x):\n        pass\n"
+    assert unannotated(nested, "m", everything=False) == []
+    assert unannotated(nested, "m", everything=True) == ["m.g:2: x, return"]

@@ -31,6 +31,7 @@ picture shows the end state of the run.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import matplotlib
@@ -38,6 +39,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
@@ -56,7 +58,7 @@ DSIG_LABEL = "Δσ / P0"
 
 # ---------------------------------------------------------------- pure helpers
 
-def fit_parabola(x, y):
+def fit_parabola(x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, float]:
     """Least-squares ``y = c[0] x^2 + c[1] x + c[2]``; returns ``(c, r2)``.
 
     ``r2 = 1 - SS_res/SS_tot`` (1.0 when ``y`` is constant and fitted exactly).
@@ -71,7 +73,7 @@ def fit_parabola(x, y):
     return c, r2
 
 
-def classify(x, y, a):
+def classify(x: float, y: float, a: float) -> str:
     """Region of the paper's Figure 3 of a point ``(x, y) = (Vt sgnDt, Vn)``.
 
     ``a = Kt / (mu Kn)``.  Since ``Vs = (mu Kn / Kt)(y + a x)``, the point is
@@ -141,7 +143,7 @@ def _branch_runs(mask: np.ndarray):
 
 # ---------------------------------------------------------------- Figure 1
 
-def figure_loop(data: RunData, stem) -> list[Path]:
+def figure_loop(data: RunData, stem: str | os.PathLike) -> list[Path]:
     """Figure 1: dsig/P0 against gamma over the last full cycle, with a parabola per side."""
     p, p0 = data.pieces, data.pressure
     idx = last_cycle(data)
@@ -153,7 +155,9 @@ def figure_loop(data: RunData, stem) -> list[Path]:
             continue
         segs = np.stack([np.column_stack([p["gamma0"][sel], p["dsig0"][sel] / p0]),
                          np.column_stack([p["gamma1"][sel], p["dsig1"][sel] / p0])], axis=1)
-        ax.add_collection(LineCollection(segs, colors=colour, linewidths=2.0, label=f"{name} (exact path)"))
+        # (matplotlib's stub wants a sequence of segments; the (n, 2, 2) array is one)
+        ax.add_collection(LineCollection(segs, colors=colour, linewidths=2.0,  # type: ignore[arg-type]
+                                         label=f"{name} (exact path)"))
         gx = np.concatenate([p["gamma0"][sel], p["gamma1"][sel]])
         gy = np.concatenate([p["dsig0"][sel], p["dsig1"][sel]]) / p0
         if np.unique(gx).size >= 3:
@@ -173,7 +177,7 @@ def figure_loop(data: RunData, stem) -> list[Path]:
 
 # ---------------------------------------------------------------- Figure 2
 
-def figure_ms(data: RunData, stem) -> list[Path]:
+def figure_ms(data: RunData, stem: str | os.PathLike) -> list[Path]:
     """Figure 2: Ms against cycle time t (step function) over just over one cycle."""
     p, ev = data.pieces, data.events
     t_end = float(np.nanmax(p["t1"])) if p["t1"].size else 0.0
@@ -233,7 +237,7 @@ def _slip_panel(ax, pts, dk, a, name):
     ax.legend(fontsize=6.5, loc="lower left")
 
 
-def figure_slip_events(data: RunData, stem) -> list[Path]:
+def figure_slip_events(data: RunData, stem: str | os.PathLike) -> list[Path]:
     """Figure 3: stick-to-slip events in the (Vt sgnDt, Vn) plane, by Eq. 30 and by the exact dk."""
     mat = data.packing.material
     a = mat.kt / (mat.mu * mat.kn) if mat.mu > 0 and mat.kn > 0 else np.inf
@@ -247,7 +251,7 @@ def figure_slip_events(data: RunData, stem) -> list[Path]:
 
 # ---------------------------------------------------------------- stiffness
 
-def figure_stiffness(data: RunData, stem) -> list[Path]:
+def figure_stiffness(data: RunData, stem: str | os.PathLike) -> list[Path]:
     """Stiffness k/Kn against gamma (one step per piece) and against Ms, last full cycle."""
     p, kn = data.pieces, data.packing.material.kn
     idx = last_cycle(data)
@@ -313,7 +317,7 @@ def end_state_geometry(data: RunData) -> dict:
             "walls": walls, "seg_a": a, "seg_b": b, "fn": fn, "closed": closed, "sliding": status == 2}
 
 
-def figure_packing(data: RunData, stem, title: str = "End state") -> list[Path]:
+def figure_packing(data: RunData, stem: str | os.PathLike, title: str = "End state") -> list[Path]:
     """The packing at ``data.state``: disks (rattlers grey), force network (width by Fn), sliding in red."""
     g = end_state_geometry(data)
     fig, ax = plt.subplots(figsize=(7.5, 7.5), constrained_layout=True)
@@ -351,7 +355,8 @@ FIGURES = (("fig1_loop", figure_loop), ("fig2_ms", figure_ms), ("fig3_slip_event
            ("stiffness", figure_stiffness), ("packing", figure_packing))
 
 
-def plot_run(rundir, outdir=None, events=(), extrema=False) -> list[Path]:
+def plot_run(rundir: str | Path, outdir: str | os.PathLike | None = None, events: Iterable[int] = (),
+             extrema: bool = False) -> list[Path]:
     """Write every figure of a run (PNG and SVG) into ``outdir`` (default ``RUNDIR/figures``).
 
     ``events`` (event numbers) and ``extrema`` (every reversal) add pictures
@@ -373,7 +378,7 @@ def plot_run(rundir, outdir=None, events=(), extrema=False) -> list[Path]:
     return files
 
 
-def _packing_at_event(rundir, data: RunData, n: int, outdir: Path) -> list[Path]:
+def _packing_at_event(rundir: str | Path, data: RunData, n: int, outdir: Path) -> list[Path]:
     from dataclasses import replace
 
     from pwl.path.runner import state_at_event

@@ -82,8 +82,10 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pwl.analysis.plots import fit_parabola, last_cycle
 from pwl.analysis.rundir import load_run
@@ -98,7 +100,7 @@ _N_SAMPLES = 400
 
 # ---------------------------------------------------------------- pure helpers
 
-def shoelace_area(x, y) -> float:
+def shoelace_area(x: npt.ArrayLike, y: npt.ArrayLike) -> float:
     """Signed area of the closed polygon ``(x[k], y[k])`` (closed back to the first point).
 
     Positive for a counter-clockwise polygon.
@@ -147,7 +149,8 @@ def _distance_to_polyline(q: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.min(np.linalg.norm(q[:, None, :] - foot, axis=2), axis=1)
 
 
-def loop_asymmetry(x_load, y_load, x_unload, y_unload, n: int = _N_SAMPLES) -> dict:
+def loop_asymmetry(x_load: npt.ArrayLike, y_load: npt.ArrayLike, x_unload: npt.ArrayLike, y_unload: npt.ArrayLike,
+                   n: int = _N_SAMPLES) -> dict[str, float]:
     """Asymmetry of a loop about its long axis (module docstring, ``asymmetry``).
 
     The branches are open polylines; together (loading then unloading) they
@@ -180,7 +183,7 @@ def loop_asymmetry(x_load, y_load, x_unload, y_unload, n: int = _N_SAMPLES) -> d
             "axis_angle_deg": float(np.degrees(np.arctan2(axis[1], axis[0])) % 180.0)}
 
 
-def weighted_line(x, y, w) -> dict:
+def weighted_line(x: npt.ArrayLike, y: npt.ArrayLike, w: npt.ArrayLike) -> dict[str, float]:
     """Weighted least-squares ``y = slope x + intercept`` and its weighted R^2."""
     x, y, w = (np.asarray(v, float) for v in (x, y, w))
     sw = float(w.sum())
@@ -196,11 +199,11 @@ def weighted_line(x, y, w) -> dict:
     return {"slope": slope, "intercept": intercept, "r2": r2}
 
 
-def sign_split(a, b=None) -> dict:
+def sign_split(a: npt.ArrayLike, b: npt.ArrayLike | None = None) -> dict[str, float]:
     """Fractions of ``a < 0``, ``a > 0``, ``a == 0`` (and sign agreement with ``b``)."""
     a = np.asarray(a, float)
     n = a.size
-    out = {"n": int(n), "soften": int(np.sum(a < 0)), "harden": int(np.sum(a > 0)),
+    out: dict[str, float] = {"n": int(n), "soften": int(np.sum(a < 0)), "harden": int(np.sum(a > 0)),
            "zero": int(np.sum(a == 0))}
     for key in ("soften", "harden", "zero"):
         out[f"frac_{key}"] = out[key] / n if n else 0.0
@@ -402,7 +405,7 @@ def _measure_dem(data, eps) -> dict:
             "rows": rows}
 
 
-def measure(rundir, eps=None) -> dict:
+def measure(rundir: str | Path, eps: float | None = None) -> dict[str, Any]:
     """All measured claims of a run directory as a JSON-ready dict (module docstring)."""
     from pwl.system.model import build_model
     data = load_run(rundir)
@@ -553,7 +556,7 @@ def _markdown(r: dict) -> str:
     return "\n".join(L) + "\n"
 
 
-def write_report(rundir, eps=None) -> Path:
+def write_report(rundir: str | Path, eps: float | None = None) -> Path:
     """Write ``RUNDIR/report.json`` and ``RUNDIR/report.md``, and the same
     numbers as the ``report`` field of ``summary.json``; return the path of
     ``report.md``."""

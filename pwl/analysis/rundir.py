@@ -29,13 +29,17 @@ import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pwl.errors import PwlInputError
 from pwl.system.model import Model, build_model
 from pwl.system.packing import Packing
+
+if TYPE_CHECKING:
+    from pwl.path.solver import RunOptions
+    from pwl.system.protocol import Protocol
 
 __all__ = ["FIX", "DAMAGED", "TEXT_COLUMNS", "to_float", "read_json", "read_log", "Log", "Checkpoint", "RunDir",
            "open_run", "RunData", "load_run"]
@@ -185,7 +189,7 @@ class RunDir:
         """The linearised model of the run's packing under its control."""
         return build_model(self.packing, self.control)
 
-    def setup(self):
+    def setup(self) -> tuple[Packing, Protocol, RunOptions]:
         """``(packing, protocol, options)`` as the solver's resume reads them (:func:`pwl.path.runner.run_setup`)."""
         from pwl.path.runner import run_setup
         return run_setup(self.path)

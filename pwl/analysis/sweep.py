@@ -167,7 +167,7 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
-def run_point(params: dict, rundir) -> dict:
+def run_point(params: dict, rundir: str | os.PathLike) -> dict:
     """Prepare, run and measure one grid point in ``rundir``; always returns a row (never raises).
 
     The row is also written to ``rundir/row.json``.
@@ -236,7 +236,7 @@ def _write_table(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def read_table(table_csv) -> list[dict]:
+def read_table(table_csv: str | os.PathLike) -> list[dict]:
     """Rows of a table.csv as dicts of strings."""
     with open(table_csv, newline="") as fh:
         return list(csv.DictReader(fh))
@@ -261,7 +261,7 @@ def _import_distributed():
     return Client, LocalCluster, as_completed
 
 
-def sweep(grid: dict, outdir, *, scheduler: str | None = None, n_workers: int = 2,
+def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None, n_workers: int = 2,
           progress: bool = True) -> Path:
     """Run every grid point (module docstring) and return the path of ``OUTDIR/table.csv``."""
     from pwl.progress import Progress
@@ -344,7 +344,7 @@ def sweep(grid: dict, outdir, *, scheduler: str | None = None, n_workers: int = 
 
 # ---------------------------------------------------------------- plot
 
-def plot_columns(table_csv, x: str, y: str, path) -> Path:
+def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.PathLike) -> Path:
     """Scatter plot of columns ``x`` and ``y`` of a sweep table (ok rows), one colour per ``mu``."""
     import matplotlib.pyplot as plt
 

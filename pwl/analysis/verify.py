@@ -485,7 +485,7 @@ CHECKS = (("digests", _check_digests), ("equilibrium", _check_equilibrium), ("co
           ("energy_balance", _check_energy_balance), ("eq30", _check_eq30), ("logs", _check_logs))
 
 
-def verify_run(rundir, tolerances: Tolerances = DEFAULT) -> VerifyReport:
+def verify_run(rundir: str | Path, tolerances: Tolerances = DEFAULT) -> VerifyReport:
     """Recompute a run's invariants from its checkpoint and logs.
 
     Parameters

@@ -54,7 +54,8 @@ from pwl.tolerances import DEFAULT, Tolerances
 __all__ = ["equilibrate", "relative_residual"]
 
 
-def relative_residual(positions, radii, box, i, j, kn, pressure, rattler) -> float:
+def relative_residual(positions: np.ndarray, radii: np.ndarray, box: Box, i: np.ndarray, j: np.ndarray, kn: float,
+                      pressure: float, rattler: np.ndarray) -> float:
     """Largest force residual (non-rattler disks, right/top walls) / mean normal force."""
     disk_res, wall_res, fn = force_residual(positions, radii, box, i, j, kn, pressure, rattler)
     closed = fn > 0

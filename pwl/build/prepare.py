@@ -61,8 +61,10 @@ smaller ones depend on it (see :func:`prepare`).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.optimize as so
@@ -205,7 +207,8 @@ def _lbfgs(radii, x0, box_len, opts, progress):
 # residual and Newton polish in real coordinates
 # ----------------------------------------------------------------------------
 
-def force_residual(positions, radii, box, i, j, kn, pressure, rattler):
+def force_residual(positions: np.ndarray, radii: np.ndarray, box: Box, i: np.ndarray, j: np.ndarray, kn: float,
+                   pressure: float, rattler: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Force residuals on every non-rattler disk and on the two moving walls.
 
     The normal forces are recomputed from the geometry (``Fn = -kn dn`` for
@@ -243,7 +246,8 @@ def _relative_residual(positions, radii, box, i, j, kn, pressure, rattler):
     return worst / mean_f
 
 
-def newton_system(positions, radii, box, i, j, kn, pressure, active):
+def newton_system(positions: np.ndarray, radii: np.ndarray, box: Box, i: np.ndarray, j: np.ndarray, kn: float,
+                  pressure: float, active: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix, np.ndarray]:
     """Gradient and exact Hessian of the enthalpy on a fixed contact set."""
     n_act = int(active.sum())
     var = np.full(radii.size, -1)
@@ -391,7 +395,8 @@ def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50):
     return x, bx, rattler, rel
 
 
-def free_rattlers(positions, radii, box, rattler, max_sweeps=20):
+def free_rattlers(positions: np.ndarray, radii: np.ndarray, box: Box, rattler: np.ndarray,
+                  max_sweeps: int = 20) -> np.ndarray:
     """Move rattlers off every overlap they have (they must carry no load)."""
     x = positions.copy()
     for _ in range(max_sweeps):
@@ -420,7 +425,8 @@ def _initial_state(opts: PrepareOptions):
 
 
 def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None = None,
-            tolerances: Tolerances = DEFAULT, progress=None, **kwargs) -> Packing:
+            tolerances: Tolerances = DEFAULT, progress: Callable[[str, int], object] | None = None,
+            **kwargs: Any) -> Packing:
     """Prepare a packing in exact static equilibrium at pressure P0.
 
     Parameters

@@ -10,6 +10,7 @@ See docs/interop.md.
 """
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from pwl.cli.args import check_writable
@@ -44,7 +45,7 @@ def _cmd_equilibrate(args) -> int:
     return 0
 
 
-def add_equilibrate(sub) -> None:
+def add_equilibrate(sub: argparse._SubParsersAction) -> None:
     """Register ``pwl equilibrate IN.json -o OUT.json [--max-displacement X]``."""
     p = sub.add_parser("equilibrate", help="bring a near-equilibrium packing (e.g. from DEM) to exact equilibrium",
                        description="Newton steps on the contact set of a near-equilibrium packing "
@@ -90,7 +91,7 @@ def _cmd_import(args) -> int:
     return 0
 
 
-def add_import(sub) -> None:
+def add_import(sub: argparse._SubParsersAction) -> None:
     """Register ``pwl import FILE -o OUT.json --kn .. --kt .. --mu .. --pressure ..``."""
     p = sub.add_parser("import", help="read a LAMMPS data file or dump as a pwl packing",
                        description="Read a 2D LAMMPS packing (data file of atom_style sphere, or a "
@@ -160,7 +161,7 @@ def _cmd_export(args) -> int:
     return 0
 
 
-def add_export(sub) -> None:
+def add_export(sub: argparse._SubParsersAction) -> None:
     """Register ``pwl export RUNDIR-or-PACKING -o DIR [--name NAME]``."""
     p = sub.add_parser("export", help="write VTK files (ParaView) and a contact CSV of a packing or a run",
                        description="Write NAME-disks.vtk, NAME-contacts.vtk (legacy ASCII VTK) and "

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 
 from pwl.cli.args import check_writable as _check_writable
 from pwl.cli.args import finite_float as _finite_float
@@ -383,7 +384,7 @@ _SUBCOMMANDS = [_add_demo, _add_prepare, _add_info, _add_run, _add_verify, _add_
                 _add_report, _add_interop]
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -8,16 +8,18 @@ bad option value (a list that does not parse, an unknown plot column).
 """
 from __future__ import annotations
 
+import argparse
 import math
+from collections.abc import Callable
 
 from pwl.errors import PwlInputError
 
 __all__ = ["add_sweep", "parse_list"]
 
 
-def parse_list(text: str, option: str, kind=float) -> list:
+def parse_list(text: str, option: str, kind: Callable[[str], float] = float) -> list[float]:
     """Comma-separated values and inclusive integer ranges ``a-b`` (``kind=int`` only)."""
-    out = []
+    out: list[float] = []
     for part in str(text).split(","):
         part = part.strip()
         if not part:
@@ -75,7 +77,7 @@ def _cmd_sweep(args) -> int:
     return 1 if errors else 0
 
 
-def add_sweep(sub) -> None:
+def add_sweep(sub: argparse._SubParsersAction) -> None:
     """Register ``sweep`` on an argparse subparsers object."""
     p = sub.add_parser("sweep", help="run a grid of small studies (seeds, N, mu, Kt/Kn, amplitude) "
                                      "with dask and write one table",

@@ -54,9 +54,11 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from pwl.errors import PwlInputError
 from pwl.system.contacts import find_rattlers
@@ -70,7 +72,7 @@ _SECTIONS = ("Atoms", "Velocities", "Masses", "Ellipsoids", "Lines", "Triangles"
              "Bond Coeffs", "Angle Coeffs", "Dihedral Coeffs", "Improper Coeffs")
 
 
-def _read_lines(path) -> list[str]:
+def _read_lines(path: str | os.PathLike) -> list[str]:
     try:
         return Path(path).read_text(encoding="utf-8").splitlines()
     except UnicodeDecodeError:
@@ -100,8 +102,9 @@ def _int(text: str, where: str, what: str) -> int:
                             "correct the line") from None
 
 
-def packing_from_arrays(ids, positions, radii, box: Box, *, kn, kt, mu, mu_wall, pressure,
-                        gap_cutoff=0.1, source="", lines=None) -> Packing:
+def packing_from_arrays(ids: npt.ArrayLike, positions: npt.ArrayLike, radii: npt.ArrayLike, box: Box, *,
+                        kn: float, kt: float, mu: float, mu_wall: float, pressure: float,
+                        gap_cutoff: float = 0.1, source: str = "", lines: Sequence[str] | None = None) -> Packing:
     """Build a Packing from imported disks (contacts, dn, rattlers computed, dt = 0).
 
     ``lines`` (optional, one per disk) are ``"<path>:<line>"`` labels for errors.
@@ -151,7 +154,7 @@ def _strip(line: str) -> str:
     return line.split("#", 1)[0].strip()
 
 
-def read_lammps_data(path, *, kn: float, kt: float, mu: float, mu_wall: float, pressure: float,
+def read_lammps_data(path: str | os.PathLike, *, kn: float, kt: float, mu: float, mu_wall: float, pressure: float,
                      gap_cutoff: float = 0.1, box: Box | None = None) -> Packing:
     """Read a 2D ``atom_style sphere`` LAMMPS data file (see the module docstring).
 
@@ -213,7 +216,10 @@ def read_lammps_data(path, *, kn: float, kt: float, mu: float, mu_wall: float, p
     if style and style != "sphere":
         raise PwlInputError(where(atoms_at), f"atom style {style!r}, expected 'sphere'",
                             "use atom_style sphere (columns id type diameter density x y z)")
-    ids, pos, radii, labels = [], [], [], []
+    ids: list[int] = []
+    pos: list[tuple[float, float]] = []
+    radii: list[float] = []
+    labels: list[str] = []
     k = atoms_at + 1
     while k < len(lines) and len(ids) < n_atoms:
         text = _strip(lines[k])
@@ -245,7 +251,7 @@ def read_lammps_data(path, *, kn: float, kt: float, mu: float, mu_wall: float, p
                                gap_cutoff=gap_cutoff, source=str(path), lines=labels)
 
 
-def read_lammps_dump(path, *, kn: float, kt: float, mu: float, mu_wall: float, pressure: float,
+def read_lammps_dump(path: str | os.PathLike, *, kn: float, kt: float, mu: float, mu_wall: float, pressure: float,
                      gap_cutoff: float = 0.1, box: Box | None = None) -> Packing:
     """Read the last snapshot of a LAMMPS text dump with ``id x y radius`` columns.
 
@@ -291,7 +297,7 @@ def read_lammps_dump(path, *, kn: float, kt: float, mu: float, mu_wall: float, p
         raise PwlInputError(where(starts[-1]), f"snapshot has no 'ITEM: {missing[0]}'",
                             "write the dump with dump custom ... id type x y radius")
 
-    def col(*names):
+    def col(*names: str) -> tuple[int, str]:
         for n in names:
             if n in cols:
                 return cols.index(n), n
@@ -303,7 +309,10 @@ def read_lammps_dump(path, *, kn: float, kt: float, mu: float, mu_wall: float, p
     cy, ny_ = col("y", "yu", "ys")
     cr, nr = col("radius", "diameter")
     (xlo, xhi), (ylo, yhi) = bounds[0], bounds[1]
-    ids, pos, radii, labels = [], [], [], []
+    ids: list[int] = []
+    pos: list[tuple[float, float]] = []
+    radii: list[float] = []
+    labels: list[str] = []
     for m in range(n_atoms):
         k = body + m
         if k >= len(lines) or lines[k].startswith("ITEM:"):

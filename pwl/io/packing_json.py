@@ -336,8 +336,8 @@ def packing_from_dict(doc: Any) -> Packing:
     mv = {k: _number(mt[k], f"material.{k}") for k in _MATERIAL_KEYS}
     _check(mv["kn"] > 0, "material.kn", f"must be > 0, got {mv['kn']!r}",
            "the normal spring constant is positive")
-    for k in ("kt", "mu", "mu_wall"):
-        _check(mv[k] >= 0, f"material.{k}", f"must be >= 0, got {mv[k]!r}",
+    for name in ("kt", "mu", "mu_wall"):
+        _check(mv[name] >= 0, f"material.{name}", f"must be >= 0, got {mv[name]!r}",
                "use 0 for no tangential spring / frictionless contacts")
     material = Material(**mv)
 

@@ -27,6 +27,7 @@ import csv
 import hashlib
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,7 @@ PIECE_COLUMNS = ("index", "segment", "dsig0", "dsig1", "load0", "load1", "gamma0
                  "dissipated", "work", "residual", "min_fn", "min_fs", "min_vs", "dlx", "dly")
 
 
-def _fmt(x) -> str:
+def _fmt(x: object) -> str:
     if isinstance(x, (float, np.floating)):
         return repr(float(x))
     if isinstance(x, (np.integer,)):
@@ -83,8 +84,8 @@ class CsvLog:
         Rows between flushes.
     """
 
-    def __init__(self, path: Path, columns, *, rows: int | None = None, record: dict | None = None,
-                 batch: int = 64):
+    def __init__(self, path: Path, columns: Iterable[str], *, rows: int | None = None, record: dict | None = None,
+                 batch: int = 64) -> None:
         self.path, self.columns, self.batch = Path(path), tuple(columns), batch
         if rows is None:
             header = (",".join(self.columns) + "\n").encode()
@@ -192,7 +193,7 @@ def resume_at(path: Path, record: dict) -> Any:
     return h
 
 
-def write_json(path: Path, obj) -> None:
+def write_json(path: Path, obj: object) -> None:
     """Write JSON atomically (tmp file + rename); NaN written as null."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -204,7 +205,7 @@ def write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
-def _clean(obj):
+def _clean(obj: object) -> Any:
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -221,7 +222,7 @@ def _clean(obj):
     return obj
 
 
-def read_json(path: Path):
+def read_json(path: Path) -> Any:
     """Read a JSON file of a run directory; a missing or damaged one is a user error."""
     try:
         with open(path) as fh:
@@ -248,7 +249,7 @@ def save_checkpoint(rundir: Path, arrays: dict, scalars: dict) -> None:
         os.remove(rundir / old)
 
 
-def load_checkpoint(rundir: Path):
+def load_checkpoint(rundir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     rundir = Path(rundir)
     scalars = read_json(rundir / "checkpoint.json")
     with np.load(rundir / scalars["arrays"]) as z:
@@ -256,7 +257,7 @@ def load_checkpoint(rundir: Path):
     return arrays, scalars
 
 
-def read_csv(path: Path) -> dict:
+def read_csv(path: Path) -> dict[str, list[str]]:
     """Read a pwl CSV log into a dict of column -> list of str."""
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))

@@ -33,25 +33,50 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from pwl.system.contacts import WALL_NAMES, Status, Wall
+from pwl.system.packing import Packing
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+    from typing import Protocol
+
+    import numpy.typing as npt
+
+    class _StateAttributes(Protocol):
+        """A solver state with array attributes (:class:`pwl.path.solver.State`, a layer above)."""
+
+        @property
+        def u(self) -> np.ndarray: ...
+
+        @property
+        def dt(self) -> np.ndarray: ...
+
+        @property
+        def status(self) -> np.ndarray: ...
+
+    #: A state as :func:`state_arrays` takes it: an object with ``u``, ``dt``, ``status``, or a
+    #: mapping of them (a dict, a checkpoint's ``.npz``).
+    StateLike = _StateAttributes | Mapping[str, npt.ArrayLike]
 
 __all__ = ["contact_table", "write_packing_vtk", "write_contacts_csv", "state_arrays"]
 
 
-def state_arrays(state) -> dict:
+def state_arrays(state: StateLike) -> dict[str, np.ndarray]:
     """``u``, ``dt``, ``status`` of a state given as an object with attributes or a mapping."""
     out = {}
     for key in ("u", "dt", "status"):
-        value = state[key] if hasattr(state, "keys") else getattr(state, key)
+        value = cast("Mapping[str, npt.ArrayLike]", state)[key] if hasattr(state, "keys") else getattr(state, key)
         out[key] = np.asarray(value)
     return out
 
 
-def contact_table(packing, state=None) -> dict:
+def contact_table(packing: Packing, state: StateLike | None = None) -> dict[str, Any]:
     """Per-contact data and the drawn geometry (see the module docstring).
 
     Returns
@@ -96,13 +121,13 @@ def contact_table(packing, state=None) -> dict:
             "fn": fn, "ft": ft, "dn": dn, "dt": dt}
 
 
-def _foot(pos, code, box):
+def _foot(pos: np.ndarray, code: int, box: Sequence[float]) -> tuple[float, float]:
     x, y = pos
     return {int(Wall.LEFT): (box[0], y), int(Wall.RIGHT): (box[1], y),
             int(Wall.BOTTOM): (x, box[2]), int(Wall.TOP): (x, box[3])}[int(code)]
 
 
-def _scalars(name, kind, values) -> list[str]:
+def _scalars(name: str, kind: str, values: Iterable[float]) -> list[str]:
     fmt = (lambda v: repr(float(v))) if kind == "double" else (lambda v: str(int(v)))
     return [f"SCALARS {name} {kind} 1", "LOOKUP_TABLE default"] + [fmt(v) for v in values]
 
@@ -113,7 +138,7 @@ def _write(path: Path, lines: list[str]) -> None:
     os.replace(tmp, path)
 
 
-def write_packing_vtk(packing, path, state=None) -> tuple[Path, Path]:
+def write_packing_vtk(packing: Packing, path: str | os.PathLike, state: StateLike | None = None) -> tuple[Path, Path]:
     """Write ``<stem>-disks.vtk`` and ``<stem>-contacts.vtk`` (legacy ASCII POLYDATA).
 
     ``path`` is the stem (a trailing ``.vtk`` is dropped).  Returns the two paths.
@@ -163,7 +188,7 @@ def write_packing_vtk(packing, path, state=None) -> tuple[Path, Path]:
     return disks_path, contacts_path
 
 
-def write_contacts_csv(packing, path, state=None) -> Path:
+def write_contacts_csv(packing: Packing, path: str | os.PathLike, state: StateLike | None = None) -> Path:
     """One row per potential contact: ``contact,i,j,status,fn,ft,dn,dt``."""
     tab = contact_table(packing, state)
     path = Path(path)

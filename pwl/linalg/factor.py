@@ -75,9 +75,10 @@ dense ``U``/``W`` columns give dense blocks.
 from __future__ import annotations
 
 import warnings
-from typing import Literal
+from typing import Literal, TypeAlias, cast
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -87,6 +88,8 @@ from pwl.tolerances import DEFAULT, LU_SINGULAR_RTOL
 __all__ = ["LowRankLU"]
 
 Mode = Literal["woodbury", "refactor"]
+#: A dense or scipy.sparse operand (scipy has no type stubs: its classes are ``Any`` to mypy).
+MatrixLike: TypeAlias = npt.ArrayLike | sp.spmatrix | sp.sparray
 _MODES = ("woodbury", "refactor")
 
 
@@ -200,7 +203,7 @@ class _NonzeroRows:
     block (at 6400 disks, R = 64, that read costs 5 % of a sparse solve).
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.rows = np.zeros(0, dtype=np.intp)
         self.block = np.zeros((0, 0))  # the correction block at ``rows``, shape (len(rows), R)
 
@@ -259,8 +262,8 @@ class LowRankLU:
         If ``A0`` is singular.
     """
 
-    def __init__(self, A0, *, max_rank: int = DEFAULT.refactor_rank, max_condition: float = DEFAULT.refactor_condition,
-                 mode: Mode = "woodbury",
+    def __init__(self, A0: MatrixLike, *, max_rank: int = DEFAULT.refactor_rank,
+                 max_condition: float = DEFAULT.refactor_condition, mode: Mode = "woodbury",
                  singular_rtol: float = LU_SINGULAR_RTOL) -> None:
         if mode not in _MODES:
             raise ValueError(f"mode must be one of {_MODES}, got {mode!r}")
@@ -319,7 +322,7 @@ class LowRankLU:
                 f"n_refactors={self._n_refactors}, singular={self.singular})")
 
     # ---------------------------------------------------------------- public
-    def update(self, U, W, *, _base_solve=None) -> None:
+    def update(self, U: MatrixLike, W: MatrixLike, *, _base_solve: np.ndarray | None = None) -> None:
         """Apply ``A <- A + U W^T``.
 
         Parameters
@@ -352,7 +355,7 @@ class LowRankLU:
         else:
             self._error = None
 
-    def solve_and_update(self, U, W) -> np.ndarray:
+    def solve_and_update(self, U: MatrixLike, W: MatrixLike) -> np.ndarray:
         """``A^{-1} U`` for the current ``A``, then :meth:`update` with ``(U, W)``.
 
         The two share one solve with the base factor (the update needs
@@ -385,7 +388,7 @@ class LowRankLU:
         self.update(Uc, Wc, _base_solve=x)
         return out
 
-    def solve(self, b) -> np.ndarray:
+    def solve(self, b: MatrixLike) -> np.ndarray:
         """Solve ``A x = b``.
 
         Parameters
@@ -454,10 +457,10 @@ class LowRankLU:
         self._C_lu: tuple[np.ndarray, np.ndarray] | None = None
         self._cond, self._cap_ratio = 1.0, 1.0
 
-    def _as_columns(self, X, name: str) -> np.ndarray:
+    def _as_columns(self, X: MatrixLike, name: str) -> np.ndarray:
         """``X`` as a finite float64 array of shape (n, r)."""
         if sp.issparse(X):
-            X = X.toarray()
+            X = cast(sp.spmatrix, X).toarray()
         X = np.asarray(X, dtype=np.float64)
         if X.ndim == 1:
             X = X[:, None]
@@ -468,9 +471,9 @@ class LowRankLU:
             raise ValueError(f"{name} has non-finite entries")
         return X
 
-    def _as_rhs(self, b) -> np.ndarray:
+    def _as_rhs(self, b: MatrixLike) -> np.ndarray:
         """``b`` as a float64 array of shape (n,) or (n, m)."""
-        b = np.asarray(b.toarray() if sp.issparse(b) else b, dtype=np.float64)
+        b = np.asarray(cast(sp.spmatrix, b).toarray() if sp.issparse(b) else b, dtype=np.float64)
         if b.ndim not in (1, 2) or b.shape[0] != self._n:
             raise ValueError(f"right-hand side must have shape (n,) or (n, m) "
                              f"with n={self._n}, got {b.shape}")
@@ -495,7 +498,7 @@ class LowRankLU:
         self._R = R + r
         self._w_rows.append(self._W, R + r)
 
-    def _sync(self, base_solve=None) -> None:
+    def _sync(self, base_solve: np.ndarray | None = None) -> None:
         """Extend ``Z`` and the capacitance ``C`` to all ``R`` columns
         (``base_solve``: ``A0^{-1}`` of the new columns, when known)."""
         k, R = self._nz, self._R

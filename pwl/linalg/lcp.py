@@ -75,9 +75,11 @@ scalings up to a rescaling of z), and accepts a pivot element when it exceeds
 """
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 from scipy.linalg import blas, lapack
 
 from pwl.tolerances import DEFAULT, LCP_PIVOT_RTOL, LCP_REROOT_RCOND, LCP_SCREEN_TOL, LCP_SINGULAR_RCOND, LCP_TOL
@@ -140,7 +142,7 @@ class LCPResult:
     solved: bool
     method: str
     pivots: int
-    history: tuple
+    history: tuple[int, ...]
     reason: str
 
 
@@ -150,7 +152,7 @@ class _Attempt:
 
     z: np.ndarray | None
     basis: np.ndarray
-    history: tuple
+    history: tuple[int, ...]
     reason: str
 
 
@@ -158,12 +160,12 @@ class _Attempt:
 # Scales and the solution test
 # ----------------------------------------------------------------------------
 
-def _q_scale(q):
+def _q_scale(q: np.ndarray) -> float:
     """``max(1, max|q|)`` for q of shape (k,)."""
     return max(1.0, float(np.max(np.abs(q), initial=0.0)))
 
 
-def _scaled(q, M, Z):
+def _scaled(q: np.ndarray, M: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Scaled z and w of candidate solutions.
 
     Parameters
@@ -185,17 +187,17 @@ def _scaled(q, M, Z):
         return Z / s_z[:, None], W / _q_scale(q)
 
 
-def _minmap(q, M, Z):
+def _minmap(q: np.ndarray, M: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """Scaled min-map residual ``min(z / s_z, w / s_q)``, shape (n, k)."""
     return np.minimum(*_scaled(q, M, Z))
 
 
-def _feasible_rows(q, M, Z, tol):
+def _feasible_rows(q: np.ndarray, M: np.ndarray, Z: np.ndarray, tol: float) -> np.ndarray:
     """Bool (n,): which rows of Z (n, k) solve the LCP to tolerance ``tol``."""
     return np.all(np.abs(_minmap(q, M, Z)) <= tol, axis=1)
 
 
-def is_solution(q, M, z, tol=LCP_TOL):
+def is_solution(q: npt.ArrayLike, M: npt.ArrayLike, z: npt.ArrayLike, tol: float = LCP_TOL) -> bool:
     """Check feasibility and complementarity of ``z``.
 
     Parameters
@@ -223,7 +225,7 @@ def is_solution(q, M, z, tol=LCP_TOL):
 # Input checks and results
 # ----------------------------------------------------------------------------
 
-def _as_problem(q, M):
+def _as_problem(q: npt.ArrayLike, M: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Float64 copies of q (k,) and M (k, k); ValueError if they are bad."""
     q = np.array(q, dtype=float).reshape(-1)
     M = np.array(M, dtype=float)
@@ -237,7 +239,7 @@ def _as_problem(q, M):
     return q, M
 
 
-def _as_start(start, k):
+def _as_start(start: npt.ArrayLike | None, k: int) -> np.ndarray:
     """Return the start basis as a bool array (k,) (default all False)."""
     if start is None:
         return np.zeros(k, dtype=bool)
@@ -247,10 +249,12 @@ def _as_start(start, k):
     return start.copy()
 
 
-def _result(q, M, attempt, method, solved, reason):
+def _result(q: np.ndarray, M: np.ndarray, attempt: _Attempt, method: str, solved: bool,
+            reason: str) -> LCPResult:
     """Build an :class:`LCPResult` from a private attempt."""
     k = q.size
     z = attempt.z if solved else np.zeros(k)
+    assert z is not None  # a solved attempt carries its z
     return LCPResult(z=z, w=q + M @ z, basis=attempt.basis.copy(),
                      solved=solved, method=method,
                      pivots=len(attempt.history),
@@ -261,7 +265,7 @@ def _result(q, M, attempt, method, solved, reason):
 # Complementary basic solutions and principal pivoting
 # ----------------------------------------------------------------------------
 
-def _complementary_solution(q, M, basis):
+def _complementary_solution(q: np.ndarray, M: np.ndarray, basis: np.ndarray) -> np.ndarray | None:
     """Complementary basic solution of a basis, or None if M_BB is singular.
 
     Parameters
@@ -291,7 +295,8 @@ def _complementary_solution(q, M, basis):
     return z
 
 
-def _least_violation(q, M, z, basis, tol):
+def _least_violation(q: np.ndarray, M: np.ndarray, z: np.ndarray, basis: np.ndarray,
+                     tol: float) -> tuple[int, bool]:
     """Least index whose status is inconsistent, or -1 if none; and whether
     ``z`` solves the LCP to ``tol`` (:func:`_feasible_rows`, from the same
     scaled z and w).
@@ -309,7 +314,7 @@ def _least_violation(q, M, z, basis, tol):
 _BRIEF = 8  # basis members a failure reason names before it abbreviates
 
 
-def _brief(basis):
+def _brief(basis: np.ndarray) -> str:
     """``basis`` as the text of a failure reason: its members, or, for a
     basis of more than ``_BRIEF`` members, the first ones and the count, so
     that a reason stays one readable line at any problem size."""
@@ -320,7 +325,8 @@ def _brief(basis):
     return f"({head}, ... {len(members)} indices in all)"
 
 
-def _principal_pivoting(q, M, start, tol, max_pivots):
+def _principal_pivoting(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float,
+                        max_pivots: int) -> _Attempt:
     """Murty's least-index single principal pivoting from ``start``.
 
     Returns
@@ -329,7 +335,8 @@ def _principal_pivoting(q, M, start, tol, max_pivots):
         ``z`` is the verified solution, or None with the reason.
     """
     basis = start.copy()
-    seen, history = set(), []
+    seen: set[bytes] = set()
+    history: list[int] = []
     while True:
         key = basis.tobytes()
         if key in seen:
@@ -354,7 +361,7 @@ def _principal_pivoting(q, M, start, tol, max_pivots):
 # Lemke's method
 # ----------------------------------------------------------------------------
 
-def _pivot(T, row, col):
+def _pivot(T: np.ndarray, row: int, col: int) -> None:
     """Gauss-Jordan pivot of tableau T (k, n), C-contiguous, on entry (row, col), in place.
 
     The rank-one elimination is one BLAS ``dger`` on ``T.T`` (Fortran
@@ -368,7 +375,7 @@ def _pivot(T, row, col):
         T[...] = out.T
 
 
-def _lex_min_row(R, rows, tol):
+def _lex_min_row(R: np.ndarray, rows: np.ndarray, tol: float) -> int:
     """Entry of ``rows`` whose row of R (len(rows), n) is lexicographically
     least.
 
@@ -384,7 +391,7 @@ def _lex_min_row(R, rows, tol):
     return int(rows[keep[0]])
 
 
-def _lemke_ratio_row(T, col, basic, tol):
+def _lemke_ratio_row(T: np.ndarray, col: int, basic: np.ndarray, tol: float) -> int:
     """Leaving row for entering column ``col``, or -1 on a ray.
 
     Lexicographic minimum ratio test on ``[rhs, B^{-1}]``; a row holding
@@ -407,7 +414,8 @@ def _lemke_ratio_row(T, col, basic, tol):
     return _lex_min_row(R, tied, tol)
 
 
-def _lemke_tableau(qn, Mn, tol, max_pivots):
+def _lemke_tableau(qn: np.ndarray, Mn: np.ndarray, tol: float,
+                   max_pivots: int) -> tuple[np.ndarray | None, list[int], str]:
     """Run Lemke on the tableau ``[I, -M, -e, q]``.
 
     Returns
@@ -421,7 +429,8 @@ def _lemke_tableau(qn, Mn, tol, max_pivots):
     k = qn.size
     T = np.hstack([np.eye(k), -Mn, -np.ones((k, 1)), qn[:, None]])
     basic = np.arange(k)
-    entering, history = 2 * k, []
+    entering = 2 * k
+    history: list[int] = []
     rows = np.arange(k)
     row = _lex_min_row(np.column_stack([T[:, -1], T[:, :k]]), rows, tol)
     for _ in range(max_pivots):
@@ -439,7 +448,7 @@ def _lemke_tableau(qn, Mn, tol, max_pivots):
     return None, history, f"pivot limit ({max_pivots})"
 
 
-def _lemke(q, M, tol, max_pivots):
+def _lemke(q: np.ndarray, M: np.ndarray, tol: float, max_pivots: int) -> _Attempt:
     """Lemke's method; the final basis is re-solved on the original data.
 
     Returns
@@ -503,14 +512,14 @@ class _Front:
     cols: np.ndarray
     broken: np.ndarray
 
-    def split(self):
+    def split(self) -> list[_Front]:
         """The two halves of the frontier (by node)."""
         h = self.members.shape[0] // 2
         return [_Front(self.members[s], self.qbar[s], self.cols[s],
                        self.broken[s]) for s in (slice(0, h), slice(h, None))]
 
 
-def _ppt_step(front, p):
+def _ppt_step(front: _Front, p: int) -> _Front:
     """Decide index p for every node: keep its membership, or flip it by one
     principal pivot on p (the same update whether p enters or leaves)."""
     c = front.cols[:, :, 0]
@@ -532,7 +541,8 @@ def _ppt_step(front, p):
                   np.concatenate([front.broken, front.broken | ~ok]))
 
 
-def _rooted_tableau(qn, Mn, trial, p):
+def _rooted_tableau(qn: np.ndarray, Mn: np.ndarray, trial: np.ndarray,
+                    p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Principal pivot transforms computed directly for a batch of bases.
 
     With ``D = diag(basis)`` the basic columns of ``[I, -M]`` form
@@ -569,7 +579,7 @@ def _rooted_tableau(qn, Mn, trial, p):
     return good, Binv @ qn, -(Binv @ N)
 
 
-def _reroot(qn, Mn, front, p):
+def _reroot(qn: np.ndarray, Mn: np.ndarray, front: _Front, p: int) -> _Front:
     """Give broken nodes at depth p fresh tableaux computed from (q, M).
 
     A broken node keeps its decided indices (< p); its undecided ones are
@@ -595,7 +605,7 @@ def _reroot(qn, Mn, front, p):
     return _Front(members, qbar, cols, broken)
 
 
-def _tree_leaves(qn, Mn, front, p):
+def _tree_leaves(qn: np.ndarray, Mn: np.ndarray, front: _Front, p: int) -> Iterator[_Front]:
     """Yield the leaf frontiers (all indices decided) below ``front``."""
     n, k = front.members.shape
     if p == k:
@@ -610,7 +620,7 @@ def _tree_leaves(qn, Mn, front, p):
         yield from _tree_leaves(qn, Mn, child, p + 1)
 
 
-def _screen(leaves, tol, z_unit):
+def _screen(leaves: _Front, tol: float, z_unit: float) -> np.ndarray:
     """Bool (n,): leaves worth re-solving (broken, or q_bar nearly >= 0).
 
     ``q_bar`` belongs to the normalised problem ``(q / s_q, M / max|M|)``,
@@ -627,7 +637,7 @@ def _screen(leaves, tol, z_unit):
     return leaves.broken | near
 
 
-def _chunk_candidates(q, M, idx):
+def _chunk_candidates(q: np.ndarray, M: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Complementary basic solutions of a batch of bases of one size.
 
     Parameters
@@ -664,7 +674,7 @@ def _chunk_candidates(q, M, idx):
     return Z
 
 
-def _verify(q, M, members, tol):
+def _verify(q: np.ndarray, M: np.ndarray, members: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Re-solve candidate bases directly and keep the exact solutions.
 
     Parameters
@@ -691,7 +701,7 @@ def _verify(q, M, members, tol):
     return np.concatenate(keep_m), np.concatenate(keep_z)
 
 
-def _feasible_bases(q, M, tol):
+def _feasible_bases(q: np.ndarray, M: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Every feasible complementary basis, in order.
 
     Returns
@@ -717,7 +727,7 @@ def _feasible_bases(q, M, tol):
     return members[order], Z[order]
 
 
-def _lex_code(members):
+def _lex_code(members: np.ndarray) -> np.ndarray:
     """Integer code (n,) with index 0 as the most significant bit.
 
     Among bases of equal size, a lexicographically smaller tuple of sorted
@@ -729,7 +739,7 @@ def _lex_code(members):
     return members.astype(np.int64) @ weights
 
 
-def all_solutions(q, M, tol=LCP_TOL):
+def all_solutions(q: npt.ArrayLike, M: npt.ArrayLike, tol: float = LCP_TOL) -> list[LCPResult]:
     """Every complementary basis solution, by enumeration of 2^k bases.
 
     Meant for tests and small problems (k <= 12 is quick).
@@ -765,8 +775,9 @@ def all_solutions(q, M, tol=LCP_TOL):
 # Driver
 # ----------------------------------------------------------------------------
 
-def solve_lcp(q, M, start=None, *, tol=LCP_TOL, max_pivots=DEFAULT.max_pivots,
-              enumerate_max=20, restarts=()):
+def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = None, *, tol: float = LCP_TOL,
+              max_pivots: int = DEFAULT.max_pivots, enumerate_max: int = 20,
+              restarts: Sequence[npt.ArrayLike] = ()) -> LCPResult:
     """Solve ``z >= 0, w = q + M z >= 0, z^T w = 0``.
 
     Parameters
@@ -832,7 +843,8 @@ def solve_lcp(q, M, start=None, *, tol=LCP_TOL, max_pivots=DEFAULT.max_pivots,
                                + ", ".join(reasons))
 
 
-def _enumeration_stage(q, M, start, tol, enumerate_max, earlier, history):
+def _enumeration_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, enumerate_max: int,
+                       earlier: str, history: Sequence[int]) -> LCPResult:
     """Last stage of :func:`solve_lcp`: enumerate, or give up if k is large."""
     k = q.size
     failed = _Attempt(None, start, tuple(history), "")

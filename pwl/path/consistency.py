@@ -47,11 +47,12 @@ non-zero Ms at t = 100.5.  pwl does not force the contacts to stick.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from pwl.linalg.lcp import solve_lcp
+from pwl.linalg.lcp import LCPResult, solve_lcp
 from pwl.path.events import Forces
 from pwl.path.rates import RateSolver
 from pwl.system.contacts import OPEN, SLIP, STICK, touching
@@ -70,6 +71,13 @@ MAX_ASSIGNMENTS = 300  # normal assignments tried per event at most (2^8 = 256 f
 #: 10^4 disks k = 860: about a second); in a 6400-disk cycle no event that was
 #: solved needed more than 18 assignments, and the one that was not tried 232.
 MAX_LCP_FAILURES = 32
+
+#: The triggers of an event: ``(contact, kind)`` (:attr:`pwl.path.events.Event.triggers`).
+Triggers = Sequence[tuple[int, str]]
+#: The warm start of a consistency step (:func:`_try`): ``{"sliding": {(contact, branch), ...}}``.
+Warm = dict[str, set[tuple[int, float]]]
+#: An accepted assignment's ``(status, sgn, velocities or None)`` (:func:`_try`).
+Found = tuple[np.ndarray, np.ndarray, np.ndarray | None]
 
 
 @dataclass(frozen=True)
@@ -118,14 +126,14 @@ class Resolution:
     critical: np.ndarray
     reason: str = ""
     assignments: int = 0
-    apex: np.ndarray = None
+    apex: np.ndarray | None = None
     flips: int = 0
     n_local: int = 0
     velocities: np.ndarray | None = None
 
 
 def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
-                  triggers, tol: Tolerances):
+                  triggers: Triggers, tol: Tolerances) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Friction-critical contacts with their branch, and apex contacts.
 
     Returns
@@ -134,7 +142,7 @@ def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
     """
     crit = tol.critical * model.force_scale
     closed = status != OPEN
-    kinds = {}
+    kinds: dict[int, set[str]] = {}
     for a, kind in triggers:
         kinds.setdefault(a, set()).add(kind)
     trig_open = np.array([a for a, k in kinds.items() if "open" in k or "close" in k], dtype=int)
@@ -151,7 +159,7 @@ def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
     return fric, branch, np.flatnonzero(apex)
 
 
-def _assignments(apex: np.ndarray, natural: np.ndarray):
+def _assignments(apex: np.ndarray, natural: np.ndarray) -> Iterator[np.ndarray]:
     """Closed/open assignments of the apex contacts, by Hamming distance."""
     n = apex.size
     reach = n if n <= MAX_APEX_ENUMERATION else 2
@@ -162,7 +170,7 @@ def _assignments(apex: np.ndarray, natural: np.ndarray):
             yield closed
 
 
-def _search(apex: np.ndarray, natural: np.ndarray, feedback: dict):
+def _search(apex: np.ndarray, natural: np.ndarray, feedback: dict[str, np.ndarray | None]) -> Iterator[np.ndarray]:
     """Normal assignments to try: all of them by Hamming distance from the
     natural guess (:func:`_assignments`) up to ``MAX_APEX_ENUMERATION`` apex
     contacts; beyond, flips of the inconsistent ones first (:func:`_flips`),
@@ -184,8 +192,9 @@ def _search(apex: np.ndarray, natural: np.ndarray, feedback: dict):
     yield from _assignments(apex, natural)
 
 
-def _flips(natural: np.ndarray, feedback: dict):
-    closed, seen, single = natural.copy(), set(), False
+def _flips(natural: np.ndarray, feedback: dict[str, np.ndarray | None]) -> Iterator[np.ndarray]:
+    closed, single = natural.copy(), False
+    seen: set[bytes] = set()
     for _ in range(MAX_APEX_FLIPS):
         if closed.tobytes() in seen:
             if single:
@@ -202,7 +211,8 @@ def _flips(natural: np.ndarray, feedback: dict):
         closed[flip] = ~closed[flip]
 
 
-def _variables(model, fric, branch, apex, apex_closed, effective):
+def _variables(model: Model, fric: np.ndarray, branch: np.ndarray, apex: np.ndarray, apex_closed: np.ndarray,
+               effective: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ap = apex[apex_closed & model.frictional[apex] & effective[apex]]
     a = np.concatenate([fric, ap, ap]).astype(int)
     s = np.concatenate([branch, np.ones(ap.size), -np.ones(ap.size)])
@@ -245,7 +255,7 @@ def _decide_local(step: _Step, v: np.ndarray, vn: np.ndarray, apex_closed: np.nd
     return ac
 
 
-def _warm_start(warm: dict | None, a: np.ndarray, s: np.ndarray) -> list:
+def _warm_start(warm: Warm | None, a: np.ndarray, s: np.ndarray) -> list[np.ndarray]:
     """The sliding set of the last solved friction LCP of this event, on the variables (a, s).
 
     ``warm`` (kept by :func:`resolve`, set by :func:`_try`) maps each sliding
@@ -258,7 +268,8 @@ def _warm_start(warm: dict | None, a: np.ndarray, s: np.ndarray) -> list:
     return [np.array([(c, b) in slid for c, b in zip(a.tolist(), s.tolist())], dtype=bool)]
 
 
-def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndarray, warm: dict | None):
+def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndarray,
+         warm: Warm | None) -> tuple[Found | None, LCPResult, np.ndarray | None]:
     """Solve the friction LCP for one normal assignment; None if inconsistent.
 
     ``fric``, ``branch``: the critical friction variables that stay in the
@@ -321,7 +332,8 @@ def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndar
     return (new_status, new_sgn, v if fresh else None), res, None
 
 
-def _run_into(model, rs, v, carried, apex, pushed, vscale) -> np.ndarray:
+def _run_into(model: Model, rs: RateSolver, v: np.ndarray, carried: np.ndarray, apex: np.ndarray,
+              pushed: np.ndarray, vscale: float) -> np.ndarray:
     """Which of the closed carried apex contacts ``pushed`` (shape of apex) the
     rattler, carried by the other carried contacts, runs into.
 
@@ -345,7 +357,7 @@ def _run_into(model, rs, v, carried, apex, pushed, vscale) -> np.ndarray:
 
 
 def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np.ndarray,
-            triggers, direction: float, tol: Tolerances) -> Resolution:
+            triggers: Triggers, direction: float, tol: Tolerances) -> Resolution:
     """Make the statuses of all critical contacts consistent (see module doc).
 
     The assignments come from :func:`_search`.  One whose friction LCP
@@ -383,7 +395,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
                       step.tried, apex, 0, int(step.local.sum()))
 
 
-def _natural(apex: np.ndarray, closed_now: np.ndarray, triggers) -> np.ndarray:
+def _natural(apex: np.ndarray, closed_now: np.ndarray, triggers: Triggers) -> np.ndarray:
     """The natural guess of the apex contacts: as they are, but a trigger's open or close done."""
     natural = closed_now.copy()
     trig = dict(triggers)
@@ -417,9 +429,10 @@ class _Step:
     tried: int = 0
     failed_lcps: int = 0  # friction LCPs failed in a row
     reason: str = "no consistent normal assignment"
-    bad_of: dict = field(default_factory=dict)
+    bad_of: dict[bytes, np.ndarray | None] = field(default_factory=dict)
 
-    def attempt(self, coupled: np.ndarray, warm: dict):
+    def attempt(self, coupled: np.ndarray,
+                warm: Warm) -> tuple[Resolution | None, LCPResult | None, np.ndarray | None]:
         """Try one assignment of the coupled apex contacts (``warm``: :func:`_try`).
 
         Returns (Resolution or None, LCPResult or None, bad): bad marks the
@@ -438,20 +451,24 @@ class _Step:
         self.reason = why or self.reason
         if found is None:
             return None, res, bad
+        assert res is not None  # an accepted assignment had its friction LCP solved (_try)
         method = res.method if (self.fric.size or self.apex.size) else "trivial"
         flips = int((coupled != self.natural[~self.local]).sum())
         return (Resolution(found[0], found[1], True, method, self.pivots, self.critical, "", self.tried,
                            self.apex, flips, int(self.local.sum()), found[2]), res, bad)
 
 
-def _search_pass(step: _Step):
+def _search_pass(step: _Step) -> tuple[Resolution | None, list[np.ndarray], set[tuple[int, float]] | None]:
     """The assignments of :func:`_search`, each tried once, warm-started from
     the last solved sliding set (:func:`_try`).
 
     Returns (Resolution or None, the assignments whose friction LCP failed
     with nothing to restart from, the event's first solved sliding set or None).
     """
-    feedback, warm, cold, first = {}, {}, [], None
+    feedback: dict[str, np.ndarray | None] = {}
+    warm: Warm = {}
+    cold: list[np.ndarray] = []
+    first: set[tuple[int, float]] | None = None
     coupled_apex, many = step.apex[~step.local], int((~step.local).sum()) > MAX_APEX_ENUMERATION
     for coupled in itertools.islice(_search(coupled_apex, step.natural[~step.local], feedback), MAX_ASSIGNMENTS):
         key = coupled.tobytes()
@@ -472,7 +489,7 @@ def _search_pass(step: _Step):
     return None, cold, first
 
 
-def _retry_cold(step: _Step, cold: list, first: set):
+def _retry_cold(step: _Step, cold: list[np.ndarray], first: set[tuple[int, float]]) -> Resolution | None:
     """The first ``MAX_LCP_FAILURES`` cold failures again, from the sliding
     set ``first`` (:func:`resolve` says why); a Resolution or None."""
     for coupled in cold[:MAX_LCP_FAILURES]:
@@ -482,7 +499,8 @@ def _retry_cold(step: _Step, cold: list, first: set):
     return None
 
 
-def _try_assignment(step: _Step, apex_closed: np.ndarray, warm: dict):
+def _try_assignment(step: _Step, apex_closed: np.ndarray,
+                    warm: Warm) -> tuple[Found | None, LCPResult | None, str, np.ndarray | None]:
     """One normal assignment: decouple dynamic rattlers, then the friction LCP (``warm``: :func:`_try`)."""
     rs = step.rs
     lost = (step.status != OPEN) & ~rs.effective

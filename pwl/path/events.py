@@ -74,7 +74,7 @@ def _roots(value: np.ndarray, rate: np.ndarray, floor: np.ndarray, allowed: np.n
 
 
 def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
-                    tol: Tolerances) -> dict:
+                    tol: Tolerances) -> dict[str, np.ndarray]:
     """Steps to each candidate status change, a dict ``kind -> (M,) array``."""
     stick = (status == STICK) & model.frictional
     closed = status != OPEN
@@ -105,14 +105,14 @@ class Event:
 
     step: float
     turning: bool
-    triggers: tuple
+    triggers: tuple[tuple[int, str], ...]
 
 
-def next_event(steps: dict, remaining: float, tol: Tolerances, pressure: float) -> Event:
+def next_event(steps: dict[str, np.ndarray], remaining: float, tol: Tolerances, pressure: float) -> Event:
     """The smallest candidate step, with ties, capped by the turning point."""
     best = min([remaining] + [float(v.min()) for v in steps.values() if v.size])
     tie = tol.event_tie * pressure
-    triggers = []
+    triggers: list[tuple[int, str]] = []
     for kind in KINDS:
         for a in np.flatnonzero(steps[kind] <= best + tie):
             triggers.append((int(a), kind))

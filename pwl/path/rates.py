@@ -39,20 +39,27 @@ with the last few carry maps (:class:`Carry`, built once per carried set).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.linalg import blas, lapack
 from scipy.optimize import nnls
 
 from pwl.errors import DegeneracyWarning
-from pwl.linalg.factor import LowRankLU
+from pwl.linalg.factor import LowRankLU, Mode
 from pwl.system.contacts import OPEN, SLIP, STICK
 from pwl.system.model import Model
 from pwl.tolerances import CAPACITANCE_CONDITION, DEFAULT, LSTSQ_RCOND, SCREEN_MARGIN
 
 __all__ = ["Carry", "Rates", "RateSolver", "carry", "clusters"]
+
+#: ``block(rows_a, rows_s, cols_a, cols_s) -> (q_rows, B)`` of :meth:`_LcpCache.take`.
+_Block = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: ``(row position, column, value)`` of the nonzeros of some rows (:func:`_row_entries`).
+_Entries = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -78,7 +85,7 @@ class Rates:
     direction: float
 
 
-def _columns(A: sp.csc_matrix, a) -> np.ndarray:
+def _columns(A: sp.csc_matrix, a: Sequence[int] | np.ndarray) -> np.ndarray:
     """Columns ``a`` of a CSC matrix as a dense Fortran array, shape (n, len(a)).
 
     The same numbers as ``A[:, a].toarray()`` without scipy's sparse
@@ -91,7 +98,7 @@ def _columns(A: sp.csc_matrix, a) -> np.ndarray:
     return out
 
 
-def _regular_lu(M: np.ndarray, pivot: float):
+def _regular_lu(M: np.ndarray, pivot: float) -> tuple[np.ndarray, np.ndarray] | None:
     """LAPACK's ``(lu, piv)`` of ``M`` when ``1 / cond_2(M) >= pivot`` is
     beyond doubt, else None ("not decided here": the caller computes
     ``cond`` by an SVD, as before).
@@ -131,7 +138,7 @@ class _CsrRows:
     longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,).
     """
 
-    def __init__(self, T: sp.csr_matrix):
+    def __init__(self, T: sp.csr_matrix) -> None:
         count = np.diff(T.indptr)
         width = int(count.max(initial=0))
         self.count = count
@@ -173,7 +180,7 @@ class _SolveBlock:
     an update of ``H_e`` carries those and drops the rest.
     """
 
-    def __init__(self, n: int):
+    def __init__(self, n: int) -> None:
         self.n = n
         self.clear()
 
@@ -182,7 +189,7 @@ class _SolveBlock:
         self.col: dict[int, int] = {}
         self.used: set[int] = set()
 
-    def columns(self, a: list, solve) -> list:
+    def columns(self, a: list[int], solve: Callable[[list[int]], np.ndarray]) -> list[int]:
         """Column indices of the contacts ``a``; ``solve(missing)`` gives the
         solves not cached yet, shape (n, len(missing))."""
         missing = [b for b in dict.fromkeys(a) if b not in self.col]
@@ -197,11 +204,11 @@ class _SolveBlock:
         self.used.update(a)
         return [self.col[b] for b in a]
 
-    def used_keys(self) -> list:
+    def used_keys(self) -> list[int]:
         """The cached contacts used since the last :meth:`keep`, in column order."""
         return [b for b in self.col if b in self.used]
 
-    def keep(self, keys: list) -> np.ndarray:
+    def keep(self, keys: list[int]) -> np.ndarray:
         """Keep only ``keys`` (cached contacts, in column order) and return
         their solves, the block's leading columns, a Fortran-contiguous view
         to update in place (the block is compacted, in place, only when some
@@ -234,15 +241,15 @@ class _LcpCache:
 
     MAX_VARIABLES = 2048
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.clear()
 
     def clear(self) -> None:
-        self.index: dict[tuple, int] = {}
+        self.index: dict[tuple[int, float], int] = {}
         self.a, self.s = np.zeros(0, dtype=int), np.zeros(0)
         self.q, self.M = np.zeros(0), np.zeros((0, 0))
 
-    def take(self, a: np.ndarray, s: np.ndarray, block) -> list:
+    def take(self, a: np.ndarray, s: np.ndarray, block: _Block) -> list[int]:
         """Positions of the variables (a, s), the new ones computed with
         ``block(rows_a, rows_s, cols_a, cols_s) -> (q_rows, B)``."""
         pairs = list(zip(a.tolist(), s.tolist()))
@@ -254,7 +261,7 @@ class _LcpCache:
             self._extend(new, block)
         return [self.index[p] for p in pairs]
 
-    def _extend(self, new: list, block) -> None:
+    def _extend(self, new: list[tuple[int, float]], block: _Block) -> None:
         n0, n1 = len(self.index), len(self.index) + len(new)
         na = np.array([p[0] for p in new], dtype=int)
         ns = np.array([p[1] for p in new], dtype=float)
@@ -277,24 +284,24 @@ class _LcpCache:
 class RateSolver:
     """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
 
-    def __init__(self, model: Model, status: np.ndarray, *, mode: str = "woodbury",
+    def __init__(self, model: Model, status: np.ndarray, *, mode: Mode = "woodbury",
                  max_rank: int = DEFAULT.refactor_rank, max_condition: float = DEFAULT.refactor_condition,
-                 pivot: float = DEFAULT.pivot):
+                 pivot: float = DEFAULT.pivot) -> None:
         self.model = model
         self.mode = mode
         self.pivot = pivot
-        self.where = (-1, float("nan"))  # (event, load) for warnings, set by the solver
+        self.where: tuple[int, float] = (-1, float("nan"))  # (event, load) for warnings, set by the solver
         self._closed = status != OPEN
         self._effective, pinned, self.rattler = model.structure(self._closed)
         self._pins = set(pinned.tolist())
         self.lu = LowRankLU(model.elastic_stiffness(self._closed), mode=mode, max_rank=max_rank,
                             max_condition=max_condition)
-        self._ve = None
+        self._ve: np.ndarray | None = None
         self._z = _SolveBlock(model.dofs.n_dof)
         self._lcp = _LcpCache()
         self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
-        self._carried = None  # (key, result) of the last carry
-        self._carry_ops: dict[tuple, Carry] = {}  # the last few carry maps, oldest first
+        self._carried: tuple[tuple[bytes, bytes, bytes], np.ndarray] | None = None  # (key, result) of the last carry
+        self._carry_ops: dict[tuple[bytes, bytes], Carry] = {}  # the last few carry maps, oldest first
 
     # -- H_e updates ---------------------------------------------------------
     @property
@@ -302,7 +309,7 @@ class RateSolver:
         """Contacts that are closed in H_e (closed and not touching a dynamic rattler)."""
         return self._effective
 
-    def set_closed(self, contacts, closed) -> None:
+    def set_closed(self, contacts: npt.ArrayLike, closed: bool | np.ndarray) -> None:
         """Open or close contacts: rank-2 updates of H_e per contact, plus pin changes."""
         new = self._closed.copy()
         new[np.asarray(contacts, dtype=int)] = closed
@@ -310,7 +317,8 @@ class RateSolver:
             return
         m = self.model
         effective, pinned, rattler = m.structure(new)
-        cols_u, cols_w = [], []
+        cols_u: list[np.ndarray] = []
+        cols_w: list[np.ndarray] = []
         change = np.flatnonzero(effective != self._effective)
         if change.size:  # columns (cn_a, ct_a) per contact, weighted by +-(kn_a, kt_a)
             sign = np.where(effective[change], 1.0, -1.0)
@@ -322,11 +330,11 @@ class RateSolver:
             cols_u.append(U)
             cols_w.append(W)
         pins = set(pinned.tolist())
-        for dof, sign in [(d, 1.0) for d in pins - self._pins] + [(d, -1.0) for d in self._pins - pins]:
+        for dof, pin_sign in [(d, 1.0) for d in pins - self._pins] + [(d, -1.0) for d in self._pins - pins]:
             e = np.zeros((m.dofs.n_dof, 1))
             e[dof] = 1.0
             cols_u.append(e)
-            cols_w.append(sign * m.pin_stiffness * e)
+            cols_w.append(pin_sign * m.pin_stiffness * e)
         self._closed, self._effective, self._pins, self.rattler = new, effective, pins, rattler
         if cols_u:
             self._lcp.clear()
@@ -381,12 +389,12 @@ class RateSolver:
         col = self._z.columns([a], self._solve_ct)[0]
         return self._z.block[:, col]
 
-    def zs(self, a: np.ndarray) -> np.ndarray:
+    def zs(self, a: np.ndarray) -> list[int]:
         """Column indices of the solves ``z_b``, b in ``a``, in ``self._z.block``
         (the missing ones solved together, in one multi-column solve)."""
         return self._z.columns(a.tolist(), self._solve_ct)
 
-    def _solve_ct(self, a: list) -> np.ndarray:
+    def _solve_ct(self, a: list[int]) -> np.ndarray:
         return self.lu.solve(_columns(self.model.ct, a))
 
     # -- slip variables --------------------------------------------------------
@@ -398,7 +406,7 @@ class RateSolver:
         n, t = (m.cnT @ x)[a], (m.ctT @ x)[a]
         return n * (ratio if x.ndim == 1 else ratio[:, None]) + t * (s if x.ndim == 1 else s[:, None])
 
-    def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float):
+    def lcp_data(self, a: np.ndarray, s: np.ndarray, direction: float) -> tuple[np.ndarray, np.ndarray]:
         """``q`` (k,) and ``M`` (k, k) of the friction LCP for variables (a, s).
 
         Taken from the LCP cache (:class:`_LcpCache`), which computes only
@@ -415,7 +423,8 @@ class RateSolver:
         take = self._lcp.take(a, s, self._lcp_block)
         return direction * self._lcp.q[take], self._lcp.M[np.ix_(take, take)]
 
-    def _lcp_block(self, ra: np.ndarray, rs: np.ndarray, ca: np.ndarray, cs: np.ndarray):
+    def _lcp_block(self, ra: np.ndarray, rs: np.ndarray, ca: np.ndarray,
+                   cs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``q`` of the row variables (direction +1) and ``(P_r . z_c) s_c Kt_c``,
         shape (len(ra), len(ca)), the part of ``M`` off its identity, from
         the rows ``ra`` only."""
@@ -423,7 +432,7 @@ class RateSolver:
         dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(ra), self._rows_t.nonzero_cols(ra)]))
         G = np.empty((ca.size + 1, dofs.size))  # row j: z_{ca_j} at dofs; last row: ve
         cols = self.zs(ca)
-        G[:-1] = self._z.block[np.ix_(dofs, cols)].T
+        G[:-1] = self._z.block[np.ix_(dofs, cols)].T  # type: ignore[arg-type]  # (numpy's stub: arrays only)
         G[-1] = self.v_elastic()[dofs]
         nT = self._rows_n.product_t(ra, G, dofs)
         tT = self._rows_t.product_t(ra, G, dofs)
@@ -431,7 +440,7 @@ class RateSolver:
         q = -(nT[-1] * ratio + tT[-1] * rs)
         return q, (nT[:-1].T * ratio[:, None] + tT[:-1].T * rs[:, None]) * (cs * m.kt[ca])[None, :]
 
-    def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float):
+    def velocities(self, a: np.ndarray, s: np.ndarray, xi: np.ndarray, direction: float) -> np.ndarray:
         """``v`` for slip rates ``xi`` of variables (a, s)."""
         return self._plus_slip(direction * self.v_elastic(), a, s, xi)  # (a new array)
 
@@ -623,7 +632,7 @@ class Carry:
     carried : ndarray of bool, shape (M,)
     """
 
-    def __init__(self, model: Model, rattler: np.ndarray, carried: np.ndarray):
+    def __init__(self, model: Model, rattler: np.ndarray, carried: np.ndarray) -> None:
         m = model
         self.cols = cols = np.flatnonzero(carried)
         if cols.size == 0:
@@ -643,7 +652,7 @@ class Carry:
         by = np.bincount(row, weights=val * (idx == d[row] + 1), minlength=cols.size)[lone]
         norm2 = bx * bx + by * by
         at = np.flatnonzero(lone)
-        parts = [(d[lone], at, bx / norm2), (d[lone] + 1, at, by / norm2)]
+        parts: list[tuple[np.ndarray, ...]] = [(d[lone], at, bx / norm2), (d[lone] + 1, at, by / norm2)]
         if not lone.all():
             parts.append(_cluster_pinv(m, disks, label, row_cluster, ~lone, self.entries))
         g_dof, g_row, g_val = (np.concatenate(p) for p in zip(*parts))
@@ -661,7 +670,7 @@ class Carry:
 
 
 def _cluster_pinv(m: Model, disks: np.ndarray, label: np.ndarray, row_cluster: np.ndarray,
-                  rest: np.ndarray, entries):
+                  rest: np.ndarray, entries: _Entries) -> tuple[np.ndarray, ...]:
     """Entries (dof, row, value) of the clusters' minimum-norm solution operators.
 
     The clusters are those of the carried rows ``rest``.  Each cluster's
@@ -720,7 +729,7 @@ def _pow2(n: np.ndarray) -> np.ndarray:
     return 1 << np.ceil(np.log2(np.maximum(n, 1))).astype(int)
 
 
-def _row_entries(T: sp.csr_matrix, rows: np.ndarray):
+def _row_entries(T: sp.csr_matrix, rows: np.ndarray) -> _Entries:
     """The nonzeros of the given rows of a CSR matrix as (row position, column, value)
     (of a CSC matrix's columns: (column position, row, value))."""
     start, count = T.indptr[rows], np.diff(T.indptr)[rows]
@@ -738,9 +747,9 @@ def clusters(n_disks: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     label = np.arange(n_disks)
     if a.size == 0:
         return label
-    parent = {}
+    parent: dict[int, int] = {}
 
-    def root(x):
+    def root(x: int) -> int:
         while parent.get(x, x) != x:
             x = parent[x]
         return x

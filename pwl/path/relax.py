@@ -41,7 +41,9 @@ ends with an error naming the event.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -118,7 +120,8 @@ class _Start:
     applied0: np.ndarray
 
 
-def _linear_system(m: Model, status, sgn, dn, dt_base, du_pin=None):
+def _linear_system(m: Model, status: np.ndarray, sgn: np.ndarray, dn: np.ndarray, dt_base: np.ndarray,
+                   du_pin: np.ndarray | None = None) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
     """A du = b for fixed statuses: forces are affine in du.
 
     Pinned dofs (dynamic rattlers, rotations without an effective closed
@@ -172,7 +175,7 @@ def _free_rotations(m: Model, stick: np.ndarray) -> np.ndarray:
     return m.free_rotations(stick)
 
 
-def _rotations_held(m: Model, st_eff, du, du_pin) -> bool:
+def _rotations_held(m: Model, st_eff: np.ndarray, du: np.ndarray, du_pin: np.ndarray) -> bool:
     """True when the free rotations of the polish (:func:`_free_rotations`)
     stayed where they were held: the pin's force ``pin (du - du_pin)`` is
     the torque the disk's sliding contacts leave unbalanced, and a solution
@@ -185,7 +188,8 @@ def _rotations_held(m: Model, st_eff, du, du_pin) -> bool:
     return bool(torque <= POLISHABLE * m.force_scale)
 
 
-def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
+def _update_statuses(m: Model, status: np.ndarray, sgn: np.ndarray, dn1: np.ndarray,
+                     dt_trial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """New statuses from trial forces (return mapping); returns (status, sgn).
 
     A contact within ``POLISHABLE`` of the mean force of a threshold keeps
@@ -217,7 +221,8 @@ def _update_statuses(m: Model, status, sgn, dn1, dt_trial):
     return new, np.where(s == 0, 1.0, s)
 
 
-def relax(m: Model, u, dt, status, sgn, dsig, direction, step) -> Jump | None:
+def relax(m: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, sgn: np.ndarray, dsig: float,
+          direction: float, step: float) -> Jump | None:
     """Jump from an unstable equilibrium to the equilibrium at ``dsig + direction*step``.
 
     The active-set iteration starts from the current statuses; if it cycles
@@ -247,7 +252,8 @@ def relax(m: Model, u, dt, status, sgn, dsig, direction, step) -> Jump | None:
     return _active_set(m, base, st, sg, du_pin=du)
 
 
-def _seated(m: Model, u, du, status, dn0, dt_base):
+def _seated(m: Model, u: np.ndarray, du: np.ndarray, status: np.ndarray, dn0: np.ndarray,
+            dt_base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Put the dynamic rattlers of the end state exactly on their carried contacts.
 
     The linear systems pin the rattlers (:func:`_linear_system`), so their
@@ -302,7 +308,8 @@ def _active_set(m: Model, base: _Start, st: np.ndarray, sg: np.ndarray, du_pin: 
     """The primal-dual active-set iteration from statuses (st, sg) (module doc, step 2)."""
     u, dn0, dt_base, f_ext = base.u, base.dn0, base.dt_base, base.f_ext
     st, sg = st.copy(), sg.copy()
-    seen, single = set(), False
+    seen: set[tuple[bytes, bytes]] = set()
+    single = False
     for it in range(1, MAX_ITERATIONS + 1):
         A, f0, st_eff = _linear_system(m, st, sg, dn0, dt_base, du_pin)
         try:
@@ -336,7 +343,8 @@ def _active_set(m: Model, base: _Start, st: np.ndarray, sg: np.ndarray, du_pin: 
     return None
 
 
-def _tresca(m: Model, dn0, dt_base, f_ext):
+def _tresca(m: Model, dn0: np.ndarray, dt_base: np.ndarray,
+            f_ext: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Statuses of the jump's end state by the convex route.
 
     With the friction bounds ``g = mu Fn`` held fixed (Tresca friction) the
@@ -360,13 +368,15 @@ def _tresca(m: Model, dn0, dt_base, f_ext):
     what the packing can hold).
     """
     free = np.ones(m.dofs.n_dof, dtype=bool)
+    du: np.ndarray | None  # None once _minimise diverges
     du = np.zeros(m.dofs.n_dof)
     f = f_ext.copy()
     if m.strain_controlled:  # the top wall is prescribed
         free[m.dofs.top] = False
         du[m.dofs.top], f[m.dofs.top] = f_ext[m.dofs.top], 0.0
     g = np.where(m.frictional, m.mu * np.maximum(-m.kn * dn0, 0.0), 0.0)
-    best, factors = (np.inf, None), {}
+    best: tuple[float, np.ndarray | None] = (np.inf, None)
+    factors: dict[str, Any] = {}  # _hessian_lu's: "key", "lu", "comp", "stick"
     for it in range(MAX_ITERATIONS):
         du = _minimise(m, dn0, dt_base, f, g, du, free, factors)
         if du is None:
@@ -402,12 +412,13 @@ def _damping(iteration: int) -> float:
 
 
 
-def _friction_force(m: Model, x, g):
+def _friction_force(m: Model, x: np.ndarray, g: np.ndarray) -> np.ndarray:
     """``h_g'(x)``: the elastic-plastic tangential spring force ``Kt x`` clipped to ``[-g, g]``."""
     return np.where(m.frictional, np.clip(m.kt * x, -g, g), 0.0)
 
 
-def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors):
+def _minimise(m: Model, dn0: np.ndarray, dt_base: np.ndarray, f: np.ndarray, g: np.ndarray, du: np.ndarray,
+              free: np.ndarray, factors: dict[str, Any]) -> np.ndarray | None:
     """Minimise Pi(du) at fixed g (see :func:`_tresca`); None if it diverges or stalls.
 
     The generalised Hessian depends only on which contacts are on their stiff
@@ -419,7 +430,7 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors):
     root is bracketed by doubling and found by regula falsi (:func:`_line_search`), without comparing
     values of Pi (their differences sink below rounding near the minimum).
     """
-    def gradient(x):
+    def gradient(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         dn, dt = dn0 + m.cnT @ x, dt_base + m.ctT @ x
         grad = m.cn @ (m.kn * np.minimum(dn, 0.0)) + m.ct @ _friction_force(m, dt, g) - f
         # the generalised Hessian takes the stiff side of contacts at a kink
@@ -448,7 +459,8 @@ def _minimise(m: Model, dn0, dt_base, f, g, du, free, factors):
     return du if np.abs(grad).max() <= POLISHABLE * m.force_scale else None
 
 
-def _hessian_lu(m: Model, comp, stick, keep, reg, factors):
+def _hessian_lu(m: Model, comp: np.ndarray, stick: np.ndarray, keep: sp.dia_matrix, reg: np.ndarray,
+                factors: dict[str, Any]) -> LowRankLU:
     """Factor of the regularised generalised Hessian for the stiff sets (comp, stick),
     kept in ``factors`` (a dict, the caller's for one Tresca route).
 
@@ -484,7 +496,8 @@ def _hessian_lu(m: Model, comp, stick, keep, reg, factors):
     return lu
 
 
-def _slope_along(m: Model, dn, dn_step, dt, dt_step, g, f_step):
+def _slope_along(m: Model, dn: np.ndarray, dn_step: np.ndarray, dt: np.ndarray, dt_step: np.ndarray, g: np.ndarray,
+                 f_step: float) -> Callable[[float], float]:
     """``t -> dPi(du + t step)/dt``: per-contact arithmetic, no sparse products."""
     def slope(t: float) -> float:
         normal = np.dot(m.kn * np.minimum(dn + t * dn_step, 0.0), dn_step)
@@ -493,7 +506,7 @@ def _slope_along(m: Model, dn, dn_step, dt, dt_step, g, f_step):
     return slope
 
 
-def _line_search(slope, t_max: float):
+def _line_search(slope: Callable[[float], float], t_max: float) -> float | None:
     """Root of the increasing piecewise-linear ``slope(t)`` on ``(0, t_max]``; None if none."""
     lo, hi, s_lo = 0.0, 1.0, slope(0.0)
     if s_lo >= 0.0:

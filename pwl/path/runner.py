@@ -9,9 +9,12 @@ run from its last checkpoint with a bit-identical log.
 """
 from __future__ import annotations
 
+import os
 import platform
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,14 +31,17 @@ from pwl.io.runlog import (
     write_json,
 )
 from pwl.path.observables import elastic_energy
-from pwl.path.solver import Context, RunOptions, State, initial_state, solve
-from pwl.system.model import build_model
+from pwl.path.solver import Context, Row, RunOptions, State, initial_state, solve
+from pwl.system.model import Model, build_model
 from pwl.system.packing import Packing
 from pwl.system.protocol import Protocol
 from pwl.tolerances import Tolerances
 from pwl.version import __version__
 
 __all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup"]
+
+#: A run directory's path, as :func:`run` and :func:`resume` take it.
+PathLike = str | os.PathLike[str]
 
 
 @dataclass(frozen=True)
@@ -55,36 +61,38 @@ class RunResult:
         The final solver state.
     """
 
-    events: list
-    pieces: list
-    summary: dict
+    events: list[Row]
+    pieces: list[Row]
+    summary: dict[str, Any]
     state: State
 
 
 class _MemorySink:
-    def __init__(self):
-        self.events_rows, self.piece_rows = [], []
+    def __init__(self) -> None:
+        self.events_rows: list[Row] = []
+        self.piece_rows: list[Row] = []
 
-    def piece(self, row):
+    def piece(self, row: Row) -> None:
         row["index"] = len(self.piece_rows)
         self.piece_rows.append(row)
 
-    def events(self, rows):
+    def events(self, rows: list[Row]) -> None:
         for r in rows:
             r["index"] = len(self.events_rows)
             self.events_rows.append(r)
 
-    def checkpoint(self, state, extra=None):
+    def checkpoint(self, state: State, extra: dict[str, Any] | None = None) -> None:
         pass
 
-    def close(self):
+    def close(self) -> None:
         pass
 
 
 class _DirSink(_MemorySink):
     """Streams rows to CSV (and keeps them if ``keep``), writes checkpoints."""
 
-    def __init__(self, outdir: Path, rows=None, keep=True, records: dict | None = None):
+    def __init__(self, outdir: Path, rows: tuple[int, int] | None = None, keep: bool = True,
+                 records: dict[str, Any] | None = None) -> None:
         super().__init__()
         self.outdir, self.keep = outdir, keep
         ev_rows, pc_rows = rows if rows else (None, None)
@@ -93,20 +101,20 @@ class _DirSink(_MemorySink):
         self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows, record=records.get("events.csv"))
         self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows, record=records.get("pieces.csv"))
 
-    def piece(self, row):
+    def piece(self, row: Row) -> None:
         row["index"] = self.pc.rows
         if self.keep:
             self.piece_rows.append(row)
         self.pc.write(row)
 
-    def events(self, rows):
+    def events(self, rows: list[Row]) -> None:
         for r in rows:
             r["index"] = self.ev.rows
             if self.keep:
                 self.events_rows.append(r)
             self.ev.write(r)
 
-    def checkpoint(self, state: State, extra=None):
+    def checkpoint(self, state: State, extra: dict[str, Any] | None = None) -> None:
         self.ev.flush()
         self.pc.flush()
         arrays = {"u": state.u, "dt": state.dt, "status": state.status, "sgn": state.sgn}
@@ -117,12 +125,12 @@ class _DirSink(_MemorySink):
                    "logs": {"events.csv": self.ev.record(), "pieces.csv": self.pc.record()}, **(extra or {})}
         save_checkpoint(self.outdir, arrays, scalars)
 
-    def close(self):
+    def close(self) -> None:
         self.ev.close()
         self.pc.close()
 
 
-def _validate(packing, protocol, options):
+def _validate(packing: object, protocol: object, options: RunOptions) -> None:
     if not isinstance(packing, Packing):
         raise PwlInputError("packing", f"expected a pwl Packing, got {type(packing).__name__}",
                             "use pwl.prepare(...) or pwl.load_packing(path)")
@@ -131,8 +139,9 @@ def _validate(packing, protocol, options):
     options.validate()
 
 
-def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOptions | None = None,
-        progress=None, keep_rows: bool = True, note=None) -> RunResult:
+def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None, options: RunOptions | None = None,
+        progress: Callable[[State], object] | None = None, keep_rows: bool = True,
+        note: Callable[[str], object] | None = None) -> RunResult:
     """Follow the exact quasi-static path of a packing along a protocol.
 
     Parameters
@@ -181,7 +190,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir=None, options: RunOption
     return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
 
 
-def _check_equilibrium(model, tol: Tolerances) -> None:
+def _check_equilibrium(model: Model, tol: Tolerances) -> None:
     """The exact path starts from an equilibrium: refuse a packing that is not in one."""
     from pwl.path.observables import equilibrium_residual
     from pwl.system.contacts import Status
@@ -193,17 +202,17 @@ def _check_equilibrium(model, tol: Tolerances) -> None:
                             "bring it to exact equilibrium first with: pwl equilibrate IN.json -o OUT.json")
 
 
-def _options_dict(options: RunOptions) -> dict:
+def _options_dict(options: RunOptions) -> dict[str, Any]:
     return {"linear_algebra": options.linear_algebra, "checkpoint_every": options.checkpoint_every,
             "control": options.control, "tolerances": dict(options.tolerances.__dict__)}
 
 
-def _damaged(outdir, exc) -> PwlInputError:
+def _damaged(outdir: PathLike, exc: BaseException) -> PwlInputError:
     return PwlInputError(str(outdir), f"run directory is damaged ({type(exc).__name__}: {exc})",
                          "start a new run")
 
 
-def run_setup(outdir: Path):
+def run_setup(outdir: Path) -> tuple[Packing, Protocol, RunOptions]:
     """``(packing, protocol, options)`` of a run directory, from its run.json."""
     from pwl.io import packing_from_dict
     if not (outdir / "run.json").exists() or not (outdir / "checkpoint.json").exists():
@@ -221,7 +230,8 @@ def run_setup(outdir: Path):
         raise _damaged(outdir, exc) from None
 
 
-def resume(outdir, progress=None, keep_rows: bool = True, note=None) -> RunResult:
+def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, keep_rows: bool = True,
+           note: Callable[[str], object] | None = None) -> RunResult:
     """Continue a run from its last checkpoint (logs truncated to it).
 
     ``progress``, ``keep_rows`` and ``note`` as in :func:`run`; kept rows are
@@ -247,7 +257,7 @@ def resume(outdir, progress=None, keep_rows: bool = True, note=None) -> RunResul
     return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
 
 
-def _check_logs(outdir: Path, records: dict) -> None:
+def _check_logs(outdir: Path, records: dict[str, Any]) -> None:
     """Refuse a resume whose logs do not match the checkpoint's records, before any file is touched."""
     for name in ("events.csv", "pieces.csv"):
         record = records.get(name)
@@ -263,7 +273,7 @@ class _Stop(Exception):
     pass
 
 
-def state_at_event(rundir, event: int) -> State:
+def state_at_event(rundir: PathLike, event: int) -> State:
     """The solver state right after event ``event`` of a run, by replaying it.
 
     The run is repeated in memory from its run.json (packing, protocol,
@@ -271,9 +281,9 @@ def state_at_event(rundir, event: int) -> State:
     the one the run had (to the arithmetic of an uninterrupted run).
     """
     packing, protocol, options = run_setup(Path(rundir))
-    found = []
+    found: list[State] = []
 
-    def stop(state):
+    def stop(state: State) -> None:
         if state.n_events == event + 1:
             found.append(state)
             raise _Stop()
@@ -286,7 +296,9 @@ def state_at_event(rundir, event: int) -> State:
                         "choose an event number from events.csv")
 
 
-def _finish(model, protocol, options, sink, state, progress, outdir, previous, note=None) -> RunResult:
+def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _MemorySink, state: State,
+            progress: Callable[[State], object] | None, outdir: PathLike | None, previous: dict[str, Any],
+            note: Callable[[str], object] | None = None) -> RunResult:
     """Run the solver from ``state``; ``previous`` holds the checkpoint's totals."""
     ctx = Context(model, protocol, options, sink)
     ctx.note = note
@@ -309,19 +321,20 @@ def _finish(model, protocol, options, sink, state, progress, outdir, previous, n
     return RunResult(events=sink.events_rows, pieces=sink.piece_rows, summary=summary, state=final)
 
 
-def _count_kinds(outdir, sink) -> dict:
+def _count_kinds(outdir: PathLike | None, sink: _MemorySink) -> dict[str, int]:
     if outdir is not None:
         from pwl.io.runlog import read_csv
         kinds_list = read_csv(Path(outdir) / "events.csv").get("kind", [])
     else:
         kinds_list = [r["kind"] for r in sink.events_rows]
-    kinds = {}
+    kinds: dict[str, int] = {}
     for k in kinds_list:
         kinds[k] = kinds.get(k, 0) + 1
     return kinds
 
 
-def _summary(ctx, s: State, e0: float, seconds: float, protocol, options, kinds) -> dict:
+def _summary(ctx: Context, s: State, e0: float, seconds: float, protocol: Protocol, options: RunOptions,
+             kinds: dict[str, int]) -> dict[str, Any]:
     m = ctx.model
     dn = m.dn0 + m.cnT @ s.u
     e1 = elastic_energy(m, dn, s.dt, s.status)

@@ -34,13 +34,17 @@ consistent and goes on.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any, TypeVar
+from typing import Protocol as _Interface
 
 import numpy as np
 
 from pwl.errors import PwlInputError, SolverError
-from pwl.path.consistency import critical_sets, resolve
-from pwl.path.events import candidate_steps, forces, next_event
+from pwl.linalg.factor import Mode
+from pwl.path.consistency import Resolution, critical_sets, resolve
+from pwl.path.events import Event, Forces, candidate_steps, forces, next_event
 from pwl.path.observables import (
     dgamma,
     elastic_energy,
@@ -52,7 +56,7 @@ from pwl.path.observables import (
     vksv,
 )
 from pwl.path.rates import Rates, RateSolver, carry
-from pwl.path.relax import relax
+from pwl.path.relax import Jump, relax
 from pwl.system.contacts import OPEN, SLIP, STICK, WALL_NAMES, Status
 from pwl.system.model import Model
 from pwl.system.protocol import Protocol
@@ -61,6 +65,10 @@ from pwl.tolerances import DEFAULT, Tolerances
 __all__ = ["State", "initial_state", "RunOptions", "Context", "solve", "MAX_STALL", "COST_KEYS"]
 
 MAX_STALL = 200
+
+#: A log row: column -> value (:data:`pwl.io.runlog.EVENT_COLUMNS`, :data:`pwl.io.runlog.PIECE_COLUMNS`).
+Row = dict[str, Any]
+_T = TypeVar("_T")
 
 #: Per-run costs in summary.json (docs/formats.md): seconds in each step of
 #: the loop, and counts of the work the status update did;
@@ -120,7 +128,7 @@ class RunOptions:
 
     Attributes
     ----------
-    linear_algebra : str
+    linear_algebra : {"woodbury", "refactor"}
         ``"woodbury"`` (default) or ``"refactor"`` (reference: refactor at
         every open/close event).
     tolerances : Tolerances
@@ -136,7 +144,7 @@ class RunOptions:
         can pass a stress peak.
     """
 
-    linear_algebra: str = "woodbury"
+    linear_algebra: Mode = "woodbury"
     tolerances: Tolerances = field(default=DEFAULT)
     checkpoint_every: int = 500
     control: str = "stress"
@@ -151,10 +159,20 @@ class RunOptions:
             raise PwlInputError("checkpoint_every", "must be >= 1")
 
 
+class Sink(_Interface):
+    """Where the loop sends its log rows and checkpoints (:mod:`pwl.path.runner`'s sinks)."""
+
+    def piece(self, row: Row) -> None: ...
+
+    def events(self, rows: list[Row]) -> None: ...
+
+    def checkpoint(self, state: State, extra: dict[str, Any] | None = None) -> None: ...
+
+
 class Context:
     """What the loop needs besides the state: model, protocol, factor, sink."""
 
-    def __init__(self, model: Model, protocol: Protocol, opts: RunOptions, sink):
+    def __init__(self, model: Model, protocol: Protocol, opts: RunOptions, sink: Sink) -> None:
         self.model, self.protocol, self.opts, self.sink = model, protocol, opts, sink
         self.tol = opts.tolerances
         self.rs: RateSolver | None = None
@@ -163,9 +181,9 @@ class Context:
         self.seconds_before = 0.0
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
-        self.note = None  # note(text) inside a long event (pwl.path.runner.run)
-        self._vksv_memo: list = []  # [(rates, status, value)], the last two
-        self._dn_memo: list = []  # [(u, dn)], the last two
+        self.note: Callable[[str], object] | None = None  # note(text) inside a long event (pwl.path.runner.run)
+        self._vksv_memo: list[tuple[Rates, np.ndarray, float]] = []  # [(rates, status, value)], the last two
+        self._dn_memo: list[tuple[np.ndarray, np.ndarray]] = []  # [(u, dn)], the last two
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
         self.arm = float(max(np.abs(model.cn.data).max(initial=0.0), np.abs(model.ct.data).max(initial=0.0)))
 
@@ -204,13 +222,13 @@ class Context:
         """The force the walls apply at a state (:meth:`pwl.system.model.Model.applied_force`)."""
         return self.model.external_force(self.stress(s))
 
-    def totals(self) -> dict:
+    def totals(self) -> dict[str, Any]:
         """Run totals a checkpoint carries so a resumed run's summary is complete."""
         return {"max_residual": self.max_residual, "failure": self.failure,
                 "seconds": self.seconds_before + time.perf_counter() - self.t0,
                 "costs": dict(self.costs)}
 
-    def timed(self, key: str, fn, *args):
+    def timed(self, key: str, fn: Callable[..., _T], *args: Any) -> _T:
         """``fn(*args)``, its wall time added to ``costs[key]``."""
         t = time.perf_counter()
         try:
@@ -230,10 +248,11 @@ class Context:
         return self.protocol.direction(min(state.segment, self.protocol.n_segments - 1))
 
     def rates(self, state: State) -> Rates:
+        assert self.rs is not None  # (refresh() sets it; solve() calls it first)
         return self.rs.rates(state.status, state.sgn, self.direction(state))
 
 
-def _snap_sliding(model: Model, dn, dt, status, sgn):
+def _snap_sliding(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray, sgn: np.ndarray) -> np.ndarray:
     """Put every sliding contact exactly on the Coulomb cone: ``Dt = sgn mu Fn / Kt``."""
     slip = status == SLIP
     out = dt.copy()
@@ -255,7 +274,7 @@ def _advance(ctx: Context, s: State, rates: Rates, step: float, target: float | 
     return s1
 
 
-def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> dict:
+def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
     m, st = ctx.model, s0.status
     dn0, dn1 = ctx.dn(s0.u), ctx.dn(s1.u)
     closed = st != OPEN
@@ -298,14 +317,15 @@ def _change_kind(old: int, new: int) -> str:
     return _KIND[(Status(old), Status(new))]
 
 
-def _cause(a: int, kind: str, ev, turning: bool) -> str:
+def _cause(a: int, kind: str, ev: Event, turning: bool) -> str:
     crossed = {"stick_to_slip": ("slip_plus", "slip_minus"), "open": ("open",), "close": ("close",)}
     if any(b == a and k in crossed.get(kind, ()) for b, k in ev.triggers):
         return "crossing"
     return "reversal" if turning else "pivot"
 
 
-def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, res) -> list:
+def _change_rows(ctx: Context, s_old: State, s_new: State, pre: Rates, post: Rates, ev: Event,
+                 res: Resolution) -> list[Row]:
     """One log row per status change at this event (DESIGN.md section 7)."""
     m = ctx.model
     changed = np.flatnonzero((s_old.status != s_new.status) |
@@ -314,8 +334,10 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
     k_pre, k_post = stiffness(m, pre, s_old.status), stiffness(m, post, s_new.status)
     dk_exact = ctx.vksv(post, s_new.status) - ctx.vksv(pre, s_old.status)
     dn = ctx.dn(s_new.u)
-    rows, base = [], _base_row(ctx, s_new, "", "", res, k_pre, k_post) if changed.size else None
+    rows: list[Row] = []
+    base = _base_row(ctx, s_new, "", "", res, k_pre, k_post) if changed.size else None
     for a in changed:
+        assert base is not None  # (changed is not empty)
         kind = _change_kind(int(s_old.status[a]), int(s_new.status[a]))
         sgn = s_new.sgn[a] if s_new.status[a] == SLIP else s_old.sgn[a]
         vn, vt = pre.vn[a] / dg_pre, pre.vt[a] / dg_pre
@@ -333,11 +355,12 @@ def _change_rows(ctx, s_old: State, s_new: State, pre: Rates, post: Rates, ev, r
     return rows
 
 
-def _body(j: int):
+def _body(j: int) -> str | int:
     return WALL_NAMES[int(j)] if j < 0 else int(j)
 
 
-def _base_row(ctx, s: State, kind: str, cause: str, res, k_pre, k_post) -> dict:
+def _base_row(ctx: Context, s: State, kind: str, cause: str, res: Resolution | None, k_pre: float,
+              k_post: float) -> Row:
     m, st = ctx.model, s.status
     return {"event": s.n_events, "kind": kind, "cause": cause, "dsig": ctx.stress(s), "load": s.dsig,
             "gamma": gamma(m, s.u),
@@ -349,7 +372,7 @@ def _base_row(ctx, s: State, kind: str, cause: str, res, k_pre, k_post) -> dict:
             "assignments": res.assignments if res is not None else 0}
 
 
-def _snap_triggers(ctx, s: State, ev) -> State:
+def _snap_triggers(ctx: Context, s: State, ev: Event) -> State:
     """Put contacts whose friction root was hit exactly on the cone."""
     m, dt = ctx.model, s.dt.copy()
     dn = ctx.dn(s.u)
@@ -360,7 +383,7 @@ def _snap_triggers(ctx, s: State, ev) -> State:
     return replace(s, dt=dt)
 
 
-def _apply(ctx, s: State, res) -> State:
+def _apply(ctx: Context, s: State, res: Resolution) -> State:
     """Take the consistent statuses: reset springs of opened/closed contacts, snap sliders."""
     m = ctx.model
     was_open, now_open = s.status == OPEN, res.status == OPEN
@@ -370,7 +393,7 @@ def _apply(ctx, s: State, res) -> State:
     return replace(s, status=res.status.astype(np.int8), sgn=res.sgn, dt=dt)
 
 
-def _rebalance(ctx, before: State | None, after: State):
+def _rebalance(ctx: Context, before: State | None, after: State) -> tuple[State, list[Row]]:
     """Remove the force the event's new statuses added; ``(state, rows)``.
 
     Taking the consistent statuses moves contact forces by up to
@@ -409,6 +432,7 @@ def _rebalance(ctx, before: State | None, after: State):
     dn = ctx.dn(after.u)
     if seated is not after:
         df += m.contact_force(ctx.dn(seated.u), seated.dt, closed) - m.contact_force(dn, after.dt, closed)
+    assert ctx.rs is not None  # (set by ctx.refresh)
     fix = ctx.rs.response(after.status, after.sgn, -df)  # (zero on the pinned dofs and a prescribed wall)
     u1 = seated.u + fix.v
     dt1 = _snap_sliding(m, ctx.dn(u1), seated.dt + fix.ddt, after.status, after.sgn)
@@ -421,7 +445,7 @@ def _rebalance(ctx, before: State | None, after: State):
     return replace(s1, work=after.work + work, dissipated=after.dissipated + released), [row]
 
 
-def _force_added(ctx, before: State | None, after: State):
+def _force_added(ctx: Context, before: State | None, after: State) -> np.ndarray | None:
     """The force on the dofs that :func:`_rebalance` removes, shape (n_dof,),
     or None when it is within ``Tolerances.rebalance`` (see there)."""
     m, limit = ctx.model, ctx.tol.rebalance * ctx.model.force_scale
@@ -440,9 +464,10 @@ def _force_added(ctx, before: State | None, after: State):
     return df if np.abs(df).max() > limit else None
 
 
-def _seated(ctx, s: State) -> State:
+def _seated(ctx: Context, s: State) -> State:
     """The dynamic rattlers translated onto their carried contacts (gaps zero,
     :func:`pwl.path.rates.carry` with ``offset = dn0``), those springs reset."""
+    assert ctx.rs is not None  # (set by ctx.refresh)
     carried = (s.status != OPEN) & ~ctx.rs.effective
     if not carried.any():
         return s
@@ -450,7 +475,7 @@ def _seated(ctx, s: State) -> State:
     return replace(s, u=u, dt=np.where(carried, 0.0, s.dt))
 
 
-def _next(ctx: Context, s: State, rates: Rates):
+def _next(ctx: Context, s: State, rates: Rates) -> tuple[Event, float]:
     """Step 2: the exact travelled load to the next event."""
     m = ctx.model
     f = forces(m, s.u, s.dt, s.status, rates, dn=ctx.dn(s.u))
@@ -459,13 +484,14 @@ def _next(ctx: Context, s: State, rates: Rates):
     return next_event(steps, abs(target - s.dsig), ctx.tol, m.pressure), target
 
 
-def _event(ctx: Context, s: State, pre: Rates, ev):
+def _event(ctx: Context, s: State, pre: Rates, ev: Event) -> tuple[State, Rates, list[Row]]:
     """Step 4: consistent statuses at the event, the next piece's rates, log rows."""
     m = ctx.model
     if ev.turning:
         s = replace(s, segment=s.segment + 1)
     s = _snap_triggers(ctx, s, ev)
     direction = ctx.direction(s)
+    assert ctx.rs is not None  # (set by ctx.refresh; _jump refreshes it)
     ctx.rs.where = (s.n_events, s.dsig)
     if s.segment >= ctx.protocol.n_segments:
         return replace(s, finished=True), pre, []  # the end of the protocol
@@ -473,7 +499,7 @@ def _event(ctx: Context, s: State, pre: Rates, ev):
                   ev.triggers, direction, ctx.tol)
     ctx.costs["assignments"] += res.assignments
     ctx.costs["lcp_pivots"] += res.pivots
-    jump_rows = []
+    jump_rows: list[Row] = []
     if not res.solved:
         s, res, jump_rows = _jump(ctx, s, pre, res, direction)
     s_new, fix_rows = _rebalance(ctx, None if jump_rows else s, _apply(ctx, s, res))
@@ -499,19 +525,21 @@ class _NoEquilibrium(Exception):
     pass the spot, which says nothing of the sample's strength.
     """
 
-    def __init__(self, message: str, degenerate: bool = False):
+    def __init__(self, message: str, degenerate: bool = False) -> None:
         super().__init__(message)
         self.degenerate = degenerate
 
 
-def _jump(ctx: Context, s: State, pre: Rates, res, direction: float):
+def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float) -> tuple[State, Resolution, list[Row]]:
     """No consistent set: relax to a new equilibrium (pwl.path.relax), until one is consistent.
 
     A relaxation that leaves the statuses and the critical sets as an
     earlier one of this instability left them poses the same status problem
     (:func:`_problem_key`), whose search is not repeated.
     """
-    m, rows, failed = ctx.model, [], {}
+    m = ctx.model
+    rows: list[Row] = []
+    failed: dict[tuple[bytes, ...], Resolution] = {}
     for k in range(MAX_JUMPS):
         if ctx.note is not None:
             ctx.note(f"event {s.n_events}: no consistent status set at dsig/P0 = {s.dsig / m.pressure:+.4f}, "
@@ -538,6 +566,7 @@ def _jump(ctx: Context, s: State, pre: Rates, res, direction: float):
         if key in failed:
             res = failed[key]  # an earlier relaxation's status problem: the same answer
             continue
+        assert ctx.rs is not None  # (set by ctx.refresh above)
         res = resolve(m, ctx.rs, f, s.status, s.sgn, (), direction, ctx.tol)
         if res.solved:
             return s, res, rows
@@ -546,7 +575,7 @@ def _jump(ctx: Context, s: State, pre: Rates, res, direction: float):
                          "never reached a state the path can leave", degenerate=True)
 
 
-def _problem_key(model: Model, f, status: np.ndarray, sgn: np.ndarray, tol: Tolerances) -> tuple:
+def _problem_key(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray, tol: Tolerances) -> tuple[bytes, ...]:
     """What the consistency step after a relaxation depends on (hashable).
 
     After ``ctx.refresh`` the rate solver is a function of the statuses, and
@@ -579,8 +608,9 @@ def _jump_step(ctx: Context, s: State, k: int) -> float:
     return max(grown, first)
 
 
-def _jump_rows(ctx, old: State, new: State, jump) -> list:
-    m, rows = ctx.model, []
+def _jump_rows(ctx: Context, old: State, new: State, jump: Jump) -> list[Row]:
+    m = ctx.model
+    rows: list[Row] = []
     dn = ctx.dn(new.u)
     for a in jump.changed:
         row = _base_row(ctx, new, _change_kind(int(old.status[a]), int(new.status[a])), "jump",
@@ -593,7 +623,7 @@ def _jump_rows(ctx, old: State, new: State, jump) -> list:
     return rows
 
 
-def _fail(ctx: Context, s: State, rates: Rates, exc: Exception) -> State:
+def _fail(ctx: Context, s: State, rates: Rates, exc: np.linalg.LinAlgError | _NoEquilibrium) -> State:
     """End the run with a logged ``failure`` event (stress control: the sample failed)."""
     if ctx.model.strain_controlled and isinstance(exc, _NoEquilibrium):
         raise SolverError(str(exc)) from None
@@ -612,7 +642,7 @@ def _fail(ctx: Context, s: State, rates: Rates, exc: Exception) -> State:
     return replace(s, finished=True, n_events=s.n_events + 1)
 
 
-def solve(ctx: Context, s: State, progress=None) -> State:
+def solve(ctx: Context, s: State, progress: Callable[[State], object] | None = None) -> State:
     """Follow the path from ``s`` to the end of the protocol (or a failure) and return the final state.
 
     The loop: direction, step, linear update, status/factor update (module

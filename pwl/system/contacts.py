@@ -80,7 +80,7 @@ class Wall(IntEnum):
     TOP = -4
 
 
-WALL_NAMES = {Wall.LEFT: "left", Wall.RIGHT: "right", Wall.BOTTOM: "bottom", Wall.TOP: "top"}
+WALL_NAMES: dict[int, str] = {Wall.LEFT: "left", Wall.RIGHT: "right", Wall.BOTTOM: "bottom", Wall.TOP: "top"}
 _CODE_OF = {name: int(code) for code, name in WALL_NAMES.items()}
 
 
@@ -121,7 +121,7 @@ def _chord_holds(e_a: np.ndarray, e_b: np.ndarray, mu_min: np.ndarray) -> np.nda
     return cos_phi <= -(1.0 - mu_min ** 2) / (1.0 + mu_min ** 2)
 
 
-def _to_contact(normals: np.ndarray, i: np.ndarray, disk) -> np.ndarray:
+def _to_contact(normals: np.ndarray, i: np.ndarray, disk: int | np.ndarray) -> np.ndarray:
     """Unit vectors from a contact's disk ``disk`` to the contact point (normals from j to i)."""
     return np.where((np.asarray(i) == disk)[..., None], -normals, normals)
 
@@ -165,7 +165,7 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
         a, b = int(i[c]), int(j[c])
         g.add_edge(a, ("wall", b) if b < 0 else b, frictional=bool(fr[c]), contact=int(c))
 
-    def holds(d):
+    def holds(d: int) -> bool:
         edges = list(g.edges(d, data=True))
         if len(edges) != 2:
             return len(edges) >= 3
@@ -173,6 +173,7 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
             return False
         if normals is None:
             return True
+        assert mu is not None  # (given with normals)
         ca, cb = (data["contact"] for _, _, data in edges)
         e = [_to_contact(normals[c], i[c], d) for c in (ca, cb)]
         return bool(_chord_holds(e[0][None], e[1][None], np.array([min(mu[ca], mu[cb])]))[0])
@@ -211,6 +212,7 @@ def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.nd
         fdeg = np.bincount(a[fe], minlength=n_disks + 1) + np.bincount(b[fe], minlength=n_disks + 1)
         pair = (deg == 2) & (fdeg == 2)
         if normals is not None:
+            assert mu is not None  # (an array since normals are given: taken at the loaded contacts above)
             pair[:n_disks] &= _pairs_hold(n_disks, a, b, edge, pair, normals, mu)
         holds = (deg >= 3) | pair
         drop = alive[:n_disks] & ~holds[:n_disks]
@@ -231,7 +233,7 @@ def _adjacency(n: int, a: np.ndarray, b: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(a.size), b[order].astype(np.int32), indptr.astype(np.int32)), shape=(n, n))
 
 
-def _grouped(keys: np.ndarray, n: int):
+def _grouped(keys: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """CSR row pointers of items grouped by their keys in ``range(n)``, and the
     stable order that groups them: items ``order[indptr[k]:indptr[k + 1]]``
     have key ``k``."""
@@ -240,7 +242,8 @@ def _grouped(keys: np.ndarray, n: int):
     return indptr, np.argsort(keys, kind="stable")
 
 
-def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
+def _pairs_hold(n_disks: int, a: np.ndarray, b: np.ndarray, edge: np.ndarray, pair: np.ndarray, normals: np.ndarray,
+                mu: np.ndarray) -> np.ndarray:
     """:func:`_chord_holds` for every disk with exactly two live frictional
     contacts (``pair``, shape (N + 1,), the last node the walls); True
     elsewhere (shape (N,))."""
@@ -265,7 +268,7 @@ def _pairs_hold(n_disks, a, b, edge, pair, normals, mu) -> np.ndarray:
 LOCAL_OPENINGS = 8
 
 
-def disk_incidence(n_disks: int, i: np.ndarray, j: np.ndarray):
+def disk_incidence(n_disks: int, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The contacts at each disk as CSR arrays ``(indptr, contacts)``:
     ``contacts[indptr[d]:indptr[d + 1]]`` are the contacts with disk ``d`` at
     either end (wall ends, ``j < 0``, belong to no disk)."""
@@ -277,7 +280,7 @@ def disk_incidence(n_disks: int, i: np.ndarray, j: np.ndarray):
 
 
 def rattlers_after(n_disks: int, i: np.ndarray, j: np.ndarray, before: np.ndarray, rattler: np.ndarray,
-                   after: np.ndarray, incidence, frictional: np.ndarray | None = None,
+                   after: np.ndarray, incidence: tuple[np.ndarray, np.ndarray], frictional: np.ndarray | None = None,
                    normals: np.ndarray | None = None, mu: np.ndarray | None = None) -> np.ndarray | None:
     """The rattlers of the closed set ``after`` when a local test proves them
     those of ``before`` (``rattler``, :func:`find_rattlers_fast` of it); None
@@ -329,15 +332,15 @@ def rattlers_after(n_disks: int, i: np.ndarray, j: np.ndarray, before: np.ndarra
     indptr, contacts = incidence
     live = after & ~touching(rattler, i, j)  # the closed contacts within S
 
-    def edges(d):
+    def edges(d: int) -> np.ndarray:
         cs = contacts[indptr[d]:indptr[d + 1]]
         return cs[live[cs]]
 
-    def neighbours(d):
+    def neighbours(d: int) -> set[int]:
         cs = edges(d)
         return set(np.where(i[cs] == d, np.where(j[cs] >= 0, j[cs], n_disks), i[cs]).tolist())
 
-    def holds(d):
+    def holds(d: int) -> bool:
         cs = edges(d)
         if cs.size != 2:
             return cs.size >= 3
@@ -345,6 +348,7 @@ def rattlers_after(n_disks: int, i: np.ndarray, j: np.ndarray, before: np.ndarra
             return False
         if normals is None:
             return True
+        assert mu is not None  # (given with normals)
         toward = _to_contact(normals[cs], i[cs], d)
         return bool(_chord_holds(toward[:1], toward[1:], np.array([mu[cs].min()]))[0])
 

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pwl.system.contacts import Wall
+from pwl.system.packing import Box
 
 __all__ = ["WALL_NORMALS", "contact_geometry", "potential_contacts", "tangents"]
 
@@ -37,7 +38,7 @@ def tangents(normals: np.ndarray) -> np.ndarray:
     return np.stack([normals[:, 1], -normals[:, 0]], axis=1)
 
 
-def _wall_gap(positions, radii, box, i, code):
+def _wall_gap(positions: np.ndarray, radii: np.ndarray, box: Box, i: np.ndarray, code: int) -> np.ndarray:
     x, y, r = positions[i, 0], positions[i, 1], radii[i]
     return {
         int(Wall.LEFT): x - box.x_left - r,
@@ -47,7 +48,7 @@ def _wall_gap(positions, radii, box, i, code):
     }[code]
 
 
-def contact_geometry(positions: np.ndarray, radii: np.ndarray, box, i: np.ndarray,
+def contact_geometry(positions: np.ndarray, radii: np.ndarray, box: Box, i: np.ndarray,
                      j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Normals and gaps of the given contacts.
 
@@ -82,7 +83,7 @@ def contact_geometry(positions: np.ndarray, radii: np.ndarray, box, i: np.ndarra
     return normals, dn
 
 
-def potential_contacts(positions: np.ndarray, radii: np.ndarray, box,
+def potential_contacts(positions: np.ndarray, radii: np.ndarray, box: Box,
                        cutoff: float) -> tuple[np.ndarray, np.ndarray]:
     """All disk-disk and disk-wall pairs with gap below ``cutoff``.
 

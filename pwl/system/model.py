@@ -133,7 +133,7 @@ class Model:
         """The force the walls apply at a state (the reaction on a prescribed top wall)."""
         return self.external_force(self.stress(dn, dt, closed, load))
 
-    def structure(self, closed: np.ndarray):
+    def structure(self, closed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Effective closed contacts and pinned dofs of a closed set.
 
         The result of the last call is kept and returned again (read-only
@@ -167,7 +167,9 @@ class Model:
         object.__setattr__(self, "_structure_last", (key, out))  # a cache, not state: frozen stays true
         return out
 
-    def _structure(self, closed: np.ndarray, last=None):
+    def _structure(self, closed: np.ndarray,
+                   last: tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`structure` computed, from the ``last`` (closed set, result)
         when :func:`~pwl.system.contacts.rattlers_after` proves its rattlers the
         same (most opens and closes), else by a fresh search."""

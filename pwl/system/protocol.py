@@ -16,6 +16,7 @@ recovers the cycle time ``t`` of the paper's Figure 2:
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,7 +98,7 @@ def sine(amplitude: float, cycles: float) -> Protocol:
     return Protocol(points=tuple(pts), kind="sine", amplitude=float(amplitude))
 
 
-def turning_points(points) -> Protocol:
+def turning_points(points: Iterable[float]) -> Protocol:
     """A general protocol through the given loads (consecutive points must differ)."""
     pts = tuple(float(x) for x in points)
     if len(pts) < 2:

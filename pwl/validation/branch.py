@@ -56,12 +56,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pwl.analysis.rundir import open_run
 from pwl.errors import PwlInputError, SolverError
 from pwl.tolerances import BISECTION_RTOL, KINK_FLOOR, KINK_MARGIN
+
+if TYPE_CHECKING:
+    from pwl.path.solver import RunOptions, State
+    from pwl.system.packing import Packing
+    from pwl.system.protocol import Protocol
 
 __all__ = ["MAX_DISKS", "Branch", "CheckResult", "check_reference", "first_branch", "judged_grid"]
 
@@ -144,7 +150,7 @@ class CheckResult:
         return "\n".join(lines)
 
 
-def first_branch(packing, protocol, options=None) -> Branch | None:
+def first_branch(packing: Packing, protocol: Protocol, options: RunOptions | None = None) -> Branch | None:
     """Rerun the event-driven path in memory and return its first branch point.
 
     The states after every event are examined with
@@ -158,12 +164,12 @@ def first_branch(packing, protocol, options=None) -> Branch | None:
     from pwl.tolerances import DEFAULT
     model = build_model(packing)
     tol = options.tolerances if options is not None else DEFAULT
-    found = []
+    found: list[Branch] = []
 
     class _Found(Exception):
         """The first branch point is found: the rest of the path is not needed."""
 
-    def look(state, event):
+    def look(state: State, event: int) -> None:
         disks = unloaded_disks(model, state.u, state.status, tol)
         if disks.size:
             found.append(Branch(event=event, segment=int(state.segment), load=float(state.dsig),
@@ -178,7 +184,8 @@ def first_branch(packing, protocol, options=None) -> Branch | None:
     return found[0] if found else None
 
 
-def judged_grid(loads, seg, points, branch: Branch | None, tol: float) -> np.ndarray:
+def judged_grid(loads: np.ndarray, seg: np.ndarray, points: np.ndarray, branch: Branch | None,
+                tol: float) -> np.ndarray:
     """Grid loads before the reference step that contains ``branch``.
 
     Parameters
@@ -256,7 +263,7 @@ def _event_value(P, segment, x):
     return None
 
 
-def check_reference(rundir, steps: int = 100) -> CheckResult:
+def check_reference(rundir: str | Path, steps: int = 100) -> CheckResult:
     """Compare a finished run with the small-step reference (see the module docstring)."""
     from pwl.validation.reference import counts_compared, incremental_path, protocol_loads
     if int(steps) < 1:
@@ -279,7 +286,7 @@ def check_reference(rundir, steps: int = 100) -> CheckResult:
     compared = counts_compared(loads, ev_loads, tol)
     judged = judged_grid(loads, seg, pts, branch, tol)
     dev, dev_load, dev_all = 0.0, float(loads[0]), 0.0
-    counted = {True: [[], 0], False: [[], 0]}  # judged / beyond: (mismatches, checked)
+    counted: dict[bool, list[Any]] = {True: [[], 0], False: [[], 0]}  # judged / beyond: (mismatches, checked)
     for k, (x, s) in enumerate(zip(loads, seg)):
         got = _event_value(P, max(int(s), 0), float(x))
         if got is None:

@@ -189,6 +189,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -196,6 +197,7 @@ from pwl.errors import SolverError
 from pwl.system.contacts import Status, touching
 from pwl.system.model import Model, build_model
 from pwl.system.packing import Packing
+from pwl.system.protocol import Protocol
 from pwl.tolerances import REFERENCE_TOL, SHIFT_TOL, TETHER
 
 MAX_STICKING_STARTS = 6
@@ -250,7 +252,7 @@ class RefState:
     residual: float = 0.0
 
 
-def protocol_loads(protocol, steps_per_segment: int) -> tuple[np.ndarray, np.ndarray]:
+def protocol_loads(protocol: Protocol, steps_per_segment: int) -> tuple[np.ndarray, np.ndarray]:
     """Fixed-step loads through a protocol's turning points.
 
     Returns
@@ -271,7 +273,7 @@ def protocol_loads(protocol, steps_per_segment: int) -> tuple[np.ndarray, np.nda
     return np.asarray(loads), np.asarray(seg, dtype=np.int64)
 
 
-def counts_compared(loads, event_loads, tol: float) -> np.ndarray:
+def counts_compared(loads: npt.ArrayLike, event_loads: npt.ArrayLike, tol: float) -> np.ndarray:
     """Grid loads at which a sliding count is compared with the event-driven path.
 
     The count at ``loads[k]`` (the end of the step ``loads[k-1] -> loads[k]``)
@@ -494,8 +496,9 @@ def _joint_flip(step, guess, gsgn, shift, k):
     return None
 
 
-def incremental_step(model: Model, u, dt, status, sgn, load, *, tol=REFERENCE_TOL, max_iter=100,
-                     exhaustive=False):
+def incremental_step(model: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, sgn: np.ndarray, load: float, *,
+                     tol: float = REFERENCE_TOL, max_iter: int = 100, exhaustive: bool = False
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, float]:
     """One finite-increment step to ``load`` from a converged state.
 
     The statuses are iterated to a fixed point from the step's start
@@ -724,8 +727,8 @@ def _settle(step, guess, gsgn, load, max_iter):
                       f"iterations at dsig={load:.17g} (statuses keep changing; try a smaller step)")
 
 
-def incremental_path(packing: Packing | Model, loads, *, tol: float = REFERENCE_TOL,
-                     max_iter: int = 50, max_bisect: int = 10) -> list:
+def incremental_path(packing: Packing | Model, loads: npt.ArrayLike, *, tol: float = REFERENCE_TOL,
+                     max_iter: int = 50, max_bisect: int = 10) -> list[RefState]:
     """Follow the load sequence ``loads`` in fixed steps from the reference state.
 
     Parameters

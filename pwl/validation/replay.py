@@ -50,7 +50,9 @@ replayed (:class:`ReplayError`), nor strain-controlled runs.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import mpmath
 import numpy as np
@@ -62,11 +64,17 @@ from pwl.system.packing import Packing
 from pwl.system.protocol import Protocol
 from pwl.tolerances import DEFAULT, REPLAY_CONSISTENCY, REPLAY_TIE, Tolerances
 
+if TYPE_CHECKING:
+    from pwl.path.runner import RunResult
+    from pwl.path.solver import RunOptions, State
+
 __all__ = ["ReplayError", "FloatState", "EventCheck", "ReplayReport", "float_run",
            "states_from_events", "replay", "MAX_DISKS"]
 
 MAX_DISKS = 12
 _KINDS = ("slip_plus", "slip_minus", "open", "close")
+#: What makes an event: ``("turning",)`` or ``(contact, kind)``.
+_Trigger = tuple[str] | tuple[int, str]
 
 
 class ReplayError(ValueError):
@@ -156,14 +164,15 @@ class ReplayReport:
                 + (f" ({wv.worst_value}, event {wv.event})" if wv and wv.worst_value else ""))
 
 
-def float_run(packing: Packing, protocol: Protocol, options=None):
+def float_run(packing: Packing, protocol: Protocol,
+              options: RunOptions | None = None) -> tuple[RunResult, list[FloatState]]:
     """The float64 run with the state after every event: ``(result, states)``."""
     from pwl.path.observables import gamma
     from pwl.path.runner import run
-    states = []
+    states: list[FloatState] = []
     model = build_model(packing)
 
-    def cb(s):
+    def cb(s: State) -> None:
         states.append(FloatState(dsig=float(s.dsig), segment=int(s.segment), status=s.status.copy(),
                                  sgn=s.sgn.copy(), finished=bool(s.finished), n_events=int(s.n_events),
                                  gamma=float(gamma(model, s.u))))
@@ -171,7 +180,7 @@ def float_run(packing: Packing, protocol: Protocol, options=None):
     return result, states
 
 
-def states_from_events(packing: Packing, protocol: Protocol, events) -> list:
+def states_from_events(packing: Packing, protocol: Protocol, events: Iterable[Mapping[str, Any]]) -> list[FloatState]:
     """Statuses after every event rebuilt from the event rows' ``status``/``sgn_dt`` columns.
 
     Only events that logged a row are seen (an event whose consistency step
@@ -260,8 +269,8 @@ class _Mp:
         for d in (mdl.dofs.disk_dof[mdl.dofs.disk_dof >= 0] + 2):
             if not held[d]:
                 pins.add(int(d))  # no sticking frictional contact: the rotation rate is free
-        for d in pins:
-            H[d, d] += self.pin
+        for dof in pins:
+            H[dof, dof] += self.pin
         rhs = mpmath.matrix([direction * g for g in self.gdot])
         v = mpmath.lu_solve(H, rhs)
         v = [v[k] for k in range(n)]
@@ -271,13 +280,13 @@ class _Mp:
         vn = [self.dot(self.cn[a], v) for a in range(self.m)]
         vt = [self.dot(self.ct[a], v) for a in range(self.m)]
         ddt = []
-        for a in range(self.m):
-            if not self.fr[a] or status[a] == Status.OPEN or carried[a]:
+        for c in range(self.m):
+            if not self.fr[c] or status[c] == Status.OPEN or carried[c]:
                 ddt.append(mpmath.mpf(0))
-            elif status[a] == Status.SLIP:
-                ddt.append(-self.mu[a] * self.kn[a] / self.kt[a] * mpmath.mpf(float(sgn[a])) * vn[a])
+            elif status[c] == Status.SLIP:
+                ddt.append(-self.mu[c] * self.kn[c] / self.kt[c] * mpmath.mpf(float(sgn[c])) * vn[c])
             else:
-                ddt.append(vt[a])
+                ddt.append(vt[c])
         return v, vn, vt, ddt
 
     def _carry(self, v, carried, rattler):
@@ -312,7 +321,8 @@ def _mean_abs(xs):
     return mpmath.fsum(abs(x) for x in xs) / len(xs) if xs else mpmath.mpf(0)
 
 
-def replay(packing: Packing, protocol: Protocol, events, *, states=None, dps: int = 50,
+def replay(packing: Packing, protocol: Protocol, events: Sequence[Mapping[str, Any]], *,
+           states: Sequence[FloatState] | None = None, dps: int = 50,
            tolerances: Tolerances = DEFAULT, tie: float = REPLAY_TIE) -> ReplayReport:
     """Replay the float64 event path at ``dps`` digits and compare (see the module docstring).
 
@@ -354,8 +364,8 @@ def replay(packing: Packing, protocol: Protocol, events, *, states=None, dps: in
     return report
 
 
-def _logged(rows) -> tuple:
-    out = []
+def _logged(rows: Iterable[Mapping[str, Any]]) -> tuple[_Trigger, ...]:
+    out: list[_Trigger] = []
     for e in rows:
         if e["kind"] == "reversal":
             out.append(("turning",))
@@ -413,7 +423,7 @@ def _replay(model, protocol, rows, states, tol, tie, report):
         best = min([remaining] + [c[0] for c in cands])
         near_tol = mpf(tie) * load_range
         snap_tol = mpf(tol.event_tie) * p0
-        near = [(c[1], c[2]) for c in cands if c[0] <= best + near_tol]
+        near: list[_Trigger] = [(c[1], c[2]) for c in cands if c[0] <= best + near_tol]
         if remaining <= best + near_tol:
             near.append(("turning",))
         earliest = ("turning",) if remaining == best else min(
