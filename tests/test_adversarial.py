@@ -13,7 +13,7 @@ import pytest
 
 import pwl
 from pwl.analysis.verify import verify_run
-from pwl.cli.main import main
+from pwl.cli.main import EXIT_SAMPLE_FAILED, main
 from pwl.errors import PwlInputError
 from pwl.path.runner import run
 from pwl.system.contacts import Wall
@@ -180,8 +180,9 @@ def test_two_disk_packing_gives_no_traceback(tmp_path, capsys):
     f = tmp_path / "p2.json"
     pwl.save_packing(p, f)
     code = main(["run", str(f), "-q", "--cycles", "1", "-o", str(tmp_path / "r")])
-    assert code in (0, 1, 2)
     assert "Traceback" not in capsys.readouterr().err
+    kind = json.loads((tmp_path / "r" / "summary.json").read_text())["failure_kind"]
+    assert code == {"": 0, "sample": EXIT_SAMPLE_FAILED}[kind]
 
 
 # ----------------------------------------------------------------------------
@@ -265,9 +266,11 @@ def failed_run(file12, tmp_path_factory):
 
 
 def test_amplitude_beyond_failure_via_cli(failed_run, capsys):
+    """A run that ends at the sample's strength is a result with its own exit code (``pwl --help``)."""
     code, out = failed_run
-    assert code in (0, 1)
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["failure_kind"] == "sample" and "the sample failed" in summary["failure"]
+    assert code == EXIT_SAMPLE_FAILED == 3
     assert summary["finished"] and summary["failure"]
     assert "failure" in summary["counts"]
     report = verify_run(out)
@@ -294,7 +297,7 @@ def test_output_dir_already_holding_a_run(failed_run, file12, capsys):
 def test_resume_a_finished_run_is_a_no_op(failed_run, capsys):
     _, out = failed_run
     before = (out / "events.csv").read_bytes()
-    assert main(["run", "-q", "--resume", str(out)]) == 0
+    assert main(["run", "-q", "--resume", str(out)]) == EXIT_SAMPLE_FAILED  # the run's outcome, again
     assert "Traceback" not in capsys.readouterr().err
     assert (out / "events.csv").read_bytes() == before
 

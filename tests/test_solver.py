@@ -448,6 +448,19 @@ def test_relaxations_that_never_reach_a_consistent_state_stop_the_run_not_the_sa
     assert f"{solver.MAX_JUMPS} relaxations in a row" in s["failure"]
     assert "none with a consistent status set" in s["failure"] and "the sample did not fail" in s["failure"]
     assert "the sample failed" not in s["failure"] and result.events[-1]["kind"] == "failure"
+    assert s["failure_kind"] == "solver"  # pwl run exits EXIT_SOLVER (4), not EXIT_SAMPLE_FAILED
+
+
+def test_the_cli_exit_code_tells_a_solver_stop_from_a_finished_run(packing50, tmp_path, monkeypatch, capsys):
+    """``pwl run`` exits 0 for a completed protocol and 4 (EXIT_SOLVER) where the solver could not go on."""
+    from pwl.cli.main import EXIT_OK, EXIT_SOLVER, main
+    from pwl.io import save_packing
+    save_packing(packing50, tmp_path / "p.json")
+    args = ["run", str(tmp_path / "p.json"), "--amplitude", "0.2", "--cycles", "0.75", "-q"]
+    assert main(args + ["-o", str(tmp_path / "ok")]) == EXIT_OK
+    force_no_consistent_set(monkeypatch, once=False)
+    assert main(args + ["-o", str(tmp_path / "stuck")]) == EXIT_SOLVER == 4
+    assert "the sample did not fail" in capsys.readouterr().out
 
 
 def _same_rows(a, b):

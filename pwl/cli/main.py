@@ -20,7 +20,26 @@ from pwl.cli.args import finite_float as _finite_float
 from pwl.cli.args import positive_int as _positive_int
 from pwl.errors import PwlInputError, SolverError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_USER_ERROR", "EXIT_SAMPLE_FAILED",
+           "EXIT_SOLVER", "EXIT_CODES"]
+
+EXIT_OK = 0
+#: ``pwl verify`` found a broken invariant; ``pwl check-reference`` a deviation beyond its bound.
+EXIT_CHECK_FAILED = 1
+#: A user mistake (bad option, bad or damaged file): one line on stderr, no traceback.
+EXIT_USER_ERROR = 2
+#: The run ended at the strength of the sample (a logged ``failure``): a result, not an error.
+EXIT_SAMPLE_FAILED = 3
+#: The solver could not go on (its limits, or a status problem it cannot pass): not a property of the sample.
+EXIT_SOLVER = 4
+EXIT_OF_FAILURE = {"sample": EXIT_SAMPLE_FAILED, "solver": EXIT_SOLVER}
+EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    success
+  {EXIT_CHECK_FAILED}    pwl verify / check-reference: a check failed
+  {EXIT_USER_ERROR}    user error (bad option or file), one line on stderr
+  {EXIT_SAMPLE_FAILED}    pwl run: the run ended at the sample's failure (summary.json failure_kind "sample")
+  {EXIT_SOLVER}    the solver could not go on (summary.json failure_kind "solver", or it stopped with an error)
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM); a killed run resumes with pwl run --resume"""
 
 
 def _cmd_prepare(args) -> int:
@@ -117,7 +136,8 @@ def _add_info(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="pwl", description="Exact event-driven quasi-static solver for frictional disk packings.")
+        prog="pwl", description="Exact event-driven quasi-static solver for frictional disk packings.",
+        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     from pwl.version import __version__
     parser.add_argument("--version", action="version", version=f"pwl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -187,7 +207,7 @@ def _cmd_run(args) -> int:
         outdir = args.output
     bar.close()
     _print_run_summary(outdir, result.summary)
-    return 0
+    return EXIT_OF_FAILURE.get(result.summary.get("failure_kind", ""), EXIT_OK)
 
 
 def _protocol(args, pressure):
@@ -394,7 +414,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except SolverError as exc:
         print(f"pwl: the solver stopped: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_SOLVER
     except KeyboardInterrupt:
         print("pwl: interrupted", file=sys.stderr)
         return 130

@@ -186,7 +186,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
                                          "packing": packing_to_dict(packing)})
         sink = _DirSink(outdir, keep=keep_rows)
     state = initial_state(model, protocol)
-    sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": ""})
+    sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": "", "failure_kind": ""})
     return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
 
 
@@ -304,6 +304,7 @@ def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _Memory
     ctx.note = note
     ctx.max_residual = float(previous.get("max_residual", 0.0))
     ctx.failure = previous.get("failure", "")
+    ctx.failure_kind = previous.get("failure_kind", "")
     ctx.seconds_before = float(previous.get("seconds", 0.0))
     ctx.costs.update({k: v for k, v in previous.get("costs", {}).items() if k in ctx.costs})
     e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status)
@@ -341,7 +342,7 @@ def _summary(ctx: Context, s: State, e0: float, seconds: float, protocol: Protoc
     return {
         "format": "pwl.summary", "version": 1, "pwl": __version__,
         "python": platform.python_version(), "numpy": np.__version__,
-        "finished": bool(s.finished), "failure": ctx.failure,
+        "finished": bool(s.finished), "failure": ctx.failure, "failure_kind": ctx.failure_kind,
         "events": s.n_events, "pieces": s.n_pieces, "counts": kinds,
         "instabilities": kinds.get("instability", 0),
         "max_residual": ctx.max_residual,

@@ -178,6 +178,7 @@ class Context:
         self.rs: RateSolver | None = None
         self.max_residual = 0.0
         self.failure = ""
+        self.failure_kind = ""  # "sample": the sample failed; "solver": the solver could not go on
         self.seconds_before = 0.0
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
@@ -224,7 +225,7 @@ class Context:
 
     def totals(self) -> dict[str, Any]:
         """Run totals a checkpoint carries so a resumed run's summary is complete."""
-        return {"max_residual": self.max_residual, "failure": self.failure,
+        return {"max_residual": self.max_residual, "failure": self.failure, "failure_kind": self.failure_kind,
                 "seconds": self.seconds_before + time.perf_counter() - self.t0,
                 "costs": dict(self.costs)}
 
@@ -639,6 +640,7 @@ def _fail(ctx: Context, s: State, rates: Rates, exc: np.linalg.LinAlgError | _No
         what, end = ("the relaxation found no equilibrium beyond this load (a snap-through or the "
                      "strength; --control strain follows the path past a peak)", "the sample failed")
     ctx.failure = f"{what} at dsig={s.dsig!r} ({exc}): {end}"
+    ctx.failure_kind = "solver" if isinstance(exc, _NoEquilibrium) and exc.degenerate else "sample"
     return replace(s, finished=True, n_events=s.n_events + 1)
 
 
