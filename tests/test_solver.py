@@ -509,3 +509,46 @@ def test_a_relaxation_posing_an_earlier_status_problem_is_not_searched_again(pac
         assert np.array_equal(old.status, res.status) and np.array_equal(old.sgn, res.sgn)
     assert searched_memo == len(first) < len(seen)
     assert _same_rows(memo.events, every.events) and memo.summary["failure"] == every.summary["failure"]
+
+
+@pytest.mark.parametrize("spoil", ["tension", "outside_cone", "negative_release"])
+def test_a_relaxation_that_breaks_the_contact_law_is_a_solver_error(packing50, tmp_path, monkeypatch, spoil):
+    """A jump's end state is checked before it is written: a relaxation that converged to a state in
+    tension, off a friction cone or releasing negative energy (24 disks, seed 344918, mu 0.0806:
+    forces of 1800 P0, Fn = -14.5 and a dissipation of -2.3e5 were written as a finished run) stops
+    the run with a solver error, and no summary.json says the run finished."""
+    import pwl.path.solver as solver
+    from pwl.cli.main import EXIT_SOLVER, main
+    from pwl.errors import SolverError
+    from pwl.io import save_packing
+    real = solver.relax
+
+    def spoiled(m, *args):
+        jump = real(m, *args)
+        closed = np.flatnonzero((jump.status != Status.OPEN) & m.frictional)
+        a = int(closed[0])
+        if spoil == "tension":  # pull one closed contact apart
+            return replace(jump, u=jump.u + m.cn[:, a].toarray().ravel() * 10 * m.length_scale)
+        if spoil == "outside_cone":
+            dt = jump.dt.copy()
+            dt[a] = 100 * m.force_scale / m.kt[a]
+            return replace(jump, dt=dt)
+        return replace(jump, released=-1.0)
+
+    force_no_consistent_set(monkeypatch)
+    monkeypatch.setattr(solver, "relax", spoiled)
+    with pytest.raises(SolverError, match="the relaxation at dsig=.* reached a state that"):
+        run(packing50, sine(0.2 * packing50.pressure, 0.75), outdir=tmp_path / "lib")
+    assert not (tmp_path / "lib" / "summary.json").exists()
+    save_packing(packing50, tmp_path / "p.json")
+    force_no_consistent_set(monkeypatch)  # (the first forcing is spent)
+    code = main(["run", str(tmp_path / "p.json"), "--amplitude", "0.2", "--cycles", "0.75", "-q",
+                 "-o", str(tmp_path / "cli")])
+    assert code == EXIT_SOLVER and not (tmp_path / "cli" / "summary.json").exists()
+
+
+def test_an_admissible_relaxation_passes_the_check(packing50, monkeypatch):
+    """The check does not refuse what the relaxation ordinarily gives (the forced instability's jump)."""
+    force_no_consistent_set(monkeypatch)
+    result = run(packing50, sine(0.2 * packing50.pressure, 0.75))
+    assert result.summary["finished"] and result.summary["instabilities"] >= 1

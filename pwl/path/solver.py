@@ -552,6 +552,11 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
                                  f"({res.reason}) and no equilibrium was found at a slightly "
                                  "larger load")
+        problem = _inadmissible(ctx, s, jump)
+        if problem:
+            raise SolverError(f"event {s.n_events}: the relaxation at dsig={s.dsig!r} reached a state that "
+                              f"{problem}; the state is not written (a solver error, not a property of the "
+                              "sample)")
         row = _base_row(ctx, s, "instability", "crossing", res, stiffness(m, pre, s.status), float("nan"))
         row.update(released=jump.released, contact=-1)
         old = s
@@ -574,6 +579,34 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
         failed[key] = res
     raise _NoEquilibrium(f"event {s.n_events}: {MAX_JUMPS} relaxations in a row at dsig={s.dsig!r} "
                          "never reached a state the path can leave", degenerate=True)
+
+
+def _inadmissible(ctx: Context, s: State, jump: Jump) -> str:
+    """What a relaxation's end state breaks ("" if nothing): the contact law, or the energy balance.
+
+    At the tolerances of ``pwl verify``: on closed contacts ``Fn >= 0`` and
+    ``Fs = mu Fn - |Ft| >= 0`` within ``critical`` times the mean contact
+    force, and the released energy ``W - dE >= 0`` within ``rate`` times the
+    elastic energy before the jump.  A state that breaks them is no
+    equilibrium of the contact law, whatever the relaxation converged to.
+    """
+    m, tol = ctx.model, ctx.tol
+    closed = jump.status != OPEN
+    fn = -m.kn * (m.dn0 + m.cnT @ jump.u)
+    ft = -m.kt * jump.dt
+    slack = tol.critical * m.force_scale
+    problems = []
+    bad_fn = np.flatnonzero(closed & (fn < -slack))
+    if bad_fn.size:
+        problems.append(f"has {bad_fn.size} closed contacts in tension (contact {bad_fn[0]}: Fn = {fn[bad_fn[0]]:.3e})")
+    bad_fs = np.flatnonzero(closed & m.frictional & (m.mu * fn - np.abs(ft) < -slack))
+    if bad_fs.size:
+        problems.append(f"has {bad_fs.size} contacts outside their friction cone (contact {bad_fs[0]}: "
+                        f"Fs = {m.mu[bad_fs[0]] * fn[bad_fs[0]] - abs(ft[bad_fs[0]]):.3e})")
+    e_before = elastic_energy(m, ctx.dn(s.u), s.dt, s.status)
+    if not np.isfinite(jump.released) or jump.released < -tol.rate * e_before:
+        problems.append(f"releases {jump.released:.3e} of energy (the elastic energy was {e_before:.3e})")
+    return "; ".join(problems)
 
 
 def _problem_key(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray, tol: Tolerances) -> tuple[bytes, ...]:
