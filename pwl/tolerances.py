@@ -25,7 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITANCE_CONDITION", "LSTSQ_RCOND",
-           "SCREEN_MARGIN", "LCP_TOL", "LCP_SINGULAR_RCOND", "LCP_PIVOT_RTOL", "LCP_SCREEN_TOL", "LCP_REROOT_RCOND",
+           "SCREEN_MARGIN", "LCP_TOL", "LCP_MILP_TMIN", "LCP_SINGULAR_RCOND", "LCP_PIVOT_RTOL", "LCP_SCREEN_TOL",
+           "LCP_REROOT_RCOND",
            "SETTLE", "BISECTION_RTOL", "NEWTON_REGULARISATION", "POLISHABLE", "DIVERGED", "LBFGS_FTOL",
            "LBFGS_GTOL", "RATTLER_CLEARANCE", "RATTLER_GAP", "QUARTER_TOL", "ENERGY_BALANCE", "ENERGY_MATCH",
            "ROW_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL", "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE",
@@ -171,6 +172,12 @@ LCP_SINGULAR_RCOND = 1e-12
 LCP_PIVOT_RTOL = 1e-3
 #: Loosest tolerance of the enumeration screen (candidates are re-checked at ``LCP_TOL``).
 LCP_SCREEN_TOL = 1e-7
+#: :func:`pwl.linalg.lcp.lcp_milp` proves that an LCP has no solution when the
+#: largest ``t`` of its scaled feasibility problem is at most this: no solution
+#: then has ``max(|z|, |w|)`` below ``1 / LCP_MILP_TMIN`` in the units of the
+#: scaled problem (``q / max(1, max|q|)``, ``M / max(1, max|M|)``).  It sits
+#: above HiGHS's feasibility tolerance (1e-6 on integer rows).
+LCP_MILP_TMIN = 1e-5
 #: A broken node of the enumeration tree is re-rooted only if its tableau,
 #: recomputed directly, has a reciprocal condition number at least this.
 LCP_REROOT_RCOND = 1e-8

@@ -42,17 +42,19 @@ def _apex_setup(packing, n_apex):
 def _failing_search(packing, n_apex, monkeypatch):
     """resolve() at the state of :func:`_apex_setup`, every friction LCP failing: the tries made."""
     model, rs, f, status, sgn, triggers = _apex_setup(packing, n_apex)
-    tries = []
+    tries, decided = [], []
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
 
     def lcp_fails(step, apex_closed, warm):
-        tries.append(apex_closed.copy())
+        (decided if step.milp else tries).append(apex_closed.copy())
         return None, failed, "ray", None
 
     monkeypatch.setattr(consistency, "_try_assignment", lcp_fails)
     res = consistency.resolve(model, rs, f, status, sgn, triggers, 1.0, DEFAULT)
-    assert not res.solved and res.assignments == len(tries)
+    assert not res.solved and res.assignments == len(tries) + len(decided)
     assert (~consistency._local(model, status, res.apex)).sum() == n_apex
+    # every LCP failed undecided: the first MAX_MILP_ASSIGNMENTS of them are given to the MILP, in order
+    assert [d.tobytes() for d in decided] == [t.tobytes() for t in tries[:consistency.MAX_MILP_ASSIGNMENTS]]
     return tries, res
 
 
@@ -107,6 +109,8 @@ def _cold_search(packing, monkeypatch, natural_solves_warm: bool):
     def lcp(step, apex_closed, warm):
         apex, local = step.apex, step.local
         coupled = apex_closed[~local]
+        if step.milp:  # (the MILP stage, after every pivoting route: not counted here)
+            return None, failed, "ray", None
         tries.append((coupled.copy(), bool(warm)))
         flipped = np.flatnonzero(coupled != natural)
         if flipped.tolist() == [2]:
@@ -143,8 +147,41 @@ def test_a_failed_cold_lcp_is_tried_again_from_the_first_warm_start(packing50, m
 
 def test_cold_lcp_failures_are_tried_again_only_once_and_last(packing50, monkeypatch):
     tries, natural, res = _cold_search(packing50, monkeypatch, natural_solves_warm=False)
-    assert not res.solved and res.assignments == len(tries)
+    assert not res.solved and res.assignments == len(tries) + consistency.MAX_MILP_ASSIGNMENTS  # (+ the MILP's)
     keys = [t.tobytes() for t, _ in tries]
     assert len(tries) == 4 + consistency.MAX_LCP_FAILURES + 3
     assert keys[0] == natural.tobytes() and keys[-3:] == keys[:3]  # the three cold failures, in order
     assert len(set(keys)) == len(keys) - 3
+
+
+def test_an_event_that_pivoting_leaves_undecided_is_decided_by_the_milp(packing50, monkeypatch, tmp_path):
+    """Every friction LCP of one event made to fail undecided (a cycle and a ray, no proof) unless the
+    MILP may decide it: the event resolves, with no instability, and the path is the one the plain
+    search finds (the MILP decides the assignments in the search's order, the natural guess first)."""
+    from pwl.analysis.verify import verify_run
+    from pwl.path.runner import run
+    from pwl.system.protocol import sine
+
+    proto = sine(0.2 * packing50.pressure, 0.75)
+    plain = run(packing50, proto)
+    real, spoiled = consistency.solve_lcp, []
+
+    def undecided_unless_milp(q, M, start=None, *, milp=True, **kw):
+        if not milp and not spoiled and np.asarray(q).size > 0:
+            res = real(q, M, start, milp=False, **kw)
+            if res.solved and res.z.any():  # the first event with sliding: its LCPs fail, undecided
+                spoiled.append(True)
+        if not milp and spoiled and len(spoiled) == 1:
+            failed = real([-1.0], [[0.0]], milp=False)  # (an undecided result: no certificate)
+            return LCPResult(np.zeros(len(q)), np.asarray(q, float), np.zeros(len(q), bool), False, "none",
+                             failed.pivots, failed.history, "forced: cycle; ray")
+        if milp:
+            spoiled.append(True)  # the MILP stage ran: later events solve as usual
+        return real(q, M, start, milp=milp, **kw)
+
+    monkeypatch.setattr(consistency, "solve_lcp", undecided_unless_milp)
+    forced = run(packing50, proto, outdir=tmp_path / "r")
+    assert len(spoiled) >= 2  # an event was forced, and the MILP stage decided it
+    assert forced.summary["instabilities"] == 0 and forced.summary["finished"]
+    assert [(e["kind"], e["contact"]) for e in forced.events] == [(e["kind"], e["contact"]) for e in plain.events]
+    assert verify_run(tmp_path / "r").ok

@@ -265,8 +265,8 @@ def test_singular_minor_then_lemke():
 
 def test_negative_diagonal_no_solution():
     # w = -1 - z < 0 for every z >= 0.
-    r = solve_lcp([-1.0], [[-1.0]])
-    assert not r.solved and r.method == "enumeration"
+    r = solve_lcp([-1.0], [[-1.0]], milp=False)
+    assert not r.solved and r.method == "enumeration" and r.certificate == "enumeration"
     assert "enumerat" in r.reason and "no solution" in r.reason
     np.testing.assert_array_equal(r.z, [0.0])
     assert all_solutions([-1.0], [[-1.0]]) == []
@@ -300,8 +300,8 @@ def test_negative_diagonal_solution_needs_pivot():
 
 def test_undecided_when_enumeration_disabled():
     # w = -1 for every z: pivoting meets M_BB = 0, Lemke has M = 0.
-    r = solve_lcp([-1.0], [[0.0]], enumerate_max=0)
-    assert not r.solved and r.method == "none"
+    r = solve_lcp([-1.0], [[0.0]], enumerate_max=0, milp=False)
+    assert not r.solved and r.method == "none" and r.certificate == ""
     assert "singular" in r.reason and "enumeration skipped" in r.reason
 
 
@@ -311,7 +311,7 @@ def _cycle_and_ray(seed: int = 0, k: int = 3):
     while True:
         M = rng.integers(-3, 4, (k, k)).astype(float)
         q = rng.integers(-3, 4, k).astype(float)
-        r = solve_lcp(q, M, enumerate_max=0)
+        r = solve_lcp(q, M, enumerate_max=0, milp=False)
         if not r.solved and "cycle" in r.reason and "ray" in r.reason and all_solutions(q, M):
             return q, M, r
 
@@ -331,9 +331,9 @@ def test_restart_reaches_a_solution_pivoting_and_lemke_miss():
         b = target.copy()
         b[i] = not b[i]
         near.append(b)
-    r = solve_lcp(q, M, enumerate_max=0, restarts=[np.zeros(k, bool)] + near)
+    r = solve_lcp(q, M, enumerate_max=0, restarts=[np.zeros(k, bool)] + near, milp=False)
     assert r.solved and r.method == "pivoting" and is_solution(q, M, r.z)
-    again = solve_lcp(q, M, enumerate_max=0, restarts=[np.zeros(k, bool)])
+    again = solve_lcp(q, M, enumerate_max=0, restarts=[np.zeros(k, bool)], milp=False)
     assert not again.solved and again.reason.startswith(undecided.reason)
     assert "pivoting from 1 other start(s): cycle" in again.reason
 
@@ -385,9 +385,11 @@ def test_enumeration_k18_no_solution():
     M[0] = -np.abs(M[0])
     q = rng.normal(size=k)
     q[0] = -1.0
-    r = solve_lcp(q, M)
-    assert not r.solved and r.method == "enumeration"
+    r = solve_lcp(q, M, milp=False)
+    assert not r.solved and r.method == "enumeration" and r.certificate == "enumeration"
     assert "2^18" in r.reason
+    proved = solve_lcp(q, M, milp=True)  # the MILP has the last word, and proves it too
+    assert not proved.solved and proved.certificate == "milp" and "2^18" in proved.reason
 
 
 def test_enumeration_k18_planted_solution():
@@ -445,7 +447,7 @@ def test_property_solver_agrees_with_enumeration(problem):
         assert check_solution(q, M, r.z)
         np.testing.assert_allclose(r.w, q + M @ r.z)
     else:
-        assert not sols and r.method == "enumeration"
+        assert not sols and r.certificate == "enumeration"
     for s in sols:
         assert check_solution(q, M, s.z)
 
@@ -482,9 +484,69 @@ def test_property_any_start(problem, start_code):
     q, M = problem
     k = q.size
     start = np.array([(start_code >> i) & 1 for i in range(k)], dtype=bool)
-    r = solve_lcp(q, M, start=start, enumerate_max=0)
+    r = solve_lcp(q, M, start=start, enumerate_max=0, milp=False)
     if r.solved:
         assert is_solution(q, M, r.z) and check_solution(q, M, r.z)
         assert r.method in ("pivoting", "lemke")
     else:
         assert r.method == "none"
+
+
+# ----------------------------------------------------------------------------
+# The mixed-integer route: a solution, or a proof that there is none
+# ----------------------------------------------------------------------------
+
+def test_milp_is_the_last_resort_where_pivoting_and_lemke_miss():
+    """A problem whose least-index pivoting cycles and whose Lemke path ends on a ray, with a
+    solution: without enumeration the MILP finds one, checked independently."""
+    q, M, undecided = _cycle_and_ray()
+    r = solve_lcp(q, M, enumerate_max=0, milp=True)
+    assert r.solved and r.method == "milp" and r.certificate == ""
+    assert check_solution(q, M, r.z)
+
+
+def test_milp_certifies_a_problem_without_solution():
+    """w = -1 - z, w = -1 (M = 0) and w0 = -1 - z1: no z >= 0 has w >= 0; the MILP proves it (max t = 0)
+    where pivoting, Lemke and (disabled) enumeration decide nothing."""
+    for q, M in (([-1.0], [[-1.0]]), ([-1.0], [[0.0]]), ([-1.0, -1.0], [[0.0, -1.0], [-1.0, 0.0]])):
+        r = solve_lcp(q, M, enumerate_max=0, milp=True)
+        assert not r.solved and r.certificate == "milp" and "no solution (MILP" in r.reason
+        assert brute_force_bases(np.array(q), np.array(M)) == []
+
+
+def _softening_pair(a: float):
+    """Two coupled slip variables whose own slip lowers their margins (negative diagonal).
+
+    ``w = q + M z`` with ``q = (a, a)`` and ``M = [[-1, 1/2], [1/2, -1]]``: for
+    ``a >= 0``, ``z = 0`` is a solution; for ``a < 0`` no ``z >= 0`` has
+    ``w >= 0`` (``w0 + w1 = 2a - (z0 + z1) / 2 < 0``), the form of an unstable
+    friction LCP, which no pivoting method can decide and the MILP proves.
+    """
+    return np.array([a, a]), np.array([[-1.0, 0.5], [0.5, -1.0]])
+
+
+@pytest.mark.parametrize("a, solvable", [(-0.3, False), (0.3, True)])
+def test_a_softening_pair_has_a_solution_exactly_when_its_load_allows(a, solvable):
+    q, M = _softening_pair(a)
+    r = solve_lcp(q, M, enumerate_max=0, milp=True)
+    assert r.solved == solvable == bool(brute_force_bases(q, M))
+    if not solvable:
+        assert r.certificate == "milp"
+
+
+@settings(max_examples=150, deadline=None)
+@given(integer_lcps(k_max=6))
+def test_property_milp_agrees_with_brute_force(problem):
+    """lcp_milp finds a solution wherever a basis (its minimum-norm point) solves the problem,
+    its solutions pass the independent check, and a proof of none comes only where brute force
+    finds none."""
+    q, M = problem
+    verdict, z, bound = lcp.lcp_milp(q, M)
+    bases = brute_force_bases(q, M)
+    assert verdict != "undecided"
+    if bases:
+        assert verdict == "solution"
+    if verdict == "solution":
+        assert z is not None and check_solution(q, M, z, atol=1e-6)
+    else:
+        assert not bases and bound <= 1e-5

@@ -36,6 +36,9 @@ It tries three methods in this order and records the one that decided in
 4. ``"pivoting"`` again, from each of the caller's ``restarts`` (other
    initial bases, e.g. the solution of a neighbouring problem), only when
    all of the above failed.
+5. ``"milp"``: when all of the above failed, the LCP as a mixed-integer
+   feasibility problem (:func:`lcp_milp`, HiGHS), which finds a solution
+   (checked exactly) or proves that there is none.
 
 Guarantees:
 
@@ -46,8 +49,11 @@ Guarantees:
   (pseudo-inverse) point of any basis with a singular ``M_BB``.  A feasible
   point elsewhere in the affine solution set of a singular ``M_BB`` can be
   missed.
-* ``solved=False`` with ``method="none"`` means undecided: pivoting and Lemke
-  both failed and ``k > enumerate_max``.
+* ``solved=False`` with ``certificate="milp"`` means that no solution has
+  ``max(|z|, |w|) <= 1 / LCP_MILP_TMIN`` in the units of the scaled problem
+  (:func:`lcp_milp`): the MILP's optimum is proved to be 0.
+* ``solved=False`` with ``certificate=""`` means undecided: every method
+  failed without a proof (the MILP reached its node limit).
 
 Tolerances
 ----------
@@ -75,6 +81,9 @@ scalings up to a rescaling of z), and accepts a pivot element when it exceeds
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
@@ -82,9 +91,17 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import blas, lapack
 
-from pwl.tolerances import DEFAULT, LCP_PIVOT_RTOL, LCP_REROOT_RCOND, LCP_SCREEN_TOL, LCP_SINGULAR_RCOND, LCP_TOL
+from pwl.tolerances import (
+    DEFAULT,
+    LCP_MILP_TMIN,
+    LCP_PIVOT_RTOL,
+    LCP_REROOT_RCOND,
+    LCP_SCREEN_TOL,
+    LCP_SINGULAR_RCOND,
+    LCP_TOL,
+)
 
-__all__ = ["LCPResult", "solve_lcp", "is_solution", "all_solutions",
+__all__ = ["LCPResult", "solve_lcp", "lcp_milp", "is_solution", "all_solutions", "MILP_NODE_LIMIT",
            "SINGULAR_RCOND", "ALL_SOLUTIONS_MAX_K"]
 
 #: A principal minor with reciprocal condition number below this is singular.
@@ -92,6 +109,10 @@ SINGULAR_RCOND = LCP_SINGULAR_RCOND
 
 #: ``all_solutions`` refuses problems larger than this (cost is 2^k solves).
 ALL_SOLUTIONS_MAX_K = 20
+
+#: Branch-and-bound nodes :func:`lcp_milp` may use (a work cap, so that the
+#: verdict does not depend on the machine's speed).
+MILP_NODE_LIMIT = 1000
 
 # Target number of array entries per batch in the enumeration.
 _CHUNK_ENTRIES = 2 ** 21
@@ -134,6 +155,10 @@ class LCPResult:
         ``''`` if solved, else why not, e.g. ``"cycle"``, ``"ray"`` or
         ``"no solution (enumerated 2^k sets)"`` with the reasons of the
         earlier methods appended.
+    certificate : str
+        For an unsolved problem, the kind of proof that it has no solution:
+        ``"enumeration"`` (every basis tried), ``"milp"`` (:func:`lcp_milp`),
+        or ``""`` (undecided: no proof).
     """
 
     z: np.ndarray
@@ -144,6 +169,7 @@ class LCPResult:
     pivots: int
     history: tuple[int, ...]
     reason: str
+    certificate: str = ""
 
 
 @dataclass(frozen=True)
@@ -777,7 +803,7 @@ def all_solutions(q: npt.ArrayLike, M: npt.ArrayLike, tol: float = LCP_TOL) -> l
 
 def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = None, *, tol: float = LCP_TOL,
               max_pivots: int = DEFAULT.max_pivots, enumerate_max: int = 20,
-              restarts: Sequence[npt.ArrayLike] = ()) -> LCPResult:
+              restarts: Sequence[npt.ArrayLike] = (), milp: bool = False) -> LCPResult:
     """Solve ``z >= 0, w = q + M z >= 0, z^T w = 0``.
 
     Parameters
@@ -803,6 +829,10 @@ def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = 
         that no solution exists; a basis near a solution (the caller's
         solution of a neighbouring problem) can still reach one in a few
         pivots.  A solution found so has method ``"pivoting"``.
+    milp : bool, default False
+        When everything above failed, decide the problem as a mixed-integer
+        program (:func:`lcp_milp`): a solution (method ``"milp"``), or a
+        proof that none exists (``certificate="milp"``), or undecided.
 
     Returns
     -------
@@ -831,7 +861,7 @@ def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = 
     res = _enumeration_stage(q, M, start, tol, enumerate_max,
                              f"pivoting: {piv.reason}; lemke: {lem.reason}",
                              piv.history)
-    if res.solved or len(restarts) == 0:
+    if res.solved:
         return res
     reasons = []
     for other in restarts:
@@ -839,8 +869,107 @@ def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = 
         if again.z is not None:
             return _result(q, M, again, "pivoting", True, "")
         reasons.append(again.reason)
-    return replace(res, reason=f"{res.reason}; pivoting from {len(reasons)} other start(s): "
-                               + ", ".join(reasons))
+    if reasons:
+        res = replace(res, reason=f"{res.reason}; pivoting from {len(reasons)} other start(s): "
+                                  + ", ".join(reasons))
+    if not milp:
+        return res
+    return _milp_stage(q, M, start, tol, res)
+
+
+def lcp_milp(q: npt.ArrayLike, M: npt.ArrayLike, *, node_limit: int = MILP_NODE_LIMIT
+             ) -> tuple[str, np.ndarray | None, float]:
+    """The LCP as a mixed-integer feasibility problem: a solution, or a proof that none exists.
+
+    With ``s_q = max(1, max|q|)`` and ``s_M = max(1, max|M|)``, scaled
+    ``q' = q / s_q`` and ``M' = M / s_M``, HiGHS (``scipy.optimize.milp``)
+    maximises ``t`` over ``z', y in {0, 1}^k``::
+
+        0 <= z' <= y,   0 <= w' = q' t + M' z' <= 1 - y,   0 <= t <= 1.
+
+    The bounds are not guessed: a solution ``z`` of the LCP, scaled by
+    ``1 / max(|z'|, |w'|)``, is feasible with ``t > 0``; conversely any
+    feasible point with ``t > 0`` divided by ``t`` solves it.  So the
+    optimum ``t* = 0`` proves that no solution has ``max(|z'|, |w'|) <= 1 /
+    LCP_MILP_TMIN`` (scaled units; :data:`pwl.tolerances.LCP_MILP_TMIN`).
+
+    Parameters
+    ----------
+    q : array_like, shape (k,)
+    M : array_like, shape (k, k)
+    node_limit : int
+        Branch-and-bound nodes at most (a work cap, independent of the machine's speed).
+
+    Returns
+    -------
+    verdict : str
+        ``"solution"``, ``"infeasible"`` (the proof above) or ``"undecided"``
+        (node limit, or HiGHS failed).
+    z : ndarray, shape (k,), or None
+        The candidate ``z`` (unscaled) for ``"solution"``, else None.
+    bound : float
+        HiGHS's dual bound on ``t`` (its certificate for ``"infeasible"``).
+    """
+    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.sparse import csr_array, hstack, identity
+
+    qv, Mv = _as_problem(q, M)
+    k = qv.size
+    s_q, s_m = _q_scale(qv), max(1.0, float(np.max(np.abs(Mv), initial=0.0)))
+    qs, Ms = qv / s_q, Mv / s_m
+    eye = identity(k, format="csr")
+    col = csr_array(qs.reshape(k, 1))
+    # rows: z' - y <= 0;  0 <= q' t + M' z';  q' t + M' z' + y <= 1
+    A = [hstack([eye, -eye, csr_array((k, 1))]), hstack([csr_array(Ms), csr_array((k, k)), col]),
+         hstack([csr_array(Ms), eye, col])]
+    constraints = [LinearConstraint(A[0], -np.inf, 0.0), LinearConstraint(A[1], 0.0, np.inf),
+                   LinearConstraint(A[2], -np.inf, 1.0)]
+    cost = np.zeros(2 * k + 1)
+    cost[-1] = -1.0
+    integrality = np.concatenate([np.zeros(k), np.ones(k), np.zeros(1)])
+    bounds = Bounds(np.zeros(2 * k + 1), np.ones(2 * k + 1))
+    with _stdout_silenced():
+        out = milp(cost, constraints=constraints, integrality=integrality, bounds=bounds,
+                   options={"node_limit": int(node_limit), "presolve": True, "mip_rel_gap": 0.0})
+    bound = float(-out.mip_dual_bound) if getattr(out, "mip_dual_bound", None) is not None else float("nan")
+    if out.x is not None and out.status in (0, 1) and -out.fun > LCP_MILP_TMIN:
+        tstar = float(out.x[-1])
+        return "solution", out.x[:k] / tstar * (s_q / s_m), bound
+    if out.status == 0 and np.isfinite(bound) and bound <= LCP_MILP_TMIN:
+        return "infeasible", None, bound
+    return "undecided", None, bound  # (z = y = t = 0 is feasible: HiGHS never proves the MILP infeasible)
+
+
+@contextlib.contextmanager
+def _stdout_silenced() -> Iterator[None]:
+    """File descriptor 1 sent to /dev/null: HiGHS's MIP solver writes diagnostic lines there
+    (``HighsMipSolverData::...``) that ``disp=False`` does not silence."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _milp_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, failed: LCPResult) -> LCPResult:
+    """Last resort of :func:`solve_lcp`: :func:`lcp_milp`, its candidate checked exactly."""
+    verdict, z, bound = lcp_milp(q, M)
+    if verdict == "solution":
+        assert z is not None  # (a "solution" verdict carries its candidate)
+        basis = z > LCP_SCREEN_TOL * max(1.0, float(np.abs(z).max()))
+        direct = _complementary_solution(q, M, basis)
+        for cand in ([direct] if direct is not None else []) + [np.maximum(z, 0.0)]:
+            if is_solution(q, M, cand, tol):
+                return _result(q, M, _Attempt(cand, basis, (), ""), "milp", True, "")
+        return replace(failed, reason=f"{failed.reason}; milp: its candidate fails the exact check")
+    if verdict == "infeasible":
+        return replace(failed, method="milp", certificate="milp",
+                       reason=f"no solution (MILP: max t = {bound:.1e} <= {LCP_MILP_TMIN:g}); {failed.reason}")
+    return replace(failed, reason=f"{failed.reason}; milp: undecided (node limit {MILP_NODE_LIMIT})")
 
 
 def _enumeration_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, enumerate_max: int,
@@ -855,6 +984,6 @@ def _enumeration_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: flo
     members, Z = _feasible_bases(q, M, tol)
     if members.shape[0] == 0:
         reason = f"no solution (enumerated 2^{k} sets); {earlier}"
-        return _result(q, M, failed, "enumeration", False, reason)
+        return replace(_result(q, M, failed, "enumeration", False, reason), certificate="enumeration")
     basis, z = members[0].copy(), Z[0].copy()
     return _result(q, M, _Attempt(z, basis, (), ""), "enumeration", True, "")

@@ -71,6 +71,10 @@ MAX_ASSIGNMENTS = 300  # normal assignments tried per event at most (2^8 = 256 f
 #: 10^4 disks k = 860: about a second); in a 6400-disk cycle no event that was
 #: solved needed more than 18 assignments, and the one that was not tried 232.
 MAX_LCP_FAILURES = 32
+#: The MILP stage (:func:`_decide_undecided`) decides at most this many assignments ...
+MAX_MILP_ASSIGNMENTS = 4
+#: ... whose friction LCP has at most this many variables.
+MILP_MAX_K = 40
 
 #: The triggers of an event: ``(contact, kind)`` (:attr:`pwl.path.events.Event.triggers`).
 Triggers = Sequence[tuple[int, str]]
@@ -292,7 +296,8 @@ def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndar
     q, M = rs.lcp_data(a, s, direction)
     start = (status[a] == SLIP) & (sgn[a] == s)
     res = solve_lcp(q, M, start, tol=tol.rate, max_pivots=tol.max_pivots,
-                    enumerate_max=tol.enumerate_max, restarts=_warm_start(warm, a, s))
+                    enumerate_max=tol.enumerate_max, restarts=_warm_start(warm, a, s),
+                    milp=step.milp and a.size <= MILP_MAX_K)
     if not res.solved:
         return None, res, None
     slide = res.basis & (res.z > 0)
@@ -388,6 +393,8 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     found, cold, first = _search_pass(step)
     if found is None and first is not None:
         found = _retry_cold(step, cold, first)
+    if found is None and step.undecided:
+        found = _decide_undecided(step)
     if found is not None:
         return found
     rs.set_closed(apex, closed_now)
@@ -430,6 +437,10 @@ class _Step:
     failed_lcps: int = 0  # friction LCPs failed in a row
     reason: str = "no consistent normal assignment"
     bad_of: dict[bytes, np.ndarray | None] = field(default_factory=dict)
+    #: decide friction LCPs that every pivoting method missed by the MILP (:func:`_decide_undecided`)
+    milp: bool = False
+    #: the assignments whose friction LCP no method decided (no solution found, no proof of none)
+    undecided: list[np.ndarray] = field(default_factory=list)
 
     def attempt(self, coupled: np.ndarray,
                 warm: Warm) -> tuple[Resolution | None, LCPResult | None, np.ndarray | None]:
@@ -448,6 +459,8 @@ class _Step:
         self.pivots += res.pivots if res is not None else 0
         if res is not None:  # (None: rejected before the LCP, which counts neither way)
             self.failed_lcps = self.failed_lcps + 1 if not res.solved else 0
+            if not res.solved and not res.certificate and not self.milp:
+                self.undecided.append(coupled.copy())
         self.reason = why or self.reason
         if found is None:
             return None, res, bad
@@ -487,6 +500,32 @@ def _search_pass(step: _Step) -> tuple[Resolution | None, list[np.ndarray], set[
         if warm and not had_warm:
             first = set(warm["sliding"])  # the event's first solved sliding set
     return None, cold, first
+
+
+def _decide_undecided(step: _Step) -> Resolution | None:
+    """The assignments whose friction LCP pivoting, Lemke and enumeration left undecided, decided
+    by the MILP (:func:`pwl.linalg.lcp.lcp_milp`): at most ``MAX_MILP_ASSIGNMENTS`` in the order
+    tried, and only friction LCPs of at most ``MILP_MAX_K`` variables (a MILP of 36 variables takes
+    up to a second; one of 58 from a 400-disk event did not finish in 10 s).
+
+    A last resort, like the restarts: an event resolved without it does not
+    change.  Least-index pivoting may cycle and Lemke end on a ray on these
+    matrices (the two branches of an apex contact have diagonal entries at or
+    below zero), though a solution exists; the MILP finds it or proves that
+    the assignment has none.
+    """
+    step.milp = True
+    reason = step.reason
+    todo = list({c.tobytes(): c for c in step.undecided}.values())[:MAX_MILP_ASSIGNMENTS]
+    proved = 0
+    for coupled in todo:
+        found, res, _ = step.attempt(coupled, {})
+        if found is not None:
+            return found
+        proved += res is not None and bool(res.certificate)
+    step.reason = (f"{reason}; {len(todo)} undecided assignment(s) tried again with the MILP for friction "
+                   f"LCPs of at most {MILP_MAX_K} variables ({proved} proved without solution): none is consistent")
+    return None
 
 
 def _retry_cold(step: _Step, cold: list[np.ndarray], first: set[tuple[int, float]]) -> Resolution | None:
