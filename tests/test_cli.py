@@ -62,7 +62,8 @@ def test_prepare_then_info(tmp_path, capsys):
 
 
 def test_info_reports_a_broken_equilibrium(packing30, tmp_path, capsys):
-    # shift one non-rattler disk: the recomputed residual must show it
+    # shift one non-rattler disk: the residual pwl run checks (the stored forces along the
+    # moved normals) must exceed its bound, and the stored dn differ from the gaps
     k = int(np.flatnonzero(~packing30.rattler)[0])
     pos = packing30.positions.copy()
     pos[k, 0] += 1e-4
@@ -70,8 +71,11 @@ def test_info_reports_a_broken_equilibrium(packing30, tmp_path, capsys):
     f = tmp_path / "moved.json"
     pwl.save_packing(moved, f)
     assert main(["info", str(f)]) == 0
-    residual = float(re.search(r"residual ([0-9.e+-]+)", capsys.readouterr().out).group(1))
-    assert residual > 1e-3
+    out = capsys.readouterr().out
+    residual = float(re.search(r"residual ([0-9.e+-]+)", out).group(1))
+    assert residual > pwl.DEFAULT_TOLERANCES.equilibrium and "pwl run refuses it" in out
+    drift = float(re.search(r"largest difference ([0-9.e+-]+) of the mean radius", out).group(1))
+    assert drift > 1e-5
 
 
 # ----------------------------------------------------------------------------

@@ -14,7 +14,7 @@ Contract
 * Pure helpers, tested on their own: :func:`fit_parabola` (least-squares
   ``y = c2 x^2 + c1 x + c0`` and its R^2), :func:`classify` (the regions of
   the paper's Figure 3), :func:`last_cycle` (the pieces of the last full
-  loop), :func:`slip_points` (stick-to-slip events oriented so that
+  loop), :func:`has_full_cycle`, :func:`slip_points` (stick-to-slip events oriented so that
   ``Vs >= 0`` per travelled load).
 
 Conventions (docs/formats.md): ``gamma = dLx/Lx0 - dLy/Ly0``; ``dsig`` and
@@ -46,7 +46,8 @@ from matplotlib.patches import Circle  # noqa: E402
 from pwl.analysis.rundir import RunData, load_run  # noqa: E402
 from pwl.tolerances import TIME_TIE  # noqa: E402
 
-__all__ = ["fit_parabola", "classify", "last_cycle", "slip_points",
+__all__ = ["fit_parabola", "classify", "last_cycle", "has_full_cycle", "cycle_note", "FULL_CYCLE_REVERSALS",
+           "slip_points",
            "figure_loop", "figure_ms", "figure_slip_events", "figure_stiffness",
            "figure_packing", "plot_run"]
 
@@ -54,6 +55,8 @@ LOAD_COLOUR, UNLOAD_COLOUR = "tab:red", "tab:blue"
 SOFT_COLOUR, HARD_COLOUR = "tab:red", "tab:blue"
 GAMMA_LABEL = "γ = ΔLx/Lx0 − ΔLy/Ly0"
 DSIG_LABEL = "Δσ / P0"
+#: Reversals that bound a full loop: the third-last and the last of three.
+FULL_CYCLE_REVERSALS = 3
 
 
 # ---------------------------------------------------------------- pure helpers
@@ -86,15 +89,65 @@ def classify(x: float, y: float, a: float) -> str:
     return "softening" if x > 0 else "hardening"
 
 
+def _reversal_times(events: dict) -> np.ndarray:
+    """Sorted ``t`` of the ``reversal`` rows of an events column dict (empty without them)."""
+    if "kind" not in events or "t" not in events:
+        return np.array([])
+    return np.sort(events["t"][events["kind"] == "reversal"])
+
+
+def has_full_cycle(data: RunData) -> bool:
+    """Whether the run holds a full loop: at least :data:`FULL_CYCLE_REVERSALS` reversals.
+
+    Parameters
+    ----------
+    data : RunData
+
+    Returns
+    -------
+    bool
+        False when :func:`last_cycle` falls back on all the pieces.
+    """
+    return bool(_reversal_times(data.events).size >= FULL_CYCLE_REVERSALS)
+
+
+def cycle_note(data: RunData) -> str:
+    """A sentence for a run without a full cycle ("" for a run with one).
+
+    Parameters
+    ----------
+    data : RunData
+
+    Returns
+    -------
+    str
+        ``"RUNDIR has no full cycle (K reversals; a loop needs 3): ..."``,
+        which ``pwl report`` and ``pwl plot`` print as a note.
+    """
+    if has_full_cycle(data):
+        return ""
+    k = _reversal_times(data.events).size
+    n = data.pieces["t0"].size if "t0" in data.pieces else 0
+    return (f"{data.rundir} has no full cycle ({k} reversal{'s' * (k != 1)}; a loop needs "
+            f"{FULL_CYCLE_REVERSALS}): the loop, the stiffness and the cycle's energy use all its {n} "
+            f"piece{'s' * (n != 1)}")
+
+
+def _cycle_title(data: RunData, what: str) -> str:
+    """``what`` over the last full cycle, or over the whole run when there is none."""
+    return f"{what} over the last full cycle" if has_full_cycle(data) else f"{what}: no full cycle, all pieces"
+
+
 def last_cycle(data: RunData) -> np.ndarray:
     """Indices of the pieces of the last full loop (between the 3rd-last and last reversal).
 
-    With fewer than three reversals (no complete loop) all pieces are returned.
+    With fewer than three reversals (no complete loop, :func:`has_full_cycle`)
+    all pieces are returned.
     """
-    p, ev = data.pieces, data.events
-    n = p["t0"].size
-    t_rev = np.sort(ev["t"][ev["kind"] == "reversal"]) if "kind" in ev else np.array([])
-    if t_rev.size < 3:
+    p = data.pieces
+    n = p["t0"].size if "t0" in p else 0
+    t_rev = _reversal_times(data.events)
+    if t_rev.size < FULL_CYCLE_REVERSALS:
         return np.arange(n)
     ta, tb = t_rev[-3], t_rev[-1]
     eps = TIME_TIE * max(1.0, abs(tb))
@@ -130,6 +183,12 @@ def _save(fig, stem) -> list[Path]:
     fig.savefig(out[1])
     plt.close(fig)
     return out
+
+
+def _legend(ax, **kwargs) -> None:
+    """A legend, where the axes have labelled artists (a run without pieces has none)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kwargs)
 
 
 def _branch_runs(mask: np.ndarray):
@@ -169,8 +228,8 @@ def figure_loop(data: RunData, stem: str | os.PathLike) -> list[Path]:
     ax.set_xlabel(GAMMA_LABEL)
     ax.set_ylabel(DSIG_LABEL)
     ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 3))
-    ax.set_title("Stress-strain loop over the last full cycle")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(_cycle_title(data, "Stress-strain loop"))
+    _legend(ax, fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
     return _save(fig, stem)
 
@@ -193,12 +252,13 @@ def figure_ms(data: RunData, stem: str | os.PathLike) -> list[Path]:
     for t in t_rev[(t_rev >= t_start) & (t_rev <= t_end)]:
         ax.axvline(t, ls="--", color="tab:gray", lw=1.0, label="extremum of Δσ" if first else None)
         first = False
-    ax.set_xlim(t_start, t_end)
+    if t_end > t_start:  # a run without pieces has no time axis to span
+        ax.set_xlim(t_start, t_end)
     ax.set_ylim(bottom=0)
     ax.set_xlabel("cycle time t  (Δσ = A sin 2πt)")
     ax.set_ylabel("Ms = sliding / closed frictional contacts")
     ax.set_title("Fraction of sliding contacts")
-    ax.legend(fontsize=8, loc="upper right")
+    _legend(ax, fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
     return _save(fig, stem)
 
@@ -271,13 +331,13 @@ def figure_stiffness(data: RunData, stem: str | os.PathLike) -> list[Path]:
     ax1.set_xlabel(GAMMA_LABEL)
     ax1.set_ylabel("k / Kn   (k = dΔσ/dγ)")
     ax1.ticklabel_format(axis="x", style="sci", scilimits=(-3, 3))
-    ax1.set_title("Stiffness along the last full cycle")
+    ax1.set_title(_cycle_title(data, "Stiffness"))
     ax2.set_xlabel("Ms")
     ax2.set_ylabel("k / Kn")
     ax2.set_title("Stiffness against the sliding fraction")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _legend(ax, fontsize=8)
     return _save(fig, stem)
 
 
@@ -345,7 +405,7 @@ def figure_packing(data: RunData, stem: str | os.PathLike, title: str = "End sta
                  f"(red), rattlers grey", fontsize=10)
     ax.set_xlabel("x")
     ax.set_ylabel("y")
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, frameon=False)
+    _legend(ax, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, frameon=False)
     return _save(fig, stem)
 
 

@@ -87,8 +87,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from pwl.analysis.plots import fit_parabola, last_cycle
-from pwl.analysis.rundir import load_run
+from pwl.analysis.plots import fit_parabola, has_full_cycle, last_cycle
+from pwl.analysis.rundir import load_run, open_run
 from pwl.tolerances import TIME_TIE
 
 __all__ = ["measure", "write_report", "shoelace_area", "loop_asymmetry", "weighted_line",
@@ -413,11 +413,10 @@ def measure(rundir: str | Path, eps: float | None = None) -> dict[str, Any]:
     idx = last_cycle(data)
     kn = float(data.packing.material.kn)
     force_scale = build_model(data.packing, data.options.get("control", "stress")).force_scale
-    t_rev = data.events["t"][data.events["kind"] == "reversal"] if "kind" in data.events else np.zeros(0)
     out = {"rundir": str(rundir), "n_disks": int(data.packing.n_disks), "pressure": data.pressure, "kn": kn,
            "amplitude_over_p0": float(data.protocol.get("amplitude", float("nan")) / data.pressure)
            if "amplitude" in data.protocol else None,
-           "full_cycle": bool(t_rev.size >= 3),
+           "full_cycle": has_full_cycle(data),
            "cycle": {"pieces": int(idx.size), "t0": float(p["t0"][idx[0]]) if idx.size else None,
                      "t1": float(p["t1"][idx[-1]]) if idx.size else None}}
     out.update(_measure_loop(p, idx, data.pressure, kn))
@@ -559,9 +558,33 @@ def _markdown(r: dict) -> str:
 def write_report(rundir: str | Path, eps: float | None = None) -> Path:
     """Write ``RUNDIR/report.json`` and ``RUNDIR/report.md``, and the same
     numbers as the ``report`` field of ``summary.json``; return the path of
-    ``report.md``."""
+    ``report.md``.
+
+    Parameters
+    ----------
+    rundir : str or Path
+        A finished run directory.
+    eps : float, optional
+        The user's DEM threshold (``dem_ms``).
+
+    Returns
+    -------
+    Path
+        ``RUNDIR/report.md``.
+
+    Raises
+    ------
+    PwlInputError
+        If ``rundir`` is not a run directory, or the run is not finished (no
+        ``summary.json``: ``pwl run --resume RUNDIR`` finishes it).
+    """
+    from pwl.errors import PwlInputError
     from pwl.io.runlog import read_json, write_json
 
+    run = open_run(rundir)
+    if not run.has("summary.json"):  # a killed run: the rest of its protocol is still to come
+        raise PwlInputError(str(rundir), "the run is not finished (no summary.json), so a report would measure "
+                            "only part of its protocol", f"finish it first with: pwl run --resume {rundir}")
     r = measure(rundir, eps)
     rundir = Path(rundir)
     (rundir / "report.json").write_text(json.dumps(r, indent=1) + "\n", encoding="utf-8")

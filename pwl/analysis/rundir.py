@@ -41,13 +41,20 @@ if TYPE_CHECKING:
     from pwl.path.solver import RunOptions
     from pwl.system.protocol import Protocol
 
-__all__ = ["FIX", "DAMAGED", "TEXT_COLUMNS", "to_float", "read_json", "read_log", "Log", "Checkpoint", "RunDir",
-           "open_run", "RunData", "load_run"]
+__all__ = ["FIX", "DAMAGED", "TEXT_COLUMNS", "NEEDED_COLUMNS", "to_float", "read_json", "read_log", "Log",
+           "Checkpoint", "RunDir", "open_run", "RunData", "load_run"]
 
 FIX = "give the directory written by pwl run -o"
 DAMAGED = "the run directory is damaged: re-run it, or resume from an intact copy"
 #: Columns of the logs that hold text, not numbers.
 TEXT_COLUMNS = ("kind", "cause", "status", "j", "method")
+#: The columns of each log that the figures and the report read: :func:`load_run` refuses a log without one.
+NEEDED_COLUMNS = {
+    "pieces": ("segment", "dsig0", "dsig1", "gamma0", "gamma1", "t0", "t1", "k", "n_sliding", "ms",
+               "elastic_energy0", "elastic_energy1", "dissipated", "work", "dlx", "dly"),
+    "events": ("event", "kind", "dsig", "t", "contact", "status", "vn", "vt", "vs", "sgn_dt", "fn", "dk_eq30",
+               "dk_exact", "n_sliding", "n_closed"),
+}
 _ARRAYS = ("u", "dt", "status", "sgn")
 
 
@@ -307,8 +314,29 @@ class RunData:
 
 
 def load_run(rundir: str | Path) -> RunData:
-    """Read ``run.json``, ``pieces.csv``, ``events.csv`` and, when readable, the checkpoint of a run."""
+    """Read ``run.json``, ``pieces.csv``, ``events.csv`` and, when readable, the checkpoint of a run.
+
+    Parameters
+    ----------
+    rundir : str or Path
+        The directory written by ``pwl run -o``.
+
+    Returns
+    -------
+    RunData
+
+    Raises
+    ------
+    PwlInputError
+        If it is not a run directory, or a log lacks a column of
+        :data:`NEEDED_COLUMNS` (a damaged or foreign log).
+    """
     run = open_run(rundir, require=("pieces.csv", "events.csv"))
+    for name, needed in NEEDED_COLUMNS.items():
+        log = run.log(name)
+        missing = [c for c in needed if c not in log.header]
+        if missing:
+            raise PwlInputError(str(run.path / log.name), f"no column {', '.join(missing)} in its header", DAMAGED)
     state = None
     if run.has("checkpoint.json"):
         try:

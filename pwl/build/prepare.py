@@ -58,9 +58,25 @@ every packing below 5000 disks stays as it was; a lower start would also
 speed up smaller preparations on a loaded machine, at the price of their
 bytes.  Packings of N >= 5000 disks are the same on any core count;
 smaller ones depend on it (see :func:`prepare`).
+
+Memory
+------
+The peak is the Newton polish: its sparse LU factor (SuperLU, COLAMD
+order) holds ``nnz(L + U)`` of 425, 708 and 900 per disk on the contact
+network of a triangular lattice of 10^4, 10^5 and 4 10^5 disks (it grows
+like ``N^0.2``), next to the COO triplets of the Hessian; the L-BFGS stage
+needs 1.4 KiB per disk (30 correction pairs, at 10^5 and 4 10^5 disks).
+Measured peaks above the interpreter (``ru_maxrss``): 7.6, 10.2 and 11.9
+KiB per disk for the polish of those lattices, 8.2 KiB per disk for a whole
+:func:`prepare` of 4000 disks.  :func:`peak_memory` is
+``N (PEAK_BYTES_PER_DISK + PEAK_FILL_BYTES N^PEAK_FILL_EXPONENT)``, fitted
+above all of these (8.4 KiB per disk at 4000, 12.0 at 10^5, 23 at 10^7);
+:func:`prepare` refuses a size whose estimate exceeds the machine's physical
+memory (:func:`machine_memory`) before it allocates anything.
 """
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import dataclass
@@ -79,7 +95,8 @@ from pwl.system.geometry import contact_geometry, potential_contacts
 from pwl.system.packing import Box, Material, Packing
 from pwl.tolerances import DEFAULT, LBFGS_FTOL, LBFGS_GTOL, RATTLER_CLEARANCE, RATTLER_GAP, Tolerances
 
-__all__ = ["PrepareOptions", "prepare", "force_residual", "newton_system", "free_rattlers"]
+__all__ = ["PrepareOptions", "prepare", "force_residual", "newton_system", "free_rattlers", "peak_memory",
+           "machine_memory", "check_memory", "format_bytes"]
 
 #: Above this many L-BFGS variables (``2 N + 2``) :func:`prepare` runs BLAS on
 #: one thread.  Above it OpenBLAS also splits ddot and daxpy between threads,
@@ -88,6 +105,14 @@ __all__ = ["PrepareOptions", "prepare", "force_residual", "newton_system", "free
 #: left alone: it changes the bytes of every prepared packing, even at 25
 #: disks (module docstring).
 SERIAL_BLAS_ABOVE = 10000
+
+#: Bytes per disk of :func:`peak_memory` that do not grow with N (the
+#: Hessian's triplets, the contact arrays, the positions; module docstring, Memory).
+PEAK_BYTES_PER_DISK = 4608
+#: Bytes per disk of the LU factor's fill at one disk, times ``N ** PEAK_FILL_EXPONENT``.
+PEAK_FILL_BYTES = 768
+#: Growth of the LU factor's fill per disk with N (fitted on 10^4 to 4 10^5 disks).
+PEAK_FILL_EXPONENT = 0.2
 
 
 @dataclass(frozen=True)
@@ -123,15 +148,17 @@ class PrepareOptions:
     gap_cutoff: float = 0.1
 
     def validate(self) -> None:
+        # The fixes name no argument: the CLI raises them again under its option names.
         checks = [
             ("n_disks", self.n_disks >= 1, "use at least 1 disk"),
-            ("polydispersity", 0 <= self.polydispersity < 1, "use 0 <= p < 1"),
+            ("seed", self.seed >= 0, "use a seed >= 0: numpy.random.default_rng takes no negative seed"),
+            ("polydispersity", 0 <= self.polydispersity < 1, "use a value in [0, 1)"),
             ("radius", self.radius > 0, "use a positive radius"),
             ("pressure", self.pressure > 0, "use a positive pressure, e.g. 1e-3"),
-            ("kn", self.kn > 0, "use kn > 0"),
-            ("kt", self.kt >= 0, "use kt >= 0"),
-            ("mu", self.mu >= 0, "use mu >= 0"),
-            ("mu_wall", self.mu_wall >= 0, "use mu_wall >= 0"),
+            ("kn", self.kn > 0, "use a positive stiffness"),
+            ("kt", self.kt >= 0, "use a stiffness >= 0"),
+            ("mu", self.mu >= 0, "use a friction coefficient >= 0"),
+            ("mu_wall", self.mu_wall >= 0, "use a friction coefficient >= 0"),
             ("phi0", 0 < self.phi0 < 0.9, "use 0 < phi0 < 0.9"),
             ("gap_cutoff", self.gap_cutoff > 0, "use a positive cutoff, e.g. 0.1"),
         ]
@@ -139,6 +166,100 @@ class PrepareOptions:
             value = getattr(self, name)
             if not ok or (isinstance(value, float) and not np.isfinite(value)):
                 raise PwlInputError(name, f"invalid value {value!r}", fix)
+
+
+# ----------------------------------------------------------------------------
+# memory
+# ----------------------------------------------------------------------------
+
+def peak_memory(n_disks: int) -> int:
+    """Estimated peak memory of :func:`prepare` for ``n_disks`` disks, in bytes.
+
+    Parameters
+    ----------
+    n_disks : int
+        Number of disks N.
+
+    Returns
+    -------
+    int
+        ``N (PEAK_BYTES_PER_DISK + PEAK_FILL_BYTES N^PEAK_FILL_EXPONENT)``,
+        the Newton polish's peak above the interpreter (module docstring,
+        Memory); the L-BFGS stage needs less.
+    """
+    n = max(int(n_disks), 0)
+    return int(n * (PEAK_BYTES_PER_DISK + PEAK_FILL_BYTES * n ** PEAK_FILL_EXPONENT))
+
+
+def machine_memory() -> int | None:
+    """Physical memory of this machine in bytes, or None where the system does not say.
+
+    Returns
+    -------
+    int or None
+        ``os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")``.
+    """
+    try:
+        pages, size = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+    return int(pages) * int(size) if pages > 0 and size > 0 else None
+
+
+def format_bytes(n_bytes: float) -> str:
+    """``n_bytes`` in the largest binary unit that keeps it at least 1 (``"23.4 GiB"``).
+
+    Parameters
+    ----------
+    n_bytes : float
+
+    Returns
+    -------
+    str
+    """
+    units = ("B", "KiB", "MiB", "GiB", "TiB", "PiB")
+    value, k = float(n_bytes), 0
+    while value >= 1024 and k < len(units) - 1:
+        value, k = value / 1024, k + 1
+    return f"{value:.1f} {units[k]}"
+
+
+def _largest_fitting(limit: int) -> int:
+    """The largest N whose :func:`peak_memory` is at most ``limit`` bytes (bisection, it grows with N)."""
+    lo, hi = 0, 1
+    while peak_memory(hi) <= limit:
+        lo, hi = hi, 2 * hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if peak_memory(mid) <= limit else (lo, mid)
+    return lo
+
+
+def check_memory(n_disks: int, field: str = "n_disks") -> None:
+    """Refuse a size whose estimated peak memory exceeds the machine's physical memory.
+
+    Parameters
+    ----------
+    n_disks : int
+        Number of disks N.
+    field : str
+        The name the error gives the size (``"n_disks"``; the CLI passes ``"--disks"``).
+
+    Raises
+    ------
+    PwlInputError
+        If :func:`peak_memory` exceeds :func:`machine_memory` (never when the
+        machine's memory is unknown).
+    """
+    have = machine_memory()
+    need = peak_memory(n_disks)
+    if have is None or need <= have:
+        return
+    raise PwlInputError(field, f"{n_disks} disks need an estimated {format_bytes(need)} at the peak of the "
+                        f"preparation (the Newton polish's sparse factor), more than the "
+                        f"{format_bytes(have)} of memory of this machine",
+                        f"use at most {_largest_fitting(have)} disks here; pwl.build.prepare.peak_memory "
+                        f"gives the estimate")
 
 
 # ----------------------------------------------------------------------------
@@ -192,7 +313,7 @@ def _lbfgs(radii, x0, box_len, opts, progress):
 
     def fun(z):
         calls[0] += 1
-        if progress is not None and calls[0] % 200 == 0:
+        if progress is not None:  # every evaluation: the display limits its own rate
             progress(calls[0])
         return _enthalpy(z, radii, opts.kn, opts.pressure, None)
 
@@ -324,14 +445,17 @@ def _wall_consistent_step(hess, grad, box, n_disk_vars):
     return np.concatenate([disks, applied])
 
 
-def _polish_steps(x, bx, radii, opts, tol: Tolerances, max_iter, wall_consistent):
+def _polish_steps(x, bx, radii, opts, tol: Tolerances, max_iter, wall_consistent, progress=None):
     """Up to ``max_iter`` Newton steps; returns ``(x, box, rattler, rel, converged)``.
 
     Converged: the residual is at most ``tol.prepare_residual`` and no longer
-    halves (the float64 floor of this kind of step).
+    halves (the float64 floor of this kind of step).  ``progress(step)``, if
+    given, is called before each step.
     """
     x, prev = x.copy(), np.inf
-    for _ in range(max_iter):
+    for step_number in range(max_iter):
+        if progress is not None:
+            progress(step_number)
         i, j = _closed_set(x, radii, bx, 0.0)
         rattler = find_rattlers(radii.size, i, j, np.ones(i.size, bool))
         live = ~touching(rattler, i, j)
@@ -356,7 +480,7 @@ def _polish_steps(x, bx, radii, opts, tol: Tolerances, max_iter, wall_consistent
     return x, bx, None, rel, False
 
 
-def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50):
+def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50, progress=None):
     """Newton on the closed contact set of the non-rattlers; returns the new state.
 
     Two phases of at most ``max_iter`` steps each, both stopping when the
@@ -382,9 +506,9 @@ def _newton_polish(positions, radii, box, opts, tol: Tolerances, max_iter=50):
         If phase 2 also ends above the target, or the stiffness of the
         closed contacts is singular.
     """
-    x, bx, rattler, rel, ok = _polish_steps(positions, box, radii, opts, tol, max_iter, False)
+    x, bx, rattler, rel, ok = _polish_steps(positions, box, radii, opts, tol, max_iter, False, progress)
     if not ok:
-        x, bx, rattler, rel, ok = _polish_steps(x, bx, radii, opts, tol, max_iter, True)
+        x, bx, rattler, rel, ok = _polish_steps(x, bx, radii, opts, tol, max_iter, True, progress)
     if not ok:
         raise SolverError(f"prepare: the Newton polish did not reach the residual target in "
                           f"{max_iter} plain and {max_iter} wall-consistent steps (residual "
@@ -440,7 +564,12 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         override its fields.
     tolerances : Tolerances
     progress : callable, optional
-        Called as ``progress(stage: str, value)`` during the minimisation.
+        Called as ``progress(stage, value)`` once the options and the size
+        are accepted (``"start"``, 0), after every enthalpy evaluation of the
+        minimisation (``"minimise"``, evaluations so far), before every
+        Newton step (``"newton"``, steps so far), before the rattlers are
+        freed (``"rattlers"``, 0) and before the potential contacts are
+        listed (``"contacts"``, 0).
 
     Returns
     -------
@@ -457,7 +586,8 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
     Raises
     ------
     PwlInputError
-        An invalid option.
+        An invalid option, or a size whose estimated peak memory
+        (:func:`peak_memory`) exceeds the machine's (:func:`check_memory`).
     SolverError
         The Newton polish does not reach ``tolerances.prepare_residual``,
         or the rattlers cannot be freed.
@@ -466,16 +596,22 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
     fields = {**base.__dict__, "n_disks": int(n_disks), "seed": int(seed), **kwargs}
     opts = PrepareOptions(**fields)
     opts.validate()
+    check_memory(opts.n_disks)
+    if progress:
+        progress("start", 0)
     serial = 2 * opts.n_disks + 2 > SERIAL_BLAS_ABOVE
     with threadpool_limits(1, user_api="blas") if serial else nullcontext():
         radii, pos, box_len = _initial_state(opts)
         cb = (lambda k: progress("minimise", k)) if progress else None
         pos, lx, ly, n_eval = _lbfgs(radii, pos, box_len, opts, cb)
-        if progress:
-            progress("newton", 0)
         box = Box(0.0, float(lx), 0.0, float(ly))
-        pos, box, rattler, rel = _newton_polish(pos, radii, box, opts, tolerances)
+        steps = (lambda k: progress("newton", k)) if progress else None
+        pos, box, rattler, rel = _newton_polish(pos, radii, box, opts, tolerances, progress=steps)
+        if progress:
+            progress("rattlers", 0)
         pos = free_rattlers(pos, radii, box, rattler)
+    if progress:
+        progress("contacts", 0)
     cut = opts.gap_cutoff * float(radii.mean())
     i, j = potential_contacts(pos, radii, box, cut)
     _, dn = contact_geometry(pos, radii, box, i, j)

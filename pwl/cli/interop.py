@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pwl.cli.args import check_writable
+from pwl.cli.args import as_option, check_writable
 from pwl.cli.args import finite_float as _float
 from pwl.errors import PwlInputError
 
@@ -73,6 +73,11 @@ def _detect(path: str) -> str:
     return "dump" if first.startswith("ITEM:") else "data"
 
 
+#: The readers' material arguments and the ``pwl import`` options that set them.
+_IMPORT_OPTIONS = {"kn": "--kn", "kt": "--kt", "mu": "--mu", "mu_wall": "--mu-wall", "pressure": "--pressure",
+                   "gap_cutoff": "--gap-cutoff"}
+
+
 def _cmd_import(args) -> int:
     from pwl.io import save_packing
     from pwl.io.lammps import read_lammps_data, read_lammps_dump
@@ -80,8 +85,11 @@ def _cmd_import(args) -> int:
     check_writable(args.output, "--output")
     kind = args.format if args.format != "auto" else _detect(args.input)
     reader = read_lammps_dump if kind == "dump" else read_lammps_data
-    packing = reader(args.input, kn=args.kn, kt=args.kt, mu=args.mu, mu_wall=args.mu_wall,
-                     pressure=args.pressure, gap_cutoff=args.gap_cutoff)
+    try:
+        packing = reader(args.input, kn=args.kn, kt=args.kt, mu=args.mu, mu_wall=args.mu_wall,
+                         pressure=args.pressure, gap_cutoff=args.gap_cutoff)
+    except PwlInputError as exc:  # the readers name their arguments; the options set them as given
+        raise as_option(exc, _IMPORT_OPTIONS) from None
     save_packing(packing, args.output)
     closed = int((packing.dn < 0).sum())
     print(f"read LAMMPS {kind} {args.input}: {packing.n_disks} disks "

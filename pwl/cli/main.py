@@ -6,22 +6,30 @@ Every subcommand validates its arguments, does its work through the public
 Python API, prints a short summary on stdout and returns 0.  A user mistake
 (:class:`pwl.errors.PwlInputError`: bad file, bad option) prints one line
 ``pwl: error: <field>: <problem> (<fix>)`` on stderr and returns 2; no
-traceback.  Progress goes to stderr.
+traceback.  Every input is checked before the work it feeds: the field is
+the option as typed (``--points``, ``--kt-ratio``; a library error that
+names an argument is raised again under its option) and the problem shows
+the value in the user's units.  Progress goes to stderr; so does one line
+``pwl: note: ...`` where ``pwl report`` or ``pwl plot`` finds no full cycle
+in a run (they still write their files and return 0).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
 
+from pwl.cli.args import as_option as _as_option
 from pwl.cli.args import check_writable as _check_writable
 from pwl.cli.args import finite_float as _finite_float
 from pwl.cli.args import positive_int as _positive_int
 from pwl.errors import PwlInputError, SolverError
+from pwl.tolerances import DEFAULT as DEFAULT_TOLERANCES
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_USER_ERROR", "EXIT_SAMPLE_FAILED",
-           "EXIT_SOLVER", "EXIT_CODES"]
+           "EXIT_SOLVER", "EXIT_CODES", "RUN_DEFAULTS"]
 
 EXIT_OK = 0
 #: ``pwl verify`` found a broken invariant; ``pwl check-reference`` a deviation beyond its bound.
@@ -42,22 +50,42 @@ EXIT_CODES = f"""exit codes:
   130  interrupted (Ctrl-C); 143 terminated (SIGTERM); a killed run resumes with pwl run --resume"""
 
 
+#: ``pwl prepare``'s options for the arguments of :func:`pwl.build.prepare.prepare` that they set as given.
+_PREPARE_OPTIONS = {"n_disks": "--disks", "seed": "--seed", "pressure": "--pressure", "kn": "--kn",
+                    "mu": "--mu", "mu_wall": "--mu-wall", "polydispersity": "--polydispersity",
+                    "radius": "--radius", "gap_cutoff": "--gap-cutoff"}
+
+
 def _cmd_prepare(args) -> int:
-    from pwl.build.prepare import prepare
+    from pwl.build.prepare import format_bytes, peak_memory, prepare
     from pwl.io import save_packing
     from pwl.progress import Progress
 
     _check_writable(args.output, "--output")
+    if not args.kt_ratio >= 0:  # kt = kt_ratio * kn: checked here, in the user's units
+        raise PwlInputError("--kt-ratio", f"must be >= 0, got {args.kt_ratio!r}", "Kt/Kn, e.g. --kt-ratio 0.5")
     bar = Progress("prepare", enabled=not args.quiet)
+    n = args.disks
+    stages = {"start": f"{n} disks, estimated peak memory {format_bytes(peak_memory(n))}: placing them at random",
+              "minimise": f"{n} disks: minimising the enthalpy ({{}} evaluations)",
+              "newton": f"{n} disks: Newton polish of the equilibrium (step {{}})",
+              "rattlers": f"{n} disks: moving the rattlers off their contacts",
+              "contacts": f"{n} disks: listing the potential contacts"}
 
     def progress(stage, value):
-        bar.update(f"{stage} ({value} evaluations)" if stage == "minimise" else stage)
+        # the bar shows its first line at once and then one at its rate; a Newton step can take
+        # minutes at large N, so the polish's start shows at once too
+        text = stages.get(stage, stage)
+        bar.update(text.format(value + 1 if stage == "newton" else value), force=stage == "newton" and value == 0)
 
     t0 = time.perf_counter()
-    packing = prepare(args.disks, args.seed, pressure=args.pressure, kn=args.kn,
-                      kt=args.kt_ratio * args.kn, mu=args.mu, mu_wall=args.mu_wall,
-                      polydispersity=args.polydispersity, radius=args.radius,
-                      gap_cutoff=args.gap_cutoff, progress=progress)
+    try:
+        packing = prepare(args.disks, args.seed, pressure=args.pressure, kn=args.kn,
+                          kt=args.kt_ratio * args.kn, mu=args.mu, mu_wall=args.mu_wall,
+                          polydispersity=args.polydispersity, radius=args.radius,
+                          gap_cutoff=args.gap_cutoff, progress=progress)
+    except PwlInputError as exc:  # raised before any work: the options and the size are checked first
+        raise _as_option(exc, _PREPARE_OPTIONS) from None
     bar.close()
     save_packing(packing, args.output)
     closed = int((packing.dn < 0).sum())
@@ -92,18 +120,14 @@ def _add_prepare(sub) -> None:
 def _cmd_info(args) -> int:
     import numpy as np
 
-    from pwl.build.prepare import force_residual
     from pwl.io import load_packing
+    from pwl.path.runner import initial_residual
+    from pwl.system.geometry import contact_geometry
+    from pwl.system.model import build_model
 
     packing = load_packing(args.packing)
     rattler = np.asarray(packing.rattler, dtype=bool)
     i, j = packing.contacts_i, packing.contacts_j
-    disk_res, wall_res, fn = force_residual(packing.positions, packing.radii, packing.box, i, j,
-                                            packing.material.kn, packing.pressure, rattler)
-    loaded = fn > 0
-    mean_f = float(fn[loaded].mean()) if loaded.any() else float("nan")
-    worst = max(float(np.abs(disk_res[~rattler]).max(initial=0.0)), float(np.abs(wall_res).max()))
-    residual = worst / mean_f if loaded.any() else float("nan")
     closed = packing.closed
     n_closed = int(closed.sum())
     # coordination: closed contacts (disk-disk counted for both disks, disk-wall
@@ -120,16 +144,30 @@ def _cmd_info(args) -> int:
           f"{n_closed} closed + {packing.n_contacts - n_closed} open potential contacts")
     print(f"box {box.lx:.6g} x {box.ly:.6g}, packing fraction {phi:.4f}, "
           f"mean coordination of non-rattlers {z:.3f}, pressure {packing.pressure:g}")
-    print(f"residual {residual:.2e} of the mean contact force {mean_f:.3e} "
-          f"(recomputed from the geometry: non-rattler disks, right and top walls)")
+    # the residual pwl run checks before it starts: the contact forces as stored (dn, dt)
+    try:
+        model = build_model(packing, "stress")
+    except PwlInputError as exc:
+        print(f"residual: none, pwl run refuses this packing ({exc})")
+        return 0
+    residual = initial_residual(model)
+    verdict = "pwl run accepts it" if residual <= DEFAULT_TOLERANCES.equilibrium else "pwl run refuses it"
+    print(f"residual {residual:.2e} of the mean contact force {model.force_scale:.3e} (the stored contact "
+          f"forces against the walls' loads, as pwl run checks them: {verdict}, "
+          f"bound {DEFAULT_TOLERANCES.equilibrium:g})")
+    # the stored dn against the gaps of the positions: a packing edited by hand can disagree
+    _, dn = contact_geometry(packing.positions, packing.radii, box, i, j)
+    drift = float(np.abs(dn - packing.dn).max(initial=0.0)) / float(packing.radii.mean())
+    print(f"stored dn against the positions' gaps: largest difference {drift:.2e} of the mean radius")
     return 0
 
 
 def _add_info(sub) -> None:
-    p = sub.add_parser("info", help="summarise a packing file and recompute its force residual",
+    p = sub.add_parser("info", help="summarise a packing file and its force residual",
                        description="Load and validate a packing JSON file, print its size, box, "
-                                   "packing fraction, coordination and the equilibrium residual "
-                                   "recomputed from the geometry (positions, radii, walls, kn).")
+                                   "packing fraction, coordination, the equilibrium residual of its "
+                                   "stored contact forces (the one pwl run checks before it starts) "
+                                   "and how far its stored dn are from the gaps of its positions.")
     p.add_argument("packing", metavar="PACKING", help="packing JSON file")
     p.set_defaults(func=_cmd_info)
 
@@ -178,29 +216,56 @@ def _print_run_summary(outdir, summary) -> None:
         print(f"the run ended early: {summary['failure']}")
 
 
+#: Defaults of ``pwl run``'s protocol and solver options.  The parser leaves them None, so
+#: that ``--resume``, which takes them from the run directory, can tell a given option.
+RUN_DEFAULTS = {"amplitude": 0.2, "cycles": 2.0, "control": "stress", "linear_algebra": "woodbury"}
+
+
+def _run_option(args, name):
+    value = getattr(args, name)
+    return RUN_DEFAULTS[name] if value is None else value
+
+
+def _check_resume_alone(args) -> None:
+    """Refuse the options a resume would ignore: it continues with the run directory's own."""
+    given = [("PACKING", args.packing), ("--output", args.output), ("--amplitude", args.amplitude),
+             ("--cycles", args.cycles), ("--control", args.control), ("--points", args.points),
+             ("--linear-algebra", args.linear_algebra)]
+    shown = [f"{name} {value:g}" if isinstance(value, float) else f"{name} {value!r}"
+             for name, value in given if value is not None]
+    if shown:
+        raise PwlInputError("--resume", f"a resumed run keeps the packing, protocol and options of its "
+                            f"run.json, so {', '.join(shown)} would be ignored",
+                            f"drop {'it' if len(shown) == 1 else 'them'}: pwl run --resume {args.resume}")
+
+
 def _cmd_run(args) -> int:
-    from pwl.path.runner import resume, run
+    from pwl.path.runner import check_outdir, resume, run
     from pwl.path.solver import RunOptions
     from pwl.progress import Progress
 
-    bar = Progress("run", enabled=not args.quiet)
     if args.resume:
         from pathlib import Path
 
         from pwl.path.runner import run_setup
+        _check_resume_alone(args)
         packing, proto, _ = run_setup(Path(args.resume))
+        bar = Progress("run", enabled=not args.quiet)
         result = resume(args.resume, progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
                         note=_run_note(bar))
         outdir = args.resume
     else:
         if args.packing is None:
             raise PwlInputError("PACKING", "missing", "give a packing file, or --resume RUNDIR")
+        if args.output is None:
+            raise PwlInputError("--output", "missing", "give a run directory with -o RUNDIR")
+        check_outdir(args.output, "--output", f"pwl run --resume {args.output}")
         from pwl.io import load_packing
         packing = load_packing(args.packing)
         proto = _protocol(args, packing.pressure)
-        if args.output is None:
-            raise PwlInputError("--output", "missing", "give a run directory with -o RUNDIR")
-        options = RunOptions(linear_algebra=args.linear_algebra, control=args.control)
+        options = RunOptions(linear_algebra=_run_option(args, "linear_algebra"),
+                             control=_run_option(args, "control"))
+        bar = Progress("run", enabled=not args.quiet)
         result = run(packing, proto, outdir=args.output, options=options,
                      progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
                      note=_run_note(bar))
@@ -210,42 +275,83 @@ def _cmd_run(args) -> int:
     return EXIT_OF_FAILURE.get(result.summary.get("failure_kind", ""), EXIT_OK)
 
 
+def _parse_points(text: str, unit_name: str) -> list[float]:
+    """The turning points of ``--points`` as typed, checked one by one; the first must be 0.
+
+    Each error names ``--points``, quotes the text as typed and the item at fault.
+    """
+    from pwl.system.protocol import PACKING_LOAD
+    example = "e.g. --points 0,0.2,-0.2,0"
+    if not text.strip():
+        raise PwlInputError("--points", f"is empty ({text!r})", f"list the turning points, {example}")
+    items = [t.strip() for t in text.split(",")]
+    values = []
+    for k, item in enumerate(items, start=1):
+        if not item:
+            raise PwlInputError("--points", f"item {k} of {text!r} is empty", f"separate numbers by single commas, "
+                                f"{example}")
+        try:
+            value = float(item)
+        except ValueError:
+            raise PwlInputError("--points", f"item {k} of {text!r} is not a number: {item!r}", example) from None
+        if not math.isfinite(value):
+            raise PwlInputError("--points", f"item {k} of {text!r} is not finite: {item!r}", example)
+        values.append(value)
+    if len(values) < 2:
+        raise PwlInputError("--points", f"needs at least two turning points, got {text!r}", example)
+    if values[0] != PACKING_LOAD:
+        raise PwlInputError("--points", f"starts at {items[0]!r}, not at 0: the packing is in equilibrium at "
+                            f"its prepared load ({unit_name} = 0), where every run starts",
+                            f"start the points at 0, e.g. --points 0,{','.join(items)}")
+    for k in range(1, len(values)):
+        if values[k] == values[k - 1]:
+            raise PwlInputError("--points", f"items {k} and {k + 1} of {text!r} are equal ({items[k]!r}): "
+                                "each segment must move the load", "list distinct consecutive points")
+    return values
+
+
 def _protocol(args, pressure):
-    """The sine of --amplitude/--cycles, or the turning points of --points.
+    """The sine of --amplitude/--cycles, or the turning points of --points, checked in the user's units.
 
     Stress control: loads in units of P0.  Strain control: absolute strains
     ``eps = -dLy/Ly0``.
     """
     from pwl.system.protocol import sine, turning_points
-    unit = pressure if args.control == "stress" else 1.0
-    if args.points:
-        try:
-            pts = [float(x) * unit for x in args.points.split(",")]
-        except ValueError:
-            raise PwlInputError("--points", f"not a comma-separated list of numbers: {args.points!r}",
-                                "e.g. --points 0,0.2,-0.2,0") from None
-        return turning_points(pts)
-    return sine(args.amplitude * unit, args.cycles)
+    stress = _run_option(args, "control") == "stress"
+    unit = pressure if stress else 1.0
+    if args.points is not None:
+        points = _parse_points(args.points, "dsig/P0" if stress else "strain")
+        return turning_points([x * unit for x in points])
+    amplitude = _run_option(args, "amplitude")
+    if not amplitude > 0:
+        raise PwlInputError("--amplitude", f"must be a positive number, got {amplitude:g}",
+                            "e.g. --amplitude 0.2, dsig_max / P0" + ("" if stress else " (a strain here)"))
+    try:
+        return sine(amplitude * unit, _run_option(args, "cycles"))
+    except PwlInputError as exc:
+        raise _as_option(exc, {"cycles": "--cycles"}) from None
 
 
 def _add_run(sub) -> None:
+    d = RUN_DEFAULTS
     p = sub.add_parser("run", help="follow the exact quasi-static path under cyclic stress control",
                        description="Run the paper's protocol dsig = A sin(2 pi t) on a packing and "
                                    "write events.csv, pieces.csv, summary.json and a checkpoint.")
     p.add_argument("packing", nargs="?", help="packing JSON file (from pwl prepare)")
-    p.add_argument("--amplitude", type=_finite_float, default=0.2,
-                   help="A = dsig_max / P0 (default 0.2); under --control strain the strain amplitude")
-    p.add_argument("--cycles", type=_finite_float, default=2.0,
-                   help="number of cycles, a multiple of 0.25 (default 2)")
-    p.add_argument("--control", choices=("stress", "strain"), default="stress",
-                   help="stress: loads in units of P0 (the paper); strain: the top wall's axial "
+    p.add_argument("--amplitude", type=_finite_float, default=None,
+                   help=f"A = dsig_max / P0 (default {d['amplitude']:g}); under --control strain the strain amplitude")
+    p.add_argument("--cycles", type=_finite_float, default=None,
+                   help=f"number of cycles, a multiple of 0.25 (default {d['cycles']:g})")
+    p.add_argument("--control", choices=("stress", "strain"), default=None,
+                   help="stress: loads in units of P0 (the paper, default); strain: the top wall's axial "
                         "strain -dLy/Ly0 is prescribed, so a run can pass a stress peak")
-    p.add_argument("--points", help="turning points instead of the sine, comma separated "
+    p.add_argument("--points", help="turning points instead of the sine, comma separated, starting at 0 "
                                     "(units of P0, or strains under --control strain)")
-    p.add_argument("--linear-algebra", choices=("woodbury", "refactor"), default="woodbury",
+    p.add_argument("--linear-algebra", choices=("woodbury", "refactor"), default=None,
                    help="low-rank updates (default) or refactor at every change (reference)")
-    p.add_argument("-o", "--output", help="run directory to create")
-    p.add_argument("--resume", metavar="RUNDIR", help="continue a killed run from its checkpoint")
+    p.add_argument("-o", "--output", help="run directory to create (new or empty)")
+    p.add_argument("--resume", metavar="RUNDIR",
+                   help="continue a killed run from its checkpoint (with its own packing, protocol and options)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_run)
 
@@ -275,13 +381,18 @@ def _cmd_demo(args) -> int:
 
     from pwl.build.prepare import prepare
     from pwl.io import save_packing
-    from pwl.path.runner import run
+    from pwl.path.runner import check_outdir, run
     from pwl.progress import Progress
     from pwl.system.protocol import sine
 
     out = args.output
     if os.path.exists(os.path.join(out, "run", "run.json")):
         raise PwlInputError(out, "already holds a demo run", "choose a new directory with -o")
+    check_outdir(os.path.join(out, "run"), "--output", f"pwl run --resume {os.path.join(out, 'run')}")
+    try:
+        sine(1.0, args.cycles)  # a bad --cycles is a usage error before the preparation
+    except PwlInputError as exc:
+        raise _as_option(exc, {"cycles": "--cycles"}) from None
     os.makedirs(out, exist_ok=True)
     bar = Progress("demo", enabled=not args.quiet)
     packing = prepare(400, 1, progress=lambda stage, v: bar.update(f"prepare: {stage}"))
@@ -317,7 +428,10 @@ def _add_demo(sub) -> None:
 def _cmd_proofs(args) -> int:
     if args.tie:
         from pwl.system.protocol import sine
-        sine(1.0, args.cycles)  # a bad --cycles is a usage error before the long work
+        try:
+            sine(1.0, args.cycles)  # a bad --cycles is a usage error before the long work
+        except PwlInputError as exc:
+            raise _as_option(exc, {"cycles": "--cycles"}) from None
     try:
         import proofs.__main__ as proofs_main
     except ImportError as exc:
@@ -352,10 +466,20 @@ def _add_proofs(sub) -> None:
     p.set_defaults(func=_cmd_proofs)
 
 
+def _note_cycle(rundir) -> None:
+    """One ``pwl: note:`` line on stderr when the run has no full cycle (its loop figures use every piece)."""
+    from pwl.analysis.plots import cycle_note
+    from pwl.analysis.rundir import load_run
+    note = cycle_note(load_run(rundir))
+    if note:
+        print(f"pwl: note: {note}", file=sys.stderr)
+
+
 def _cmd_plot(args) -> int:
     from pwl.analysis.plots import plot_run
     for path in plot_run(args.rundir, args.output, events=args.event, extrema=args.extrema):
         print(path)
+    _note_cycle(args.rundir)
     return 0
 
 
@@ -378,6 +502,7 @@ def _cmd_report(args) -> int:
     path = write_report(args.rundir, args.eps)
     print(path)
     print(path.with_name("report.json"))
+    _note_cycle(args.rundir)
     return 0
 
 

@@ -94,6 +94,14 @@ def _num(text: str, where: str, what: str) -> float:
     return x
 
 
+def _plain(x: object) -> str:
+    """A number as the user would write it: ``repr`` of the Python float (``-1.0``, not ``np.float64(-1.0)``)."""
+    try:
+        return repr(float(x))  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return repr(x)
+
+
 def _int(text: str, where: str, what: str) -> int:
     try:
         return int(text)
@@ -110,13 +118,14 @@ def packing_from_arrays(ids: npt.ArrayLike, positions: npt.ArrayLike, radii: npt
     ``lines`` (optional, one per disk) are ``"<path>:<line>"`` labels for errors.
     """
     path = source or "input"
-    for name, value, ok, fix in (("kn", kn, kn > 0, "kn > 0"), ("kt", kt, kt >= 0, "kt >= 0"),
-                                 ("mu", mu, mu >= 0, "mu >= 0"), ("mu_wall", mu_wall, mu_wall >= 0,
-                                                                  "mu_wall >= 0"),
+    # the fixes name no argument: ``pwl import`` raises them again under its option names
+    for name, value, ok, fix in (("kn", kn, kn > 0, "a positive stiffness"), ("kt", kt, kt >= 0, "a stiffness >= 0"),
+                                 ("mu", mu, mu >= 0, "a friction coefficient >= 0"),
+                                 ("mu_wall", mu_wall, mu_wall >= 0, "a friction coefficient >= 0"),
                                  ("pressure", pressure, pressure > 0, "a positive pressure"),
-                                 ("gap_cutoff", gap_cutoff, gap_cutoff > 0, "e.g. 0.1")):
+                                 ("gap_cutoff", gap_cutoff, gap_cutoff > 0, "a positive cutoff, e.g. 0.1")):
         if not (ok and math.isfinite(value)):
-            raise PwlInputError(name, f"invalid value {value!r}", f"use {fix}")
+            raise PwlInputError(name, f"invalid value {_plain(value)}", f"use {fix}")
     ids = np.asarray(ids, dtype=np.int64)
     order = np.argsort(ids, kind="stable")
     ids, positions, radii = ids[order], np.asarray(positions, float)[order], np.asarray(radii, float)[order]
@@ -125,18 +134,20 @@ def packing_from_arrays(ids: npt.ArrayLike, positions: npt.ArrayLike, radii: npt
         raise PwlInputError(path, "no atoms", "the file must list at least one atom")
     dup = np.flatnonzero(np.diff(ids) == 0)
     if dup.size:
-        raise PwlInputError(lines[dup[0] + 1], f"atom ID {ids[dup[0]]} appears twice",
+        raise PwlInputError(lines[dup[0] + 1], f"atom ID {int(ids[dup[0]])} appears twice",
                             "each atom ID must be unique")
     if not (box.x_right > box.x_left and box.y_top > box.y_bottom):
-        raise PwlInputError(path, f"empty or inverted box {box}", "check xlo xhi / ylo yhi")
+        raise PwlInputError(path, f"empty or inverted box [{_plain(box.x_left)}, {_plain(box.x_right)}] x "
+                            f"[{_plain(box.y_bottom)}, {_plain(box.y_top)}]", "check xlo xhi / ylo yhi")
     for k in range(ids.size):
         if radii[k] <= 0:
-            raise PwlInputError(lines[k], f"atom {ids[k]}: radius must be > 0, got {radii[k]!r}",
+            raise PwlInputError(lines[k], f"atom {int(ids[k])}: radius must be > 0, got {_plain(radii[k])}",
                                 "give every atom a positive diameter/radius")
         x, y = positions[k]
         if not (box.x_left <= x <= box.x_right and box.y_bottom <= y <= box.y_top):
-            raise PwlInputError(lines[k], f"atom {ids[k]}: centre ({x!r}, {y!r}) outside the box "
-                                f"[{box.x_left!r}, {box.x_right!r}] x [{box.y_bottom!r}, {box.y_top!r}]",
+            raise PwlInputError(lines[k], f"atom {int(ids[k])}: centre ({_plain(x)}, {_plain(y)}) outside the box "
+                                f"[{_plain(box.x_left)}, {_plain(box.x_right)}] x "
+                                f"[{_plain(box.y_bottom)}, {_plain(box.y_top)}]",
                                 "wrap periodic images into the box, or pass box=")
     cut = gap_cutoff * float(radii.mean())
     i, j = potential_contacts(positions, radii, box, cut)
@@ -349,8 +360,8 @@ def write_lammps_data(packing: Packing, path: str | os.PathLike) -> None:
     """
     p = packing
     b, m = p.box, p.material
-    out = [f"LAMMPS data file written by pwl: kn={m.kn!r} kt={m.kt!r} mu={m.mu!r} "
-           f"mu_wall={m.mu_wall!r} pressure={p.pressure!r}", "",
+    out = [f"LAMMPS data file written by pwl: kn={_plain(m.kn)} kt={_plain(m.kt)} mu={_plain(m.mu)} "
+           f"mu_wall={_plain(m.mu_wall)} pressure={_plain(p.pressure)}", "",
            f"{p.n_disks} atoms", "1 atom types", "",
            f"{float(b.x_left)!r} {float(b.x_right)!r} xlo xhi",
            f"{float(b.y_bottom)!r} {float(b.y_top)!r} ylo yhi",

@@ -27,6 +27,7 @@ import csv
 import hashlib
 import json
 import os
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -35,8 +36,8 @@ import numpy as np
 
 from pwl.errors import PwlInputError
 
-__all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "RECOVER", "CsvLog", "check_log", "resume_at", "log_prefix_digest",
-           "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv"]
+__all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "RECOVER", "RECOVER_CHECKPOINT", "CsvLog", "check_log", "resume_at",
+           "log_prefix_digest", "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv"]
 
 EVENT_COLUMNS = ("index", "event", "kind", "cause", "dsig", "load", "gamma", "t", "contact", "i", "j", "status",
                  "vn", "vt", "vs", "sgn_dt", "fn", "ft", "dk_eq30", "dk_exact", "k_before",
@@ -53,6 +54,10 @@ def _fmt(x: object) -> str:
         return str(int(x))
     return str(x)
 
+
+#: How to recover from a checkpoint that cannot be read.
+RECOVER_CHECKPOINT = ("the run cannot be resumed from it: start it again with pwl run, or resume a copy of the "
+                      "run directory whose checkpoint is intact")
 
 #: How to recover from a log that does not match its checkpoint.
 RECOVER = ("the run cannot be resumed from it: start it again with pwl run, or resume a copy of the "
@@ -250,10 +255,40 @@ def save_checkpoint(rundir: Path, arrays: dict, scalars: dict) -> None:
 
 
 def load_checkpoint(rundir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The arrays and the scalars of a run directory's last checkpoint.
+
+    Parameters
+    ----------
+    rundir : Path
+        A run directory (``checkpoint.json`` and the ``.npz`` it names).
+
+    Returns
+    -------
+    arrays : dict of str to ndarray
+        Every array of the ``.npz`` file, copied out of it.
+    scalars : dict
+        ``checkpoint.json``.
+
+    Raises
+    ------
+    PwlInputError
+        If ``checkpoint.json`` is missing, unreadable or names no array file
+        of the directory, or that file is missing, truncated or not an
+        ``.npz`` archive (a user error of a damaged directory, not a traceback).
+    """
     rundir = Path(rundir)
     scalars = read_json(rundir / "checkpoint.json")
-    with np.load(rundir / scalars["arrays"]) as z:
-        arrays = {k: z[k].copy() for k in z.files}
+    name = scalars.get("arrays") if isinstance(scalars, dict) else None
+    if not isinstance(name, str) or Path(name).name != name:
+        raise PwlInputError(str(rundir / "checkpoint.json"), f"names no array file of the run ({name!r})",
+                            RECOVER_CHECKPOINT)
+    path = rundir / name
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k].copy() for k in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise PwlInputError(str(path), f"cannot read the checkpoint arrays ({type(exc).__name__}: {exc})",
+                            RECOVER_CHECKPOINT) from None
     return arrays, scalars
 
 

@@ -34,11 +34,11 @@ from pwl.path.observables import elastic_energy
 from pwl.path.solver import Context, Row, RunOptions, State, initial_state, solve
 from pwl.system.model import Model, build_model
 from pwl.system.packing import Packing
-from pwl.system.protocol import Protocol
+from pwl.system.protocol import PACKING_LOAD, Protocol
 from pwl.tolerances import Tolerances
 from pwl.version import __version__
 
-__all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup"]
+__all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup", "check_outdir", "initial_residual"]
 
 #: A run directory's path, as :func:`run` and :func:`resume` take it.
 PathLike = str | os.PathLike[str]
@@ -136,7 +136,55 @@ def _validate(packing: object, protocol: object, options: RunOptions) -> None:
                             "use pwl.prepare(...) or pwl.load_packing(path)")
     if not isinstance(protocol, Protocol):
         raise PwlInputError("protocol", "expected a pwl Protocol", "use pwl.system.protocol.sine(A, cycles)")
+    if len(protocol.points) < 2:
+        raise PwlInputError("protocol", f"has {len(protocol.points)} turning points, a run needs at least two",
+                            "use pwl.system.protocol.sine(A, cycles) or turning_points([0, ...])")
+    # the solver starts at the protocol's first point from the packing's state, which is at load 0
+    if protocol.points[0] != PACKING_LOAD:
+        raise PwlInputError("protocol", f"starts at {float(protocol.points[0])!r}, not at the packing's load "
+                            f"{PACKING_LOAD!r} (a packing is in equilibrium at dsig = 0)",
+                            "start the turning points at 0, e.g. turning_points([0, 0.2 * P0, 0])")
     options.validate()
+
+
+def check_outdir(outdir: PathLike, field: str = "outdir", resume_with: str = "pwl.path.runner.resume(outdir)") -> None:
+    """Refuse a run directory that cannot receive a new run, before anything is computed or written.
+
+    A new run goes into a new or an empty directory; an existing run is
+    continued by a resume, never written over.
+
+    Parameters
+    ----------
+    outdir : path
+        The run directory asked for.
+    field : str
+        The name the error gives it: the argument ``"outdir"``, or the CLI's ``"--output"``.
+    resume_with : str
+        How the fix says to continue a run found there.
+
+    Raises
+    ------
+    PwlInputError
+        If ``outdir`` exists and is not a directory, holds a run (``run.json``),
+        is a non-empty directory, or its nearest existing parent is not writable.
+    """
+    path = Path(outdir)
+    if path.exists() and not path.is_dir():
+        raise PwlInputError(field, f"{str(path)!r} exists and is not a directory",
+                            "give a new or empty directory for the run")
+    if path.is_dir():
+        if (path / "run.json").exists():
+            raise PwlInputError(field, f"{str(path)!r} already holds a run",
+                                f"continue it with {resume_with}, or choose a new directory")
+        if any(path.iterdir()):
+            raise PwlInputError(field, f"{str(path)!r} is not empty and is not a run directory",
+                                f"give a new or empty directory; an existing run is continued with {resume_with}")
+    parent = path.absolute()
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise PwlInputError(field, f"cannot create {str(path)!r}: {str(parent)!r} is not a writable directory",
+                            "choose another path")
 
 
 def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None, options: RunOptions | None = None,
@@ -151,7 +199,8 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     protocol : Protocol
         Load path of dsig (e.g. :func:`pwl.system.protocol.sine`).
     outdir : path, optional
-        Run directory; created if missing, must not hold a run already.
+        Run directory: a new or an empty directory (created if missing,
+        :func:`check_outdir`); an existing run is continued by :func:`resume`.
     options : RunOptions, optional
     progress : callable, optional
         Called as ``progress(state)`` after every event.
@@ -167,17 +216,23 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     Returns
     -------
     RunResult
+
+    Raises
+    ------
+    PwlInputError
+        A packing or protocol of the wrong type, a protocol that does not
+        start at the packing's load 0, an unusable ``outdir``, or a packing
+        not in equilibrium (:func:`initial_residual`).
     """
     options = options or RunOptions()
     _validate(packing, protocol, options)
+    if outdir is not None:
+        check_outdir(outdir)
     model = build_model(packing, options.control)
     _check_equilibrium(model, options.tolerances)
     sink = _MemorySink()
     if outdir is not None:
         outdir = Path(outdir)
-        if (outdir / "run.json").exists():
-            raise PwlInputError(str(outdir), "already holds a run",
-                                "use --resume to continue it, or choose a new directory")
         outdir.mkdir(parents=True, exist_ok=True)
         from pwl.io import packing_to_dict
         write_json(outdir / "run.json", {"format": "pwl.run", "version": 1, "pwl": __version__,
@@ -190,12 +245,32 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
 
 
-def _check_equilibrium(model: Model, tol: Tolerances) -> None:
-    """The exact path starts from an equilibrium: refuse a packing that is not in one."""
+def initial_residual(model: Model) -> float:
+    """The force residual a run starts from, relative to the mean contact force.
+
+    The contact forces are those stored in the packing (``dn``, ``dt``; closed
+    contacts stick), against the walls' loads at ``dsig = 0``: the
+    equilibrium :func:`run` checks before it starts, and ``pwl info`` prints.
+
+    Parameters
+    ----------
+    model : Model
+        The model of the packing (:func:`pwl.system.model.build_model`).
+
+    Returns
+    -------
+    float
+        ``max |c K D - f_ext|`` over the dofs divided by ``model.force_scale``.
+    """
     from pwl.path.observables import equilibrium_residual
     from pwl.system.contacts import Status
     status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN)
-    res = equilibrium_residual(model, model.dn0, model.dt0, status, 0.0)
+    return equilibrium_residual(model, model.dn0, model.dt0, status, PACKING_LOAD)
+
+
+def _check_equilibrium(model: Model, tol: Tolerances) -> None:
+    """The exact path starts from an equilibrium: refuse a packing that is not in one."""
+    res = initial_residual(model)
     if res > tol.equilibrium:
         raise PwlInputError("packing", f"not in equilibrium: force residual {res:.2e} of the mean "
                             f"contact force > {tol.equilibrium:g}",

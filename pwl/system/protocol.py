@@ -24,7 +24,11 @@ import numpy as np
 from pwl.errors import PwlInputError
 from pwl.tolerances import QUARTER_TOL
 
-__all__ = ["Protocol", "sine", "turning_points"]
+__all__ = ["Protocol", "sine", "turning_points", "PACKING_LOAD"]
+
+#: The load of a packing as prepared or read: ``dsig = 0`` (strain 0 under
+#: strain control).  A run starts there, so a protocol's first point must be it.
+PACKING_LOAD = 0.0
 
 
 @dataclass(frozen=True)
@@ -34,7 +38,8 @@ class Protocol:
     Attributes
     ----------
     points : tuple of float
-        Turning points, ``points[0]`` is the start (0 for a fresh packing).
+        Turning points, ``points[0]`` is the start (:data:`PACKING_LOAD`:
+        :func:`pwl.path.runner.run` refuses any other).
     kind : str
         ``"sine"`` or ``"points"``.
     amplitude : float
@@ -83,12 +88,12 @@ def sine(amplitude: float, cycles: float) -> Protocol:
     cycles.
     """
     if not np.isfinite(amplitude) or amplitude <= 0:
-        raise PwlInputError("amplitude", f"must be a positive number, got {amplitude!r}",
-                            "e.g. --amplitude 0.2 (dsig_max / P0)")
+        raise PwlInputError("amplitude", f"must be a positive number, got {float(amplitude)!r}",
+                            "e.g. sine(0.2 * P0, cycles), dsig_max = 0.2 P0")
     quarters = cycles * 4
     if not np.isfinite(quarters) or quarters < 1 or abs(quarters - round(quarters)) > QUARTER_TOL:
-        raise PwlInputError("cycles", f"must be a positive multiple of 0.25, got {cycles!r}",
-                            "e.g. --cycles 2")
+        raise PwlInputError("cycles", f"must be a positive multiple of 0.25, got {float(cycles)!r}",
+                            "e.g. 2, or 0.25 for the first loading only")
     q = int(round(quarters))
     pts = [0.0]
     for k in range(1, q + 1):  # quarter k ends at sin(pi k / 2)
