@@ -38,6 +38,8 @@ def test_table_has_one_ok_row_per_point(swept):
         assert r["key"] == run_key({"seed": int(r["seed"]), "n_disks": 12, "mu": float(r["mu"]),
                                     "kt_ratio": 0.5, "amplitude": 0.2, "cycles": 0.5})
         assert int(r["count_reversal"]) == 1 and int(r["reversals"]) == 1
+        summary = json.loads((out / "runs" / r["key"] / "run" / "summary.json").read_text())
+        assert r["outcome"] == {"": "completed", "sample": "sample failed"}[summary["failure_kind"]]
         assert float(r["seconds"]) > 0
         # the measures come from the run: the row equals the run dir's row.json (floats by repr)
         saved = json.loads((out / "runs" / r["key"] / "row.json").read_text())
@@ -96,3 +98,12 @@ def test_without_dask_a_clear_input_error(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     with pytest.raises(PwlInputError, match=r"pip install pwl\[sweep\]"):
         sweep(GRID, tmp_path, progress=False)
+
+
+@pytest.mark.parametrize("kind, outcome", [("", "completed"), ("sample", "sample failed"),
+                                           ("solver", "solver stopped")])
+def test_a_row_says_how_its_run_ended(kind, outcome):
+    """The ``outcome`` column tells the three ends of a run apart, as ``pwl run``'s exit code 0 / 3 / 4 does."""
+    from pwl.analysis.sweep import flatten
+    row = flatten({"failure_kind": kind, "finished": True}, {}, 1.0)
+    assert row["outcome"] == outcome

@@ -13,7 +13,9 @@ Contract
   ``sine(amplitude * P0, cycles)`` into ``runs/<key>/run/``, measure it
   (:func:`pwl.analysis.report.measure`) and return one flat row (:func:`flatten`):
   the parameters, ``key``, ``status`` ``"ok"``, ``error`` ``""``,
-  ``seconds`` and the scalar measures.  Any exception of a run gives a row
+  ``seconds``, ``outcome`` (``"completed"``, ``"sample failed"`` or
+  ``"solver stopped"``, as ``pwl run``'s exit code 0 / 3 / 4 tells it) and
+  the scalar measures.  Any exception of a run gives a row
   with ``status`` ``"error"`` and ``error`` ``"Type: message"``; it does not
   stop the other runs.  The row is written to ``runs/<key>/row.json`` at the
   end of the run (success or failure).
@@ -58,6 +60,8 @@ PARAMS = ("seed", "n_disks", "mu", "kt_ratio", "amplitude", "cycles")
 DEFAULTS = {"seed": 1, "n_disks": 100, "mu": 0.5, "kt_ratio": 0.5, "amplitude": 0.2, "cycles": 1.0}
 _INT_PARAMS = ("seed", "n_disks")
 _BASE_COLUMNS = PARAMS + ("key", "status", "error", "seconds", "reused")
+#: ``outcome`` of a row by the run's ``failure_kind`` (summary.json).
+OUTCOMES = {"": "completed", "sample": "sample failed", "solver": "solver stopped"}
 
 
 # ---------------------------------------------------------------- grid
@@ -117,6 +121,9 @@ def flatten(summary: dict, measures: dict, cycles: float) -> dict:
               "work", "dissipated", "n_contacts"):
         if k in summary:
             row[f"run_{k}" if k in ("work", "dissipated", "finished") else k] = _num(summary[k])
+    # how the run ended, as `pwl run`'s exit code tells it (pwl --help): completed, or ended at the
+    # sample's failure, or stopped because the solver could not go on
+    row["outcome"] = OUTCOMES.get(str(summary.get("failure_kind", "")), "completed")
     for kind, n in sorted((summary.get("counts") or {}).items()):
         row[f"count_{kind}"] = int(n)
     if "dissipated" in summary and cycles:

@@ -412,7 +412,12 @@ def _cmd_demo(args) -> int:
     print(f"figures: {os.path.dirname(str(files[0]))}/ ({len(files)} files)")
     from pwl.analysis.report import write_report
     print(f"report: {write_report(os.path.join(out, 'run'))}")
-    return 0 if report.ok else 1
+    if not report.ok:
+        return EXIT_CHECK_FAILED
+    code = EXIT_OF_FAILURE.get(result.summary.get("failure_kind", ""), EXIT_OK)
+    if code != EXIT_OK:
+        print(f"pwl demo: the run ended early (exit {code}, see pwl --help)")
+    return code
 
 
 def _add_demo(sub) -> None:
