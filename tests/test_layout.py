@@ -198,3 +198,21 @@ def test_the_annotation_check_can_fail():
     nested = "def _f() -> None:\n    def g(x):\n        pass\n"
     assert unannotated(nested, "m", everything=False) == []
     assert unannotated(nested, "m", everything=True) == ["m.g:2: x, return"]
+
+
+def test_import_pwl_and_the_help_load_no_numerical_library():
+    """``import pwl`` and ``pwl --help`` start without numpy, scipy, networkx or matplotlib
+    (the public names are imported on first use): the command line starts at once."""
+    import subprocess
+    import sys
+    heavy = ("numpy", "scipy", "networkx", "matplotlib", "sympy")
+    probe = ("import sys\n"
+             "{body}\n"
+             "print('HEAVY:' + ','.join(m for m in {heavy!r} if m in sys.modules))")
+    for body in ("import pwl", "import pwl.cli.main as m\ntry:\n    m.main(['--help'])\nexcept SystemExit:\n    pass"):
+        out = subprocess.run([sys.executable, "-c", probe.format(body=body, heavy=heavy)], capture_output=True,
+                             text=True, check=True).stdout
+        loaded = [line for line in out.splitlines() if line.startswith("HEAVY:")]
+        assert loaded == ["HEAVY:"], f"{body!r} imported {loaded}"
+    import pwl
+    assert pwl.prepare.__module__ == "pwl.build.prepare" and pwl.DEFAULT_TOLERANCES.critical > 0

@@ -4,12 +4,13 @@ from __future__ import annotations
 import argparse
 
 from pwl.cli.args import positive_int
-from pwl.validation.branch import MAX_DISKS, check_reference
+from pwl.validation import MAX_DISKS
 
 __all__ = ["add_check_reference"]
 
 
 def _cmd_check_reference(args: argparse.Namespace) -> int:
+    from pwl.validation.branch import check_reference
     result = check_reference(args.rundir, steps=args.steps)
     print(result.text())
     return 0 if result.passed else 1

@@ -8,3 +8,7 @@ with the reference up to its first branch point
 
 May import: :mod:`pwl.analysis`, :mod:`pwl.path` and everything below them.
 """
+
+#: ``pwl check-reference`` follows runs of at most this many disks (the
+#: small-step reference solves a dense system per step).
+MAX_DISKS = 40

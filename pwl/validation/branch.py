@@ -63,6 +63,7 @@ import numpy as np
 from pwl.analysis.rundir import open_run
 from pwl.errors import PwlInputError, SolverError
 from pwl.tolerances import BISECTION_RTOL, KINK_FLOOR, KINK_MARGIN
+from pwl.validation import MAX_DISKS
 
 if TYPE_CHECKING:
     from pwl.path.solver import RunOptions, State
@@ -71,7 +72,6 @@ if TYPE_CHECKING:
 
 __all__ = ["MAX_DISKS", "Branch", "CheckResult", "check_reference", "first_branch", "judged_grid"]
 
-MAX_DISKS = 40
 
 
 @dataclass(frozen=True)
