@@ -9,8 +9,10 @@ reads each file once, on demand:
 * ``run.json`` — :attr:`RunDir.meta`, :attr:`RunDir.packing`,
   :meth:`RunDir.setup` (packing, protocol and options, parsed as the
   solver's resume does), :meth:`RunDir.model`;
-* ``events.csv`` / ``pieces.csv`` — :meth:`RunDir.log`, a :class:`Log` read
-  back as text with numeric columns parsed on demand;
+* ``events.csv`` / ``pieces.csv`` / ``cycles.csv`` — :meth:`RunDir.log`, a
+  :class:`Log` read back as text with numeric columns parsed on demand
+  (``cycles.csv`` is absent in runs written before it existed:
+  :meth:`RunDir.has`);
 * ``checkpoint.json`` and the ``.npz`` it names — :meth:`RunDir.checkpoint`,
   its arrays checked against the packing's shapes;
 * ``summary.json`` — :meth:`RunDir.summary`.
@@ -202,7 +204,7 @@ class RunDir:
         return run_setup(self.path)
 
     def log(self, name: str) -> Log:
-        """``"events"`` or ``"pieces"``: the log ``name.csv``."""
+        """``"events"``, ``"pieces"`` or ``"cycles"``: the log ``name.csv``."""
         if name not in self._logs:
             self._logs[name] = read_log(self.path / f"{name}.csv")
         return self._logs[name]

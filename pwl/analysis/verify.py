@@ -11,7 +11,8 @@ and residual of that state is recomputed here from ``u``, ``Dt`` and the
 statuses; the logs are read back as text.  The checks, in this order:
 
 ``digests``
-    ``events.csv`` and ``pieces.csv`` hold, byte for byte, what the run
+    ``events.csv`` and ``pieces.csv`` (and ``cycles.csv``, when the
+    checkpoint carries per-cycle sums) hold, byte for byte, what the run
     wrote up to its checkpoint: the rows, bytes and SHA-256 the checkpoint
     records for each (``logs``); a finished run has no row after its final
     checkpoint.  A damaged log is named here, before any physics check.
@@ -64,6 +65,20 @@ statuses; the logs are read back as text.  The checks, in this order:
     load), segments and event numbers never decrease, kinds and
     causes are known, ``contact, i, j`` name the model's contact, and the
     logs hold at least the rows the checkpoint counts.
+``cycles``
+    ``cycles.csv`` (docs/formats.md): its header is
+    :data:`pwl.io.runlog.CYCLE_COLUMNS`, row k is cycle k from ``t = k`` to
+    ``k + 1``, every field parses; it has a row per cycle the pieces
+    complete (none beyond, all of them in a finished run); the event counts
+    and the ``released`` energy of each row covered by the checkpoint are
+    those of the events.csv rows with ``t`` in ``[k, k + 1)``; ``work -
+    delastic - dissipated - released`` is within :data:`ENERGY_BALANCE` of
+    the initial elastic energy; the rows chain (``gamma1``, ``dlx1``,
+    ``dly1`` of row k are ``gamma0``, ``dlx0``, ``dly0`` of row k+1) and
+    ``dgamma = gamma1 - gamma0``; at each boundary the cumulative sums of
+    the rows agree with the piece it lies in (:func:`_cycle_boundaries`).
+    A run directory without ``cycles.csv`` (written before it existed)
+    passes with a note.
 
 A directory that is not a run, or a missing or unreadable file (bad JSON,
 bad npz, arrays that do not fit the packing, an empty CSV), raises
@@ -78,10 +93,11 @@ from pathlib import Path
 import numpy as np
 
 from pwl.analysis.rundir import Log, open_run, to_float
-from pwl.io.runlog import EVENT_COLUMNS, PIECE_COLUMNS, check_log
+from pwl.io.runlog import CYCLE_COLUMNS, CYCLE_KINDS, EVENT_COLUMNS, PIECE_COLUMNS, check_log
 from pwl.system.contacts import WALL_NAMES, Status
 from pwl.system.model import Model
-from pwl.tolerances import DEFAULT, ENERGY_BALANCE, ENERGY_MATCH, ROW_MATCH, Tolerances
+from pwl.system.protocol import Protocol
+from pwl.tolerances import DEFAULT, ENERGY_BALANCE, ENERGY_MATCH, ROW_MATCH, TIME_TIE, Tolerances
 
 __all__ = ["VerifyReport", "verify_run", "CHECKS", "ENERGY_BALANCE", "ENERGY_MATCH", "ROW_MATCH",
            "EVENT_KINDS", "EVENT_CAUSES"]
@@ -137,6 +153,8 @@ class _Run:
     scalars: dict
     events: Log
     pieces: Log
+    cycles: Log | None  # None: a run written before cycles.csv existed
+    protocol: Protocol
 
 
 def _load(rundir) -> _Run:
@@ -144,7 +162,8 @@ def _load(rundir) -> _Run:
     model = run.model()
     ck = run.checkpoint(model)
     return _Run(rundir=run.path, model=model, dsig=float(ck.scalars["dsig"]), u=ck.u, dt=ck.dt, status=ck.status,
-                sgn=ck.sgn, scalars=ck.scalars, events=run.log("events"), pieces=run.log("pieces"))
+                sgn=ck.sgn, scalars=ck.scalars, events=run.log("events"), pieces=run.log("pieces"),
+                cycles=run.log("cycles") if run.has("cycles.csv") else None, protocol=run.setup()[1])
 
 
 # ----------------------------------------------------------------------------
@@ -386,13 +405,13 @@ def _header(log: Log, columns) -> list:
             f"{', order' if not missing and not extra else ''})"]
 
 
-def _rows(log: Log, required, text_cols) -> list:
-    """Row length, index = row number, numeric fields parse, required fields present."""
+def _rows(log: Log, required, text_cols, index: str = "index") -> list:
+    """Row length, the ``index`` column = row number, numeric fields parse, required fields present."""
     n = len(log.header)
     p = _first([len(r) != n for r in log.rows], lambda r: f"{log.name} row {r}: {len(log.rows[r])} fields, "
                                                            f"the header has {n}")
-    p += _first([x != str(r) for r, x in enumerate(log.text("index"))],
-                lambda r: f"{log.name} row {r}: index {log.text('index')[r]!r}, expected {r}")
+    p += _first([x != str(r) for r, x in enumerate(log.text(index))],
+                lambda r: f"{log.name} row {r}: {index} {log.text(index)[r]!r}, expected {r}")
     for col in log.header:
         if col in text_cols:
             continue
@@ -466,7 +485,8 @@ def _check_digests(run: _Run, tol: Tolerances):
     if records is None:
         return True, "the checkpoint records no digests of the logs: not checked"
     problems = []
-    for name in ("events.csv", "pieces.csv"):
+    names = ("events.csv", "pieces.csv", *(("cycles.csv",) if "cycles" in run.scalars else ()))
+    for name in names:
         rec = records.get(name) if isinstance(records, dict) else None
         if not isinstance(rec, dict) or not {"rows", "bytes", "sha256"} <= rec.keys():
             problems.append(f"checkpoint.json: no complete record of {name}")
@@ -476,13 +496,186 @@ def _check_digests(run: _Run, tol: Tolerances):
             problems.append(f"{name}: {why}")
         elif run.scalars.get("finished") and (run.rundir / name).stat().st_size != int(rec["bytes"]):
             problems.append(f"{name}: rows after the final checkpoint of a finished run")
-    return _result(problems, "events.csv and pieces.csv are the bytes the run wrote (SHA-256 of the checkpoint)")
+    return _result(problems, f"{', '.join(names)} are the bytes the run wrote (SHA-256 of the checkpoint)")
+
+
+def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
+    """cycles.csv against the events and pieces logs (module docstring).
+
+    Parameters
+    ----------
+    run : _Run
+        The run directory read back.
+    tol : Tolerances
+        ``rate`` bounds the dissipation's round-off at a boundary (:func:`_cycle_boundaries`).
+
+    Returns
+    -------
+    (bool, str)
+        Whether it holds, and the first problems or a summary. A run without
+        cycles.csv (written before it existed) passes with a note.
+    """
+    cy = run.cycles
+    if cy is None:
+        return True, "no cycles.csv (a run written before per-cycle rows existed): not checked"
+    m, ev, pc = run.model, run.events, run.pieces
+    p = _header(cy, CYCLE_COLUMNS) + _rows(cy, lambda r, c: c not in _DISTANCE or r > 0, (), "cycle")
+    if p:
+        return _result(p, "")
+    # the rows the checkpoint covers (a killed run may have written more, ahead of the other logs)
+    n = min(len(cy), int(run.scalars.get("n_cycle_rows", len(cy))))
+    t1 = pc.num("t1")
+    reached = int(np.floor(np.nanmax(t1) * (1.0 + TIME_TIE))) if len(pc) else 0
+    if len(cy) > reached or (run.scalars.get("finished") and len(cy) != reached):
+        p.append(f"cycles.csv has {len(cy)} rows, the pieces reach t = {float(np.nanmax(t1, initial=0.0))!r} "
+                 f"({reached} complete cycles)")
+    col = {c: cy.num(c) for c in CYCLE_COLUMNS}
+    k = np.arange(len(cy))
+    p += _first((col["cycle"] != k) | (col["t0"] != k) | (col["t1"] != k + 1),
+                lambda r: f"cycles.csv row {r}: cycle, t0, t1 = {cy.text('cycle')[r]}, {cy.text('t0')[r]}, "
+                          f"{cy.text('t1')[r]}, expected {r}, {r}.0, {r + 1}.0")
+    p += _cycle_counts(cy, ev, n)
+    e_init = _energy(m, m.dn0, m.dt0, m.dn0 < 0)
+    bal = col["work"] - col["delastic"] - col["dissipated"] - col["released"]
+    p += _first(~(np.abs(bal) <= ENERGY_BALANCE * e_init),
+                lambda r: f"cycles.csv row {r}: work - delastic - dissipated - released = {float(bal[r]):.3e} "
+                          f"> {ENERGY_BALANCE:g} x the initial elastic energy")
+    for a, b in (("gamma1", "gamma0"), ("dlx1", "dlx0"), ("dly1", "dly0")):
+        p += _first([cy.text(a)[r] != cy.text(b)[r + 1] for r in range(len(cy) - 1)],
+                    lambda r, a=a, b=b: f"cycles.csv rows {r}/{r + 1}: {a} = {cy.text(a)[r]} but {b} = "
+                                        f"{cy.text(b)[r + 1]} (the cycles do not chain)")
+    p += _first(col["dgamma"] != col["gamma1"] - col["gamma0"],
+                lambda r: f"cycles.csv row {r}: dgamma = {cy.text('dgamma')[r]} is not gamma1 - gamma0")
+    checked, more = _cycle_boundaries(run, col, e_init, tol)
+    p += more
+    return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
+                      f"cycle, chained boundaries; {checked} boundaries against pieces.csv")
+
+
+_DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus")  # empty on cycle 0 (no previous cycle start)
+
+
+def _cycle_counts(cy: Log, ev: Log, n: int) -> list[str]:
+    """The event counts and released energy of the first ``n`` cycles against events.csv (rows by their ``t``).
+
+    Parameters
+    ----------
+    cy, ev : Log
+        cycles.csv and events.csv.
+    n : int
+        The rows of cycles.csv to check (those the checkpoint covers).
+
+    Returns
+    -------
+    list of str
+        The first problem (and how many more), or nothing.
+    """
+    t, kinds, number, rel = ev.num("t"), ev.text("kind"), ev.num("event"), ev.num("released")
+    cyc = np.floor(t)
+    p = []
+    for r in range(n):
+        rows = np.flatnonzero(cyc == r)
+        want = {f"n_{kind}": sum(kinds[i] == kind for i in rows) for kind in CYCLE_KINDS}
+        want["n_events"] = len({float(number[i]) for i in rows})
+        released = 0.0
+        for i in rows:
+            if kinds[i] in _MOVES:
+                released += float(rel[i])
+        bad = [c for c, v in want.items() if cy.num(c)[r] != v]
+        if bad:
+            p.append(f"cycles.csv row {r}: {bad[0]} = {cy.text(bad[0])[r]}, events.csv has {want[bad[0]]} "
+                     f"in t in [{r}, {r + 1})")
+        elif not abs(cy.num("released")[r] - released) <= ENERGY_MATCH * abs(released):
+            p.append(f"cycles.csv row {r}: released = {cy.text('released')[r]}, events.csv sums {released!r}")
+    return p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
+
+
+def _cycle_boundaries(run: _Run, col: dict[str, np.ndarray], e_init: float,
+                      tol: Tolerances) -> tuple[int, list[str]]:
+    """Each cycle boundary ``t = k + 1`` against the piece it lies in.
+
+    The cumulative values there (sums of the rows before) are compared with
+    the piece's: at the piece's end, its ``work``, ``dissipated`` (with the
+    released), ``elastic_energy1``, ``gamma1``, ``dlx``, ``dly``; inside it,
+    ``gamma`` with the linear interpolation in the load, the work with the
+    exact work of the walls' forces ``(-P0 Ly0, -Lx0 (P0 + dsig))`` over the
+    part of the piece (when the piece starts where the one before ended),
+    and the dissipation between its values at the piece's two ends.
+
+    Parameters
+    ----------
+    run : _Run
+    col : dict of str to ndarray
+        The columns of cycles.csv as floats.
+    e_init : float
+        The packing's elastic energy, the scale of the energy limits.
+    tol : Tolerances
+        ``rate`` times ``e_init`` is the slack of the dissipation's bracket.
+
+    Returns
+    -------
+    checked : int
+        The boundaries compared with the energies of their piece.
+    problems : list of str
+        The first problem (and how many more), or nothing.
+    """
+    m, pc = run.model, run.pieces
+    t0, t1 = pc.num("t0"), pc.num("t1")
+    load0, load1, seg = pc.num("load0"), pc.num("load1"), pc.num("segment")
+    w, d, e1 = pc.num("work"), pc.num("dissipated"), pc.num("elastic_energy1")
+    g0, g1, dlx, dly = pc.num("gamma0"), pc.num("gamma1"), pc.num("dlx"), pc.num("dly")
+    s0, s1 = pc.num("dsig0"), pc.num("dsig1")
+    chained = np.zeros(len(pc), dtype=bool)
+    chained[1:] = (_bits(s1[:-1]) == _bits(s0[1:])) & (_bits(g1[:-1]) == _bits(g0[1:]))
+    moved = {(int(a), int(b)) for a, b in _instability_ends(run.events)}
+    for i in range(1, len(pc)):
+        chained[i] &= (int(_bits(s1[i - 1:i])[0]), int(_bits(g1[i - 1:i])[0])) not in moved
+    cum_w, cum_d = np.cumsum(col["work"]), np.cumsum(col["dissipated"] + col["released"])
+    cum_e = e_init + np.cumsum(col["delastic"])
+    scale, slack = e_init, tol.rate * e_init
+    p: list[str] = []
+    checked = 0
+    for r in range(len(col["cycle"])):
+        tb = r + 1.0
+        hits = np.flatnonzero((t0 < tb) & (t1 >= tb))
+        if not hits.size:
+            continue
+        i = int(hits[0])
+        gb, wb, db = col["gamma1"][r], cum_w[r], cum_d[r]
+        where = f"cycles.csv row {r}: at t = {tb!r} (pieces.csv row {i})"
+        if t1[i] == tb:
+            checked += 1
+            ends = {"gamma1": (gb, g1[i], ROW_MATCH * abs(g1[i])), "dlx1": (col["dlx1"][r], dlx[i], 0.0),
+                    "dly1": (col["dly1"][r], dly[i], 0.0), "work": (wb, w[i], ENERGY_MATCH * scale),
+                    "dissipated": (db, d[i], ENERGY_MATCH * scale), "elastic": (cum_e[r], e1[i], ENERGY_MATCH * scale)}
+            bad = [c for c, (x, y, lim) in ends.items() if not abs(x - y) <= lim]
+            p += [f"{where}: cumulative {c} {float(ends[c][0])!r}, the piece's end has {float(ends[c][1])!r}"
+                  for c in bad[:1]]
+            continue
+        lb = run.protocol.load_of(int(seg[i]), tb)
+        f = (lb - load0[i]) / (load1[i] - load0[i])
+        g_lin = g0[i] + f * (g1[i] - g0[i])
+        if not abs(gb - g_lin) <= ROW_MATCH * max(abs(g0[i]), abs(g1[i])):
+            p.append(f"{where}: gamma1 = {float(gb)!r}, the piece gives {float(g_lin)!r}")
+        if not chained[i]:
+            continue
+        checked += 1
+        ddx, ddy = col["dlx1"][r] - dlx[i - 1], col["dly1"][r] - dly[i - 1]
+        sb = s0[i] + f * (s1[i] - s0[i])
+        wb_ref = w[i - 1] - m.pressure * m.ly0 * ddx - m.lx0 * (m.pressure + 0.5 * (s0[i] + sb)) * ddy
+        if not abs(wb - wb_ref) <= ENERGY_MATCH * scale:
+            p.append(f"{where}: cumulative work {float(wb)!r}, the walls' work gives {float(wb_ref)!r}")
+        if not (d[i - 1] - slack <= db <= d[i] + slack):
+            p.append(f"{where}: cumulative dissipation {float(db)!r} outside the piece's "
+                     f"[{float(d[i - 1])!r}, {float(d[i])!r}]")
+    return checked, p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
 
 
 #: The checks, in the order they run and are reported: the logs' integrity first.
 CHECKS = (("digests", _check_digests), ("equilibrium", _check_equilibrium), ("contact_law", _check_contact_law),
           ("slip_rates", _check_slip_rates), ("dissipation", _check_dissipation),
-          ("energy_balance", _check_energy_balance), ("eq30", _check_eq30), ("logs", _check_logs))
+          ("energy_balance", _check_energy_balance), ("eq30", _check_eq30), ("logs", _check_logs),
+          ("cycles", _check_cycles))
 
 
 def verify_run(rundir: str | Path, tolerances: Tolerances = DEFAULT) -> VerifyReport:

@@ -6,6 +6,7 @@ A run directory holds
 
 * ``events.csv`` — one row per status change (columns :data:`EVENT_COLUMNS`);
 * ``pieces.csv`` — one row per piece (columns :data:`PIECE_COLUMNS`);
+* ``cycles.csv`` — one row per completed protocol cycle (columns :data:`CYCLE_COLUMNS`);
 * ``checkpoint.json`` + the ``checkpoint-*.npz`` it names — the solver state after the
   last checkpointed event and the number of log rows written then;
 * ``summary.json`` — written at the end of the run;
@@ -36,7 +37,8 @@ import numpy as np
 
 from pwl.errors import PwlInputError
 
-__all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "RECOVER", "RECOVER_CHECKPOINT", "CsvLog", "check_log", "resume_at",
+__all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "CYCLE_COLUMNS", "CYCLE_KINDS",
+           "RECOVER", "RECOVER_CHECKPOINT", "CsvLog", "check_log", "resume_at",
            "log_prefix_digest", "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv"]
 
 EVENT_COLUMNS = ("index", "event", "kind", "cause", "dsig", "load", "gamma", "t", "contact", "i", "j", "status",
@@ -45,6 +47,12 @@ EVENT_COLUMNS = ("index", "event", "kind", "cause", "dsig", "load", "gamma", "t"
 PIECE_COLUMNS = ("index", "segment", "dsig0", "dsig1", "load0", "load1", "gamma0", "gamma1", "t0", "t1", "k", "vksv",
                  "gv", "n_stick", "n_sliding", "n_open", "ms", "elastic_energy0", "elastic_energy1",
                  "dissipated", "work", "residual", "min_fn", "min_fs", "min_vs", "dlx", "dly")
+
+#: Event kinds counted per cycle in :data:`CYCLE_COLUMNS` (a column ``n_<kind>`` each).
+CYCLE_KINDS = ("stick_to_slip", "slip_to_stick", "slip_reversal", "open", "close", "instability", "rebalance")
+CYCLE_COLUMNS = ("cycle", "t0", "t1", "n_events", *(f"n_{k}" for k in CYCLE_KINDS), "gamma0", "gamma1", "dgamma",
+                 "dlx0", "dly0", "dlx1", "dly1", "work", "dissipated", "released", "delastic", "loop_area", "ms_max",
+                 "du_trans", "du_rot", "ddt", "dstatus")
 
 
 def _fmt(x: object) -> str:

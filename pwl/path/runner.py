@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import platform
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,7 @@ import numpy as np
 
 from pwl.errors import PwlInputError
 from pwl.io.runlog import (
+    CYCLE_COLUMNS,
     EVENT_COLUMNS,
     PIECE_COLUMNS,
     RECOVER,
@@ -30,7 +31,9 @@ from pwl.io.runlog import (
     save_checkpoint,
     write_json,
 )
+from pwl.path.cycles import CycleTracker
 from pwl.path.observables import elastic_energy
+from pwl.path.rates import Rates
 from pwl.path.solver import Context, Row, RunOptions, State, initial_state, solve
 from pwl.system.model import Model, build_model
 from pwl.system.packing import Packing
@@ -59,27 +62,42 @@ class RunResult:
         As written to summary.json.
     state : State
         The final solver state.
+    cycles : list of dict
+        The rows of cycles.csv (one per completed protocol cycle,
+        :mod:`pwl.path.cycles`) this call wrote, kept as ``events`` are.
     """
 
     events: list[Row]
     pieces: list[Row]
     summary: dict[str, Any]
     state: State
+    cycles: list[Row] = field(default_factory=list)
 
 
 class _MemorySink:
+    """Keeps the rows in memory; ``tracker`` (set by the runner) makes the per-cycle rows."""
+
     def __init__(self) -> None:
         self.events_rows: list[Row] = []
         self.piece_rows: list[Row] = []
+        self.cycle_rows: list[Row] = []
+        self.tracker: CycleTracker | None = None
 
-    def piece(self, row: Row) -> None:
+    def cycle(self, row: Row) -> None:
+        self.cycle_rows.append(row)
+
+    def piece(self, row: Row, start: State, end: State, rates: Rates) -> None:
         row["index"] = len(self.piece_rows)
         self.piece_rows.append(row)
+        if self.tracker is not None:
+            self.tracker.piece(row, start, end, rates)
 
     def events(self, rows: list[Row]) -> None:
         for r in rows:
             r["index"] = len(self.events_rows)
             self.events_rows.append(r)
+        if self.tracker is not None:
+            self.tracker.events(rows)
 
     def checkpoint(self, state: State, extra: dict[str, Any] | None = None) -> None:
         pass
@@ -91,21 +109,32 @@ class _MemorySink:
 class _DirSink(_MemorySink):
     """Streams rows to CSV (and keeps them if ``keep``), writes checkpoints."""
 
-    def __init__(self, outdir: Path, rows: tuple[int, int] | None = None, keep: bool = True,
+    def __init__(self, outdir: Path, rows: tuple[int, int, int | None] | None = None, keep: bool = True,
                  records: dict[str, Any] | None = None) -> None:
         super().__init__()
         self.outdir, self.keep = outdir, keep
-        ev_rows, pc_rows = rows if rows else (None, None)
+        ev_rows, pc_rows, cy_rows = rows if rows else (None, None, None)
         records = records or {}
-        # both logs are checked before either is cut back or written
+        # every log is checked before any is cut back or written
         self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows, record=records.get("events.csv"))
         self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows, record=records.get("pieces.csv"))
+        # a resumed run whose checkpoint has no cycles.csv (written before it existed) goes on without one
+        self.cy = None if rows and cy_rows is None else CsvLog(
+            outdir / "cycles.csv", CYCLE_COLUMNS, rows=cy_rows, record=records.get("cycles.csv"), batch=1)
 
-    def piece(self, row: Row) -> None:
+    def cycle(self, row: Row) -> None:
+        if self.keep:
+            self.cycle_rows.append(row)
+        if self.cy is not None:
+            self.cy.write(row)
+
+    def piece(self, row: Row, start: State, end: State, rates: Rates) -> None:
         row["index"] = self.pc.rows
         if self.keep:
             self.piece_rows.append(row)
         self.pc.write(row)
+        if self.tracker is not None:
+            self.tracker.piece(row, start, end, rates)
 
     def events(self, rows: list[Row]) -> None:
         for r in rows:
@@ -113,21 +142,33 @@ class _DirSink(_MemorySink):
             if self.keep:
                 self.events_rows.append(r)
             self.ev.write(r)
+        if self.tracker is not None:
+            self.tracker.events(rows)
 
     def checkpoint(self, state: State, extra: dict[str, Any] | None = None) -> None:
         self.ev.flush()
         self.pc.flush()
         arrays = {"u": state.u, "dt": state.dt, "status": state.status, "sgn": state.sgn}
+        logs = {"events.csv": self.ev.record(), "pieces.csv": self.pc.record()}
+        cycles: dict[str, Any] = {}
+        if self.cy is not None and self.tracker is not None:
+            self.cy.flush()
+            logs["cycles.csv"] = self.cy.record()
+            cycle_arrays, saved = self.tracker.saved()
+            arrays.update(cycle_arrays)
+            cycles = {"n_cycle_rows": self.cy.rows, "cycles": saved}
         scalars = {"dsig": state.dsig, "segment": state.segment, "work": state.work,
                    "dissipated": state.dissipated, "n_events": state.n_events,
                    "n_pieces": state.n_pieces, "finished": state.finished,
-                   "n_events_rows": self.ev.rows, "n_piece_rows": self.pc.rows,
-                   "logs": {"events.csv": self.ev.record(), "pieces.csv": self.pc.record()}, **(extra or {})}
+                   "n_events_rows": self.ev.rows, "n_piece_rows": self.pc.rows, **cycles,
+                   "logs": logs, **(extra or {})}
         save_checkpoint(self.outdir, arrays, scalars)
 
     def close(self) -> None:
         self.ev.close()
         self.pc.close()
+        if self.cy is not None:
+            self.cy.close()
 
 
 def _validate(packing: object, protocol: object, options: RunOptions) -> None:
@@ -241,6 +282,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
                                          "packing": packing_to_dict(packing)})
         sink = _DirSink(outdir, keep=keep_rows)
     state = initial_state(model, protocol)
+    sink.tracker = CycleTracker(model, protocol, sink.cycle, state)
     sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": "", "failure_kind": ""})
     return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
 
@@ -326,15 +368,29 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
         raise _damaged(outdir, exc) from None
     model = build_model(packing, options.control)
     records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
+    cycles = "cycles" in sc  # a checkpoint written before cycles.csv existed has none
     if records is not None:
-        _check_logs(outdir, records)
-    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"]), keep=keep_rows, records=records)
+        _check_logs(outdir, records, cycles)
+    try:
+        tracker = CycleTracker.restored(model, protocol, lambda row: None, state, arrays, sc["cycles"]) \
+            if cycles else None
+        n_cycle_rows = int(sc["n_cycle_rows"]) if cycles else None
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise _damaged(outdir, exc) from None
+    sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"], n_cycle_rows), keep=keep_rows,
+                    records=records)
+    if tracker is not None:
+        tracker.write = sink.cycle
+        sink.tracker = tracker
     return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
 
 
-def _check_logs(outdir: Path, records: dict[str, Any]) -> None:
-    """Refuse a resume whose logs do not match the checkpoint's records, before any file is touched."""
-    for name in ("events.csv", "pieces.csv"):
+def _check_logs(outdir: Path, records: dict[str, Any], cycles: bool = True) -> None:
+    """Refuse a resume whose logs do not match the checkpoint's records, before any file is touched.
+
+    ``cycles``: the checkpoint carries the per-cycle sums, so cycles.csv is checked as well.
+    """
+    for name in ("events.csv", "pieces.csv", *(("cycles.csv",) if cycles else ())):
         record = records.get(name)
         if not isinstance(record, dict) or not {"rows", "bytes", "sha256"} <= record.keys():
             raise PwlInputError(str(outdir / "checkpoint.json"), f"logs.{name}: missing or incomplete record",
@@ -394,7 +450,8 @@ def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _Memory
     summary = _summary(ctx, final, e0, seconds, protocol, options, kinds)
     if outdir is not None:
         write_json(Path(outdir) / "summary.json", summary)
-    return RunResult(events=sink.events_rows, pieces=sink.piece_rows, summary=summary, state=final)
+    return RunResult(events=sink.events_rows, pieces=sink.piece_rows, summary=summary, state=final,
+                     cycles=sink.cycle_rows)
 
 
 def _count_kinds(outdir: PathLike | None, sink: _MemorySink) -> dict[str, int]:

@@ -162,7 +162,7 @@ class RunOptions:
 class Sink(_Interface):
     """Where the loop sends its log rows and checkpoints (:mod:`pwl.path.runner`'s sinks)."""
 
-    def piece(self, row: Row) -> None: ...
+    def piece(self, row: Row, start: State, end: State, rates: Rates) -> None: ...
 
     def events(self, rows: list[Row]) -> None: ...
 
@@ -271,7 +271,8 @@ def _advance(ctx: Context, s: State, rates: Rates, step: float, target: float | 
     s1 = replace(s, dsig=float(dsig1), u=u1, dt=dt1, dissipated=diss, n_pieces=s.n_pieces + (step > 0))
     s1 = replace(s1, work=s.work + piece_work(m, rates, ctx.applied(s), ctx.applied(s1), step))
     if step > 0:
-        ctx.sink.piece(_piece_row(ctx, s, s1, rates))
+        # the end states and rates let the sink split a piece at a cycle boundary (pwl.path.cycles)
+        ctx.sink.piece(_piece_row(ctx, s, s1, rates), s, s1, rates)
     return s1
 
 

@@ -71,6 +71,34 @@ class Protocol:
             return float(0.5 + half - phase)
         return float(1.0 + half + phase)
 
+    def load_of(self, segment: int, t: float) -> float:
+        """The load on ``segment`` at cycle time ``t``: the inverse of :meth:`t_of`.
+
+        Parameters
+        ----------
+        segment : int
+            A protocol segment (``points[segment] -> points[segment + 1]``).
+        t : float
+            A cycle time within the segment's range of :meth:`t_of`.
+
+        Returns
+        -------
+        float
+            The load parameter (dsig under stress control); a ``"sine"``
+            protocol gives exactly ``0.0`` at every whole ``t`` (its
+            reloading segments cross zero there).
+        """
+        a, b = self.points[segment], self.points[segment + 1]
+        if self.kind != "sine":
+            return float(a + (t - segment) * (b - a))
+        if segment == 0:
+            phase = t
+        elif segment % 2 == 1:
+            phase = 0.5 + (segment - 1) // 2 - t
+        else:
+            phase = t - 1.0 - (segment - 1) // 2
+        return float(self.amplitude * math.sin(2 * math.pi * phase))
+
     def to_dict(self) -> dict:
         return {"kind": self.kind, "amplitude": self.amplitude, "points": list(self.points)}
 
