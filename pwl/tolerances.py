@@ -64,7 +64,7 @@ class Tolerances:
     pivot : float
         The slip-rate capacitance ``M = I - P^T H_e^-1 Q`` (dimensionless)
         of the sliding set counts as singular when ``1 / cond(M)`` is below
-        this: a free rotation (issue 3, case 3).  Non-negative slip rates
+        this: a free rotation.  Non-negative slip rates
         (NNLS) are then taken and a DegeneracyWarning names the event, the load
         and ``1 / cond(M)``.
     rebalance : float

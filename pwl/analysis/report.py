@@ -8,8 +8,8 @@ Contract
 * :func:`write_report(rundir, eps=None)` writes ``RUNDIR/report.json`` (the
   dict of :func:`measure`) and ``RUNDIR/report.md`` (a table and one sentence
   per claim) and returns the path of ``report.md``.  The same dict becomes
-  the ``report`` field of ``summary.json`` (issue 5: the claims as summary
-  fields); no other field of it changes.
+  the ``report`` field of ``summary.json`` (the claims as summary fields);
+  no other field of it changes.
 * Pure helpers, tested on synthetic data: :func:`shoelace_area`,
   :func:`loop_asymmetry`, :func:`weighted_line`, :func:`sign_split`.
 

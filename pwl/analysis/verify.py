@@ -3,7 +3,7 @@
 Contract
 --------
 :func:`verify_run` reads a run directory (docs/formats.md, "Run directory")
-and checks the invariants of issue 3 *without trusting the solver*: the
+and checks the invariants of the model *without trusting the solver*: the
 model is rebuilt from the packing copied into ``run.json``
 (:func:`pwl.io.packing_from_dict`, :func:`pwl.system.model.build_model`), the state
 from ``checkpoint.json`` and the ``.npz`` it names, and every force, energy

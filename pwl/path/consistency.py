@@ -19,7 +19,7 @@ Friction is the LCP ``w = q + M xi`` of :mod:`pwl.path.rates`, solved by single
 principal pivots (each a one-contact stick/slip flip) with the least-index
 rule, then Lemke, then enumeration (:func:`pwl.linalg.lcp.solve_lcp`).  An apex
 contact contributes both slip branches ``s = +1, -1`` (it may close sliding,
-with ``sgn Dt`` from its rate: case 2 of issue 3).  Its normal status
+with ``sgn Dt`` from its rate).  Its normal status
 (open/closed) is a rank-2 change of ``H_e``; the normal statuses of the apex
 contacts are searched jointly with the friction LCP, by increasing Hamming
 distance from the natural guess (a closing contact closed, an opening one

@@ -21,10 +21,10 @@ Closed contacts on a *dynamic rattler* (:meth:`pwl.system.model.Model.structure`
 carry no force; the rattler is carried along by them (:meth:`RateSolver.carry`).
 
 A singular capacitance ``M_BB`` (a disk whose closed contacts all slide has a
-free rotation: H is singular although the forces are determined, case 3 of
-issue 3) is solved for non-negative slip rates (:func:`scipy.optimize.nnls`;
-the minimum-norm point can slide a contact backwards), which fixes the free
-rotation; the forces do not depend on the choice.
+free rotation: H is singular although the forces are determined) is solved
+for non-negative slip rates (:func:`scipy.optimize.nnls`; the minimum-norm
+point can slide a contact backwards), which fixes the free rotation; the
+forces do not depend on the choice.
 
 The shortcuts of this module give the very floating-point numbers of the
 plain computation (tests/test_rates.py checks them bit for bit): ``q`` and

@@ -617,10 +617,9 @@ def _problem_key(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray, t
     :func:`pwl.path.consistency.resolve` (no triggers, one direction of travel)
     sees the forces only through :func:`pwl.path.consistency.critical_sets`; so
     two relaxations with equal keys pose the same problem and get the same
-    answer.  At 6400 disks (seed 1, OpenBLAS Haswell kernels, -0.1086 P0,
-    sessions 12-13) the 20 relaxations of one instability posed few
-    distinct problems, each search taking about 27 s: a replay of them took
-    192 s with this memo, about 10 minutes without.
+    answer.  At 6400 disks (seed 1, -0.1086 P0) the 20 relaxations of one
+    instability pose few distinct problems, each search taking about 27 s:
+    a replay of them takes 192 s with this memo, about 10 minutes without.
     """
     fric, branch, apex = critical_sets(model, f, status, sgn, (), tol)
     return tuple(np.ascontiguousarray(x).tobytes() for x in (status, sgn, fric, branch, apex))

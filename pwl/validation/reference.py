@@ -1,4 +1,4 @@
-"""A small-step incremental reference for the quasi-static path (issue 6).
+"""A small-step incremental reference for the quasi-static path.
 
 Contract
 --------
@@ -177,9 +177,8 @@ at -0.091 P0) and agrees beyond it as well.  Measured:
   carries the rattler on both (45 opens with it held still, but the
   rattler pushed by 22 runs into it: :func:`pwl.path.consistency._run_into`).
 
-Remeasured with the chord rule on twenty 25-disk packings prepared on
-this machine (one BLAS thread, ``OPENBLAS_CORETYPE=Haswell``, so not all
-the same as the stored ones above): 18 of 20 agree over the full cycle
+With the chord rule, on twenty 25-disk packings prepared with one BLAS
+thread (not all the same as the stored ones above): 18 of 20 agree over the full cycle
 at 50 steps (seed 13 parts, seed 8 fails), against 17 of 20 without it
 (seeds 3 and 7 part, seed 8 fails).
 """

@@ -1,4 +1,4 @@
-"""High-precision replay of a float64 event path (issue 6).
+"""High-precision replay of a float64 event path.
 
 Contract
 --------
