@@ -29,8 +29,8 @@ __all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITA
            "LCP_REROOT_RCOND",
            "SETTLE", "BISECTION_RTOL", "NEWTON_REGULARISATION", "POLISHABLE", "DIVERGED", "LBFGS_FTOL",
            "LBFGS_GTOL", "RATTLER_CLEARANCE", "RATTLER_GAP", "QUARTER_TOL", "ENERGY_BALANCE", "ENERGY_MATCH",
-           "CYCLE_BALANCE", "ROW_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL", "KINK_MARGIN",
-           "KINK_FLOOR", "REPLAY_TIE", "REPLAY_CONSISTENCY"]
+           "CYCLE_BALANCE", "ROW_MATCH", "RERUN_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL",
+           "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE", "REPLAY_CONSISTENCY"]
 
 
 @dataclass(frozen=True)
@@ -227,6 +227,11 @@ ENERGY_BALANCE = 1e-9
 ENERGY_MATCH = 1e-12
 #: A value recomputed from the other values of the same log row, relative.
 ROW_MATCH = 1e-12
+#: A logged value against its recomputation by a rerun of the path
+#: (``pwl verify``'s ``recomputed``), relative to the largest ``|value|`` of its
+#: column: a rerun with the same code repeats the arithmetic, and one with
+#: another BLAS thread count differs by round-off only.
+RERUN_MATCH = 1e-9
 #: Energy balance of one protocol cycle (cycles.csv: ``work - delastic -
 #: dissipated - released``), relative to the sum of the sizes of those four
 #: terms: the round-off of a cycle's sums and the contact forces an event's

@@ -184,4 +184,4 @@ def test_an_event_that_pivoting_leaves_undecided_is_decided_by_the_milp(packing5
     assert len(spoiled) >= 2  # an event was forced, and the MILP stage decided it
     assert forced.summary["instabilities"] == 0 and forced.summary["finished"]
     assert [(e["kind"], e["contact"]) for e in forced.events] == [(e["kind"], e["contact"]) for e in plain.events]
-    assert verify_run(tmp_path / "r").ok
+    assert verify_run(tmp_path / "r", recompute=False).ok  # (a plain rerun takes the unforced path)

@@ -149,10 +149,15 @@ def _numeric_cells(path, columns):
     for c, name in enumerate(columns):
         if name in TEXT:
             continue
+        values = []
         for r, row in enumerate(rows[1:], start=1):
-            if row[c] not in ("", "0", "0.0", "nan"):
-                out[name] = (r, c)
-                break
+            try:
+                values.append((abs(float(row[c])), r))
+            except ValueError:
+                continue
+        values = [(v, r) for v, r in values if v == v and v > 0]  # finite, non-zero
+        if values:  # the largest |value|: 1 % of it is a change no round-off makes
+            out[name] = (max(values)[1], c)
     return rows, out
 
 
@@ -163,10 +168,27 @@ def _tamper_cases():
     return cases
 
 
+def _reseal(d):
+    """Record the logs' present bytes in the checkpoint, as a tamperer who recomputes the digests would."""
+    import hashlib
+    path = d / "checkpoint.json"
+    sc = json.loads(path.read_text())
+    for name, rec in sc["logs"].items():
+        lines = (d / name).read_bytes().split(b"\n")
+        prefix = b"\n".join(lines[:rec["rows"] + 1]) + b"\n"
+        rec.update(bytes=len(prefix), sha256=hashlib.sha256(prefix).hexdigest())
+    path.write_text(json.dumps(sc))
+
+
+@pytest.mark.parametrize("resealed", [False, True], ids=["digest", "resealed"])
 @pytest.mark.parametrize("log, columns, column", _tamper_cases(),
                          ids=[f"{c[0]}:{c[2]}" for c in _tamper_cases()])
-def test_a_one_percent_change_of_any_numeric_field_fails_verify(runs, tmp_path, log, columns, column):
-    """Every numeric column of both logs: 1 % on its first non-zero value (or 1 on an all-zero column)."""
+def test_a_one_percent_change_of_any_numeric_field_fails_verify(runs, tmp_path, log, columns, column, resealed):
+    """Every numeric column of both logs: 1 % on its largest value (or 1 on an all-zero column).
+
+    As written the change fails ``digests``; with the digests resealed to the
+    changed bytes it fails ``recomputed`` (the rerun of the path), or an
+    earlier physics check."""
     d = _copy(runs[0], tmp_path)
     rows, cells = _numeric_cells(d / log, columns)
     r, c = cells.get(column, (1, columns.index(column)))
@@ -180,8 +202,11 @@ def test_a_one_percent_change_of_any_numeric_field_fails_verify(runs, tmp_path, 
     csv.writer(out, lineterminator="\n").writerows(rows)
     (d / log).write_text(out.getvalue())
     assert rows[r][c] != old
+    if resealed:
+        _reseal(d)
     report = verify_run(d)
     assert not report.ok, f"{log} row {r} {column}: {old} -> {rows[r][c]} passed verify"
+    assert report.first_failure.startswith("digests") != resealed, report.first_failure
 
 
 def test_a_resume_without_records_is_refused_if_the_log_is_missing(runs, tmp_path):

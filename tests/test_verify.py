@@ -156,7 +156,8 @@ CORRUPTIONS = [
 def test_a_real_run_passes_every_check(rundir, capsys):
     report = verify_run(rundir)
     assert [c[0] for c in report.checks] == NAMES == ["digests", "equilibrium", "contact_law", "slip_rates",
-                                                      "dissipation", "energy_balance", "eq30", "logs", "cycles"]
+                                                      "dissipation", "energy_balance", "eq30", "logs", "cycles",
+                                                      "recomputed"]
     assert report.ok, report.first_failure
     assert report.first_failure == ""
     assert all(ok and detail for _, ok, detail in report.checks)

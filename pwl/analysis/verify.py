@@ -77,8 +77,14 @@ statuses; the logs are read back as text.  The checks, in this order:
     ``dly1`` of row k are ``gamma0``, ``dlx0``, ``dly0`` of row k+1) and
     ``dgamma = gamma1 - gamma0``; at each boundary the cumulative sums of
     the rows agree with the piece it lies in (:func:`_cycle_boundaries`).
-    A run directory without ``cycles.csv`` (written before it existed)
-    passes with a note.
+    A run directory without ``cycles.csv`` (an older run) passes with a note.
+``recomputed``
+    The path rerun in memory from ``run.json`` (the same packing, protocol
+    and options) gives, for every row the checkpoint covers, each numeric
+    field within :data:`RERUN_MATCH` of its column's largest ``|value|``,
+    each text field exactly, and the same status changes
+    (:func:`_check_recomputed`).  ``verify_run(recompute=False)`` and
+    ``pwl verify --quick`` leave it out.
 
 A directory that is not a run, or a missing or unreadable file (bad JSON,
 bad npz, arrays that do not fit the packing, an empty CSV), raises
@@ -97,7 +103,16 @@ from pwl.io.runlog import CYCLE_COLUMNS, CYCLE_KINDS, EVENT_COLUMNS, PIECE_COLUM
 from pwl.system.contacts import WALL_NAMES, Status
 from pwl.system.model import Model
 from pwl.system.protocol import Protocol
-from pwl.tolerances import DEFAULT, ENERGY_BALANCE, ENERGY_MATCH, ROW_MATCH, TIME_TIE, Tolerances
+from pwl.tolerances import (
+    DEFAULT,
+    ENERGY_BALANCE,
+    ENERGY_MATCH,
+    RERUN_MATCH,
+    ROW_MATCH,
+    SCALE_FLOOR,
+    TIME_TIE,
+    Tolerances,
+)
 
 __all__ = ["VerifyReport", "verify_run", "CHECKS", "ENERGY_BALANCE", "ENERGY_MATCH", "ROW_MATCH",
            "EVENT_KINDS", "EVENT_CAUSES"]
@@ -671,14 +686,86 @@ def _cycle_boundaries(run: _Run, col: dict[str, np.ndarray], e_init: float,
     return checked, p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
 
 
+def _check_recomputed(run: _Run, tol: Tolerances) -> tuple[bool, str]:
+    """Every logged value equals its recomputation by a rerun of the path from ``run.json``.
+
+    The rerun (in memory) repeats the run's arithmetic from its packing,
+    protocol and options; each numeric field of every row the checkpoint
+    covers must agree within :data:`RERUN_MATCH` of its column's largest
+    ``|value|``, each text field exactly.  A rerun with the run's code and
+    BLAS repeats its arithmetic; where its sequence of status changes parts
+    from the log, either the log was changed or the BLAS rounds differently
+    (another thread count or kernel, at a degenerate event), and the check
+    fails saying so (``recompute=False`` skips it).
+    """
+    from pwl.errors import SolverError
+    from pwl.path.runner import run as rerun
+
+    packing, protocol, options = open_run(run.rundir).setup()
+    try:
+        again = rerun(packing, protocol, options=options)
+        events, pieces = again.events, again.pieces
+    except SolverError as exc:
+        return True, f"not compared: the rerun stops with a solver error ({exc})"
+    covered = {"events.csv": int(run.scalars["n_events_rows"]), "pieces.csv": int(run.scalars["n_piece_rows"])}
+    for log, rows in ((run.events, events), (run.pieces, pieces)):
+        n = min(covered[log.name], len(log), len(rows))
+        if n < covered[log.name]:
+            return False, f"{log.name}: the rerun has {len(rows)} rows, the checkpoint covers {covered[log.name]}"
+        part = _parting_row(log, rows, n) if log.name == "events.csv" else n
+        problem = _first_mismatch(log, rows, part)
+        if problem:
+            return False, problem
+        if part < n:
+            return False, (f"{log.name} row {part}: the rerun's status change differs from the log's (the log was "
+                           "changed, or this BLAS rounds otherwise than the run's: another thread count or kernel)")
+    return True, (f"every field of {covered['events.csv']} event rows and {covered['pieces.csv']} piece rows "
+                  f"equals the rerun's (limit {RERUN_MATCH:g} of the column's scale)")
+
+
+def _parting_row(log: Log, rows: list[dict], n: int) -> int:
+    """The first row (below n) whose event, kind or contact differs from the rerun's; n if none."""
+    event, kind, contact = log.text("event"), log.text("kind"), log.text("contact")
+    for r in range(n):
+        if (event[r], kind[r], contact[r]) != (str(rows[r]["event"]), str(rows[r]["kind"]), str(rows[r]["contact"])):
+            return r
+    return n
+
+
+def _first_mismatch(log: Log, rows: list[dict], n: int) -> str:
+    """The first row and field (below n) where the log and the rerun's rows differ, as a message; "" if none."""
+    for col in log.header:
+        if col in _EVENT_TEXT or col == "index":
+            continue
+        logged = log.num(col)[:n]
+        again = np.array([to_float(str(r.get(col, ""))) for r in rows[:n]], dtype=float)
+        scale = max(float(np.nanmax(np.abs(again), initial=0.0)), SCALE_FLOOR)
+        both_nan = np.isnan(logged) & np.isnan(again)
+        bad = ~both_nan & ~(np.abs(logged - again) <= RERUN_MATCH * scale)
+        if bad.any():
+            r = int(np.flatnonzero(bad)[0])
+            return (f"{log.name} row {r} {col}: logged {log.text(col)[r]!r}, recomputed {float(again[r])!r} "
+                    f"(limit {RERUN_MATCH:g} x {scale:.3e})")
+    for col in _EVENT_TEXT:
+        if col not in log.header:
+            continue
+        text = log.text(col)
+        for r in range(n):
+            if text[r] != str(rows[r].get(col, "")):
+                return f"{log.name} row {r} {col}: logged {text[r]!r}, recomputed {rows[r].get(col, '')!r}"
+    return ""
+
+
 #: The checks, in the order they run and are reported: the logs' integrity first.
 CHECKS = (("digests", _check_digests), ("equilibrium", _check_equilibrium), ("contact_law", _check_contact_law),
           ("slip_rates", _check_slip_rates), ("dissipation", _check_dissipation),
           ("energy_balance", _check_energy_balance), ("eq30", _check_eq30), ("logs", _check_logs),
-          ("cycles", _check_cycles))
+          ("cycles", _check_cycles), ("recomputed", _check_recomputed))
+#: The checks a quick verify (``recompute=False``, ``pwl verify --quick``) leaves out.
+RERUN_CHECKS = ("recomputed",)
 
 
-def verify_run(rundir: str | Path, tolerances: Tolerances = DEFAULT) -> VerifyReport:
+def verify_run(rundir: str | Path, tolerances: Tolerances = DEFAULT, recompute: bool = True) -> VerifyReport:
     """Recompute a run's invariants from its checkpoint and logs.
 
     Parameters
@@ -689,6 +776,9 @@ def verify_run(rundir: str | Path, tolerances: Tolerances = DEFAULT) -> VerifyRe
         The limits (``equilibrium``, ``critical``, ``rate``); the
         energy and row-recomputation limits are :data:`ENERGY_BALANCE`,
         :data:`ENERGY_MATCH` and :data:`ROW_MATCH`.
+    recompute : bool
+        Also rerun the path and compare every logged value with its
+        recomputation (``recomputed``; it costs the run's time again).
 
     Returns
     -------
@@ -703,6 +793,8 @@ def verify_run(rundir: str | Path, tolerances: Tolerances = DEFAULT) -> VerifyRe
     run = _load(rundir)
     checks = []
     for name, check in CHECKS:
+        if not recompute and name in RERUN_CHECKS:
+            continue
         try:
             with np.errstate(all="ignore"):
                 ok, detail = check(run, tolerances)

@@ -358,7 +358,7 @@ def _add_run(sub) -> None:
 
 def _cmd_verify(args) -> int:
     from pwl.analysis.verify import verify_run
-    report = verify_run(args.rundir)
+    report = verify_run(args.rundir, recompute=not args.quick)
     for name, ok, detail in report.checks:
         print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}")
     if not report.ok:
@@ -370,9 +370,13 @@ def _cmd_verify(args) -> int:
 
 def _add_verify(sub) -> None:
     p = sub.add_parser("verify", help="recompute a run's invariants from its checkpoint and logs",
-                       description="Check equilibrium, Fn >= 0 and Fs >= 0, Vs >= 0, monotone "
-                                   "dissipation, energy balance and Eq. 30 in a run directory.")
+                       description="Check the logs' SHA-256 records, equilibrium, Fn >= 0 and Fs >= 0, "
+                                   "Vs >= 0, monotone dissipation, energy balance, Eq. 30, the logs' "
+                                   "structure and cycles.csv in a run directory, and rerun the path to "
+                                   "compare every logged value with its recomputation.")
     p.add_argument("rundir", help="run directory written by pwl run")
+    p.add_argument("--quick", action="store_true",
+                   help="skip the rerun (the `recomputed` check), which costs the run's time again")
     p.set_defaults(func=_cmd_verify)
 
 
