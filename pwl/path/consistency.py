@@ -120,6 +120,10 @@ class Resolution:
         pivoting or enumeration, every basic variable sliding) and the
         sliders are all the new statuses' (none on a rattler's contact, say).
         None otherwise.  H_e is left as that try had it.
+    undecided : int
+        For an unsolved step: the tried assignments whose friction LCP ended
+        with neither a solution nor a proof that it has none (0: every tried
+        assignment was decided inconsistent).
     """
 
     status: np.ndarray
@@ -134,6 +138,7 @@ class Resolution:
     flips: int = 0
     n_local: int = 0
     velocities: np.ndarray | None = None
+    undecided: int = 0
 
 
 def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
@@ -399,7 +404,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
         return found
     rs.set_closed(apex, closed_now)
     return Resolution(status.copy(), sgn.copy(), False, "none", step.pivots, step.critical, step.reason,
-                      step.tried, apex, 0, int(step.local.sum()))
+                      step.tried, apex, 0, int(step.local.sum()), undecided=step.still_undecided())
 
 
 def _natural(apex: np.ndarray, closed_now: np.ndarray, triggers: Triggers) -> np.ndarray:
@@ -441,6 +446,12 @@ class _Step:
     milp: bool = False
     #: the assignments whose friction LCP no method decided (no solution found, no proof of none)
     undecided: list[np.ndarray] = field(default_factory=list)
+    #: of those, the ones the MILP stage proved to have no solution
+    proved: int = 0
+
+    def still_undecided(self) -> int:
+        """The tried assignments whose friction LCP is neither solved nor proved unsolvable."""
+        return len({c.tobytes() for c in self.undecided}) - self.proved
 
     def attempt(self, coupled: np.ndarray,
                 warm: Warm) -> tuple[Resolution | None, LCPResult | None, np.ndarray | None]:
@@ -523,6 +534,7 @@ def _decide_undecided(step: _Step) -> Resolution | None:
         if found is not None:
             return found
         proved += res is not None and bool(res.certificate)
+    step.proved = proved
     step.reason = (f"{reason}; {len(todo)} undecided assignment(s) tried again with the MILP for friction "
                    f"LCPs of at most {MILP_MAX_K} variables ({proved} proved without solution): none is consistent")
     return None

@@ -527,9 +527,10 @@ class _NoEquilibrium(Exception):
     pass the spot, which says nothing of the sample's strength.
     """
 
-    def __init__(self, message: str, degenerate: bool = False) -> None:
+    def __init__(self, message: str, degenerate: bool = False, undecided: int = 0) -> None:
         super().__init__(message)
         self.degenerate = degenerate
+        self.undecided = undecided
 
 
 def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float) -> tuple[State, Resolution, list[Row]]:
@@ -552,7 +553,7 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
                                  f"({res.reason}) and no equilibrium was found at a slightly "
-                                 "larger load")
+                                 "larger load", undecided=res.undecided)
         problem = _inadmissible(ctx, s, jump)
         if problem:
             raise SolverError(f"event {s.n_events}: the relaxation at dsig={s.dsig!r} reached a state that "
@@ -661,20 +662,44 @@ def _fail(ctx: Context, s: State, rates: Rates, exc: np.linalg.LinAlgError | _No
     """End the run with a logged ``failure`` event (stress control: the sample failed)."""
     if ctx.model.strain_controlled and isinstance(exc, _NoEquilibrium):
         raise SolverError(str(exc)) from None
-    ctx.sink.events([_base_row(ctx, s, "failure", "crossing", None, stiffness(ctx.model, rates, s.status),
-                               float("nan"))])
+    k = stiffness(ctx.model, rates, s.status)
+    ctx.sink.events([_base_row(ctx, s, "failure", "crossing", None, k, float("nan"))])
+    kind = _failure_kind(ctx, exc, k)
     if isinstance(exc, np.linalg.LinAlgError):
         what, end = "the stiffness became singular", "the sample failed"
     elif exc.degenerate:
         what, end = ("the relaxations found equilibria but none with a consistent status set (a "
-                     "degenerate instability this solver cannot pass, README: Known limitations)",
+                     "degenerate instability this solver cannot pass, docs/limitations.md)",
                      "the run stopped; the sample did not fail there")
+    elif kind == "solver":
+        what, end = (f"the relaxation found no equilibrium beyond this load after a status problem whose "
+                     f"friction LCPs the solver left undecided for {exc.undecided} assignment(s), at a "
+                     f"tangent stiffness k/Kn = {k / float(np.mean(ctx.model.kn)):.3g} > 0",
+                     "the run stopped; no failure of the sample is proved there")
     else:
         what, end = ("the relaxation found no equilibrium beyond this load (a snap-through or the "
                      "strength; --control strain follows the path past a peak)", "the sample failed")
     ctx.failure = f"{what} at dsig={s.dsig!r} ({exc}): {end}"
-    ctx.failure_kind = "solver" if isinstance(exc, _NoEquilibrium) and exc.degenerate else "sample"
+    ctx.failure_kind = kind
     return replace(s, finished=True, n_events=s.n_events + 1)
+
+
+def _failure_kind(ctx: Context, exc: np.linalg.LinAlgError | _NoEquilibrium, k: float) -> str:
+    """``"sample"`` where the sample failed, ``"solver"`` where the solver could not go on.
+
+    Under stress control the sample fails where its tangent stiffness is at
+    most zero (a singular stiffness), or where no equilibrium follows an
+    instability whose status problem was decided (every tried assignment
+    inconsistent).  No equilibrium after a status problem left undecided,
+    at a positive tangent stiffness, proves nothing of the sample; nor do
+    relaxations that find equilibria without a consistent status set.
+    """
+    if isinstance(exc, np.linalg.LinAlgError):
+        return "sample"
+    if exc.degenerate:
+        return "solver"
+    positive = k > ctx.tol.rate * float(np.mean(ctx.model.kn))
+    return "solver" if exc.undecided and positive else "sample"
 
 
 def solve(ctx: Context, s: State, progress: Callable[[State], object] | None = None) -> State:
