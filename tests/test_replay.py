@@ -1,4 +1,4 @@
-"""High-precision replay of the float64 event path (issue 6; pwl.validation.replay).
+"""High-precision replay of the float64 event path (pwl.validation.replay).
 
 The float64 run's statuses are replayed at 50 digits (mpmath, dense H =
 c K S c^T); the event sequence must be the same (every logged crossing is
