@@ -34,23 +34,33 @@ def _pwl(*args: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """The uninterrupted run and the time it takes, process start included."""
-    out = tmp_path_factory.mktemp("ref") / "r"
+    """The uninterrupted run and the time it takes, process start included (the second of two runs:
+    the first may compile the package's bytecode)."""
+    base = tmp_path_factory.mktemp("ref")
+    subprocess.run(_pwl("run", str(PACKING), *ARGS, "-o", str(base / "warm")), check=True)
+    out = base / "r"
     t0 = time.perf_counter()
     subprocess.run(_pwl("run", str(PACKING), *ARGS, "-o", str(out)), check=True)
     return out, time.perf_counter() - t0
 
 
-def _killed(tmp_path: Path, delay: float) -> Path | None:
-    """A run SIGKILLed ``delay`` seconds after its start; None if it finished first or had no checkpoint."""
+def _killed(tmp_path: Path, fraction: float, seconds: float) -> Path | None:
+    """A run SIGKILLed once its first checkpoint is written plus ``fraction`` of the time left to its end.
+
+    None if it finished first.
+    """
     out = tmp_path / "r"
+    t0 = time.perf_counter()
     proc = subprocess.Popen(_pwl("run", str(PACKING), *ARGS, "-o", str(out)))
-    time.sleep(delay)
+    while proc.poll() is None and not (out / "checkpoint.json").exists():
+        time.sleep(0.005)
+    left = max(seconds - (time.perf_counter() - t0), 0.0)
+    time.sleep(fraction * left)
     if proc.poll() is not None:
         return None
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    return out if (out / "checkpoint.json").exists() else None
+    return out
 
 
 def _same_logs(a: Path, b: Path) -> bool:
@@ -97,13 +107,17 @@ def test_every_kill_resumes_byte_identical_or_is_refused(reference, tmp_path):
     ref, seconds = reference
     rng = random.Random(20261222)
     outcomes = {"identical": 0, "refused": 0, "finished_before_kill": 0}
-    for k in range(KILLS):
-        case = tmp_path / f"kill{k}"
+    k = 0
+    for attempt in range(3 * KILLS):
+        if k == KILLS:
+            break
+        case = tmp_path / f"attempt{attempt}"
         case.mkdir()
-        d = _killed(case, rng.uniform(0.2, seconds))
+        d = _killed(case, rng.uniform(0.0, 0.7), seconds)
         if d is None:
             outcomes["finished_before_kill"] += 1
             continue
+        k += 1
         damage = DAMAGES[k % len(DAMAGES)]
         if damage is None or not json.loads((d / "checkpoint.json").read_text())["logs"]["events.csv"]["rows"]:
             if damage is not None:  # nothing covered by the checkpoint yet to damage: plain resume
@@ -120,16 +134,16 @@ def test_every_kill_resumes_byte_identical_or_is_refused(reference, tmp_path):
             assert res.returncode == 2 and len(err) == 1 and named in err[0], (k, damage.__name__, res.stderr)
             assert {p.name: p.read_bytes() for p in d.iterdir()} == before, f"kill {k}: a refused resume wrote"
             outcomes["refused"] += 1
-    assert outcomes["identical"] >= 3 and outcomes["refused"] >= 3, outcomes
+    assert k == KILLS and outcomes["identical"] >= 3 and outcomes["refused"] >= 3, outcomes
 
 
 def test_a_killed_copy_resumes_byte_identical_after_a_second_kill(reference, tmp_path):
     """Kill, resume, kill the resume, resume again: still the uninterrupted run's bytes."""
     ref, seconds = reference
     d = None
-    for delay in (0.5 * seconds, 0.7 * seconds, 0.9 * seconds):
+    for fraction in (0.3, 0.5, 0.7):
         shutil.rmtree(tmp_path / "r", ignore_errors=True)
-        d = _killed(tmp_path, delay)
+        d = _killed(tmp_path, fraction, seconds)
         if d is not None:
             break
     if d is None:
