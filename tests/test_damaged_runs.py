@@ -22,6 +22,7 @@ import json
 import shutil
 
 import pytest
+from _rundirs import reseal
 
 from pwl.analysis.verify import verify_run
 from pwl.cli.main import main
@@ -168,18 +169,6 @@ def _tamper_cases():
     return cases
 
 
-def _reseal(d):
-    """Record the logs' present bytes in the checkpoint, as a tamperer who recomputes the digests would."""
-    import hashlib
-    path = d / "checkpoint.json"
-    sc = json.loads(path.read_text())
-    for name, rec in sc["logs"].items():
-        lines = (d / name).read_bytes().split(b"\n")
-        prefix = b"\n".join(lines[:rec["rows"] + 1]) + b"\n"
-        rec.update(bytes=len(prefix), sha256=hashlib.sha256(prefix).hexdigest())
-    path.write_text(json.dumps(sc))
-
-
 @pytest.mark.parametrize("resealed", [False, True], ids=["digest", "resealed"])
 @pytest.mark.parametrize("log, columns, column", _tamper_cases(),
                          ids=[f"{c[0]}:{c[2]}" for c in _tamper_cases()])
@@ -203,7 +192,7 @@ def test_a_one_percent_change_of_any_numeric_field_fails_verify(runs, tmp_path, 
     (d / log).write_text(out.getvalue())
     assert rows[r][c] != old
     if resealed:
-        _reseal(d)
+        reseal(d)
     report = verify_run(d)
     assert not report.ok, f"{log} row {r} {column}: {old} -> {rows[r][c]} passed verify"
     assert report.first_failure.startswith("digests") != resealed, report.first_failure

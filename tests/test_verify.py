@@ -3,13 +3,13 @@
 One small run (40 disks, one cycle) is made per module; every corruption test
 works on a copy of its directory and changes exactly one thing.
 """
-import hashlib
 import json
 import shutil
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from _rundirs import reseal
 
 import pwl
 import pwl.path.runner
@@ -45,18 +45,6 @@ def copy(rundir, tmp_path):
 
 
 # -- editing helpers ------------------------------------------------------------
-
-def _reseal(d):
-    """Record in checkpoint.json the digests of the logs as they are now (the first ``rows`` rows of each)."""
-    path = d / "checkpoint.json"
-    sc = json.loads(path.read_text())
-    for name, rec in sc.get("logs", {}).items():
-        data = (d / name).read_bytes()
-        lines = data.split(b"\n")
-        prefix = b"\n".join(lines[:rec["rows"] + 1]) + b"\n" if len(lines) > rec["rows"] + 1 else data
-        rec.update(bytes=len(prefix), sha256=hashlib.sha256(prefix).hexdigest())
-    path.write_text(json.dumps(sc))
-
 
 def _edit_csv(path, edit):
     """``edit(header, rows)`` changes the rows (lists of str) in place or returns new ones."""
@@ -181,7 +169,7 @@ def test_each_check_catches_its_corruption(copy, corrupt, name, capsys):
     recomputes the checkpoint's digests would, so that ``digests`` passes (its own
     cases are in tests/test_damaged_runs.py)."""
     corrupt(copy)
-    _reseal(copy)
+    reseal(copy)
     report = verify_run(copy)
     status = {n: ok for n, ok, _ in report.checks}
     assert not report.ok
@@ -195,7 +183,7 @@ def test_each_check_catches_its_corruption(copy, corrupt, name, capsys):
 
 def test_a_header_from_another_version_fails_logs(copy):
     _edit_csv(copy / "events.csv", lambda header, rows: header.__setitem__(header.index("method"), "solver"))
-    _reseal(copy)
+    reseal(copy)
     report = verify_run(copy)
     assert report.first_failure.startswith("logs: events.csv: header differs")
     assert "'method'" in report.first_failure and "'solver'" in report.first_failure

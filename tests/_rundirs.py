@@ -1,0 +1,19 @@
+"""Helpers of the tests that damage run directories."""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+
+def reseal(d: Path) -> None:
+    """Record in checkpoint.json the digests of the logs as they are now (the first ``rows`` rows of each),
+    as a tamperer who recomputes them would: ``pwl verify``'s other checks must then see the change."""
+    path = d / "checkpoint.json"
+    sc = json.loads(path.read_text())
+    for name, rec in sc.get("logs", {}).items():
+        data = (d / name).read_bytes()
+        lines = data.split(b"\n")
+        prefix = b"\n".join(lines[:rec["rows"] + 1]) + b"\n" if len(lines) > rec["rows"] + 1 else data
+        rec.update(bytes=len(prefix), sha256=hashlib.sha256(prefix).hexdigest())
+    path.write_text(json.dumps(sc))
