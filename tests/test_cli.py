@@ -165,3 +165,16 @@ def test_prepare_into_missing_directory_is_a_user_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert "--output" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, option", [(["run", "p.json", "--amplitude", "abc", "-o", "r"], "--amplitude"),
+                                          (["prepare", "--disks", "0", "-o", "p.json"], "--disks"),
+                                          (["run", "p.json", "--cycles", "nan", "-o", "r"], "--cycles")])
+def test_an_option_value_argparse_refuses_is_one_line(argv, option, tmp_path, capsys, monkeypatch):
+    """A value the argument types refuse gives one line ``pwl: error: ...`` naming the option, exit 2."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("pwl: error:") and option in lines[0] and "--help" in lines[0]

@@ -485,7 +485,7 @@ def _markdown(r: dict) -> str:
           "by weak contacts counted by a DEM threshold and by contacts that slide again at once. "
           "Measured: Ms exactly after each reversal; contacts still sliding are listed with Fn "
           "(at their last status change) over the mean contact force. The LCP keeps a contact "
-          "sliding when sticking it would violate Fs >= 0 (README, Reversals).", "",
+          "sliding when sticking it would violate Fs >= 0 (README, The model).", "",
           "| t | dsig/P0 | n_sliding | n_closed | Ms of next piece | exactly 0 | still sliding (contact: Fn/<Fn>) |",
           "| --- | --- | --- | --- | --- | --- | --- |"]
     for v in r["reversals"]:

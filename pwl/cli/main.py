@@ -20,6 +20,7 @@ import math
 import sys
 import time
 from collections.abc import Sequence
+from typing import NoReturn
 
 from pwl.cli.args import as_option as _as_option
 from pwl.cli.args import check_writable as _check_writable
@@ -172,8 +173,20 @@ def _add_info(sub) -> None:
     p.set_defaults(func=_cmd_info)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr, ``pwl: error: ...``, and exit 2.
+
+    Its subcommand parsers are of the same class (argparse makes them with
+    ``type(self)``), so a bad option value of any command reads the same as
+    the errors of :class:`pwl.errors.PwlInputError`.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"pwl: error: {message} (usage: {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pwl", description="Exact event-driven quasi-static solver for frictional disk packings.",
         epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     from pwl.version import __version__
@@ -205,7 +218,10 @@ def _run_note(bar):
 
 def _print_run_summary(outdir, summary) -> None:
     c = summary["counts"]
-    print(f"wrote {outdir}: {summary['events']} events ({c.get('stick_to_slip', 0)} stick->slip, "
+    # an event is one load at which statuses change; each contact that changes there is a row of its own
+    changes = sum(c.get(k, 0) for k in ("stick_to_slip", "slip_to_stick", "slip_reversal", "open", "close"))
+    print(f"wrote {outdir}: {summary['events']} events, {changes} contact status changes "
+          f"({c.get('stick_to_slip', 0)} stick->slip, "
           f"{c.get('slip_to_stick', 0)} slip->stick, {c.get('open', 0)} open, {c.get('close', 0)} close, "
           f"{summary['instabilities']} instabilities"
           + (f", {c['rebalance']} rebalance{'s' * (c['rebalance'] != 1)}" if c.get("rebalance") else "")
@@ -334,7 +350,7 @@ def _protocol(args, pressure):
 
 def _add_run(sub) -> None:
     d = RUN_DEFAULTS
-    p = sub.add_parser("run", help="follow the exact quasi-static path under cyclic stress control",
+    p = sub.add_parser("run", help="follow the exact quasi-static path under a stress- or strain-controlled protocol",
                        description="Run the paper's protocol dsig = A sin(2 pi t) on a packing and "
                                    "write events.csv, pieces.csv, summary.json and a checkpoint.")
     p.add_argument("packing", nargs="?", help="packing JSON file (from pwl prepare)")
