@@ -27,7 +27,6 @@ naming the file and saying how to recover; nothing here writes.
 from __future__ import annotations
 
 import csv
-import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pwl.errors import PwlInputError
+from pwl.io import runlog
 from pwl.system.model import Model, build_model
 from pwl.system.packing import Packing
 
@@ -136,12 +136,8 @@ class Checkpoint:
 
 
 def read_json(path: Path) -> Any:
-    """A JSON file of a run directory; an unreadable one raises :class:`PwlInputError`."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PwlInputError(str(path), f"cannot read: {exc}", DAMAGED) from None
+    """A JSON file of a run directory (:func:`pwl.io.runlog.read_json`), with the analysis's fix."""
+    return runlog.read_json(path, DAMAGED)
 
 
 def read_log(path: Path) -> Log:

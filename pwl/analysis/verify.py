@@ -99,7 +99,7 @@ from pathlib import Path
 import numpy as np
 
 from pwl.analysis.rundir import Log, open_run, to_float
-from pwl.io.runlog import CYCLE_COLUMNS, CYCLE_KINDS, EVENT_COLUMNS, PIECE_COLUMNS, check_log
+from pwl.io.runlog import CYCLE_COLUMNS, CYCLE_KINDS, EVENT_COLUMNS, PIECE_COLUMNS, checked_logs, log_problems
 from pwl.system.contacts import WALL_NAMES, Status
 from pwl.system.model import Model
 from pwl.system.protocol import Protocol
@@ -499,18 +499,12 @@ def _check_digests(run: _Run, tol: Tolerances):
     records = run.scalars.get("logs")
     if records is None:
         return True, "the checkpoint records no digests of the logs: not checked"
-    problems = []
-    names = ("events.csv", "pieces.csv", *(("cycles.csv",) if "cycles" in run.scalars else ()))
-    for name in names:
-        rec = records.get(name) if isinstance(records, dict) else None
-        if not isinstance(rec, dict) or not {"rows", "bytes", "sha256"} <= rec.keys():
-            problems.append(f"checkpoint.json: no complete record of {name}")
-            continue
-        why = check_log(run.rundir / name, rec)
-        if why:
-            problems.append(f"{name}: {why}")
-        elif run.scalars.get("finished") and (run.rundir / name).stat().st_size != int(rec["bytes"]):
-            problems.append(f"{name}: rows after the final checkpoint of a finished run")
+    names = checked_logs(run.scalars)
+    damaged = log_problems(run.rundir, run.scalars)
+    problems = [f"{path.name}: {why}" for path, why in damaged]
+    if run.scalars.get("finished") and not damaged:
+        problems += [f"{name}: rows after the final checkpoint of a finished run" for name in names
+                     if (run.rundir / name).stat().st_size != int(records[name]["bytes"])]
     return _result(problems, f"{', '.join(names)} are the bytes the run wrote (SHA-256 of the checkpoint)")
 
 

@@ -38,7 +38,7 @@ import numpy as np
 from pwl.errors import PwlInputError
 
 __all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "CYCLE_COLUMNS", "CYCLE_KINDS",
-           "RECOVER", "RECOVER_CHECKPOINT", "CsvLog", "check_log", "resume_at",
+           "RECOVER", "RECOVER_CHECKPOINT", "CsvLog", "checked_logs", "log_problems", "check_log", "resume_at",
            "log_prefix_digest", "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv"]
 
 EVENT_COLUMNS = ("index", "event", "kind", "cause", "dsig", "load", "gamma", "t", "contact", "i", "j", "status",
@@ -167,6 +167,29 @@ def log_prefix_digest(path: Path, size: int) -> Any:
     return h
 
 
+def checked_logs(scalars: dict) -> tuple[str, ...]:
+    """The logs a checkpoint's ``logs`` records cover: events and pieces, and cycles.csv when the
+    checkpoint carries the per-cycle sums (``cycles``; a run without cycles.csv has none)."""
+    return ("events.csv", "pieces.csv", *(("cycles.csv",) if "cycles" in scalars else ()))
+
+
+def log_problems(rundir: Path, scalars: dict) -> list[tuple[Path, str]]:
+    """``(file, problem)`` for every covered log that does not match its record (:func:`check_log`),
+    or whose record in ``checkpoint.json`` is missing or incomplete; empty when all match."""
+    records = scalars.get("logs")
+    records = records if isinstance(records, dict) else {}
+    out = []
+    for name in checked_logs(scalars):
+        record = records.get(name)
+        if not isinstance(record, dict) or not {"rows", "bytes", "sha256"} <= record.keys():
+            out.append((rundir / "checkpoint.json", f"logs.{name}: missing or incomplete record"))
+            continue
+        problem = check_log(rundir / name, record)
+        if problem:
+            out.append((rundir / name, problem))
+    return out
+
+
 def check_log(path: Path, record: dict) -> str:
     """What is wrong with a log against its checkpoint ``record``; "" when its first ``bytes`` bytes match.
 
@@ -235,14 +258,13 @@ def _clean(obj: object) -> Any:
     return obj
 
 
-def read_json(path: Path) -> Any:
-    """Read a JSON file of a run directory; a missing or damaged one is a user error."""
+def read_json(path: Path, fix: str = "start a new run, or restore the file from the directory's backup") -> Any:
+    """Read a JSON file of a run directory; a missing or damaged one is a user error whose fix is ``fix``."""
     try:
-        with open(path) as fh:
+        with open(path, encoding="utf-8") as fh:
             return json.load(fh)
-    except (OSError, ValueError) as exc:
-        raise PwlInputError(str(path), f"missing or damaged ({exc})",
-                            "start a new run, or restore the file from the directory's backup") from None
+    except (OSError, ValueError) as exc:  # (UnicodeDecodeError and JSONDecodeError are ValueErrors)
+        raise PwlInputError(str(path), f"missing or damaged ({exc})", fix) from None
 
 
 def save_checkpoint(rundir: Path, arrays: dict, scalars: dict) -> None:

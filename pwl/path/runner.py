@@ -25,8 +25,8 @@ from pwl.io.runlog import (
     PIECE_COLUMNS,
     RECOVER,
     CsvLog,
-    check_log,
     load_checkpoint,
+    log_problems,
     read_json,
     save_checkpoint,
     write_json,
@@ -370,7 +370,7 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
     records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
     cycles = "cycles" in sc  # a checkpoint written before cycles.csv existed has none
     if records is not None:
-        _check_logs(outdir, records, cycles)
+        _check_logs(outdir, sc)
     try:
         tracker = CycleTracker.restored(model, protocol, lambda row: None, state, arrays, sc["cycles"]) \
             if cycles else None
@@ -385,19 +385,12 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
     return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
 
 
-def _check_logs(outdir: Path, records: dict[str, Any], cycles: bool = True) -> None:
-    """Refuse a resume whose logs do not match the checkpoint's records, before any file is touched.
-
-    ``cycles``: the checkpoint carries the per-cycle sums, so cycles.csv is checked as well.
-    """
-    for name in ("events.csv", "pieces.csv", *(("cycles.csv",) if cycles else ())):
-        record = records.get(name)
-        if not isinstance(record, dict) or not {"rows", "bytes", "sha256"} <= record.keys():
-            raise PwlInputError(str(outdir / "checkpoint.json"), f"logs.{name}: missing or incomplete record",
-                                RECOVER)
-        problem = check_log(outdir / name, record)
-        if problem:
-            raise PwlInputError(str(outdir / name), problem, RECOVER)
+def _check_logs(outdir: Path, scalars: dict[str, Any]) -> None:
+    """Refuse a resume whose logs do not match the checkpoint's records, before any file is touched."""
+    problems = log_problems(outdir, scalars)
+    if problems:
+        path, problem = problems[0]
+        raise PwlInputError(str(path), problem, RECOVER)
 
 
 class _Stop(Exception):
