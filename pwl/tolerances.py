@@ -54,6 +54,15 @@ class Tolerances:
         A closed contact is *critical* (takes part in the status LCP) when
         its friction margin Fs or normal force Fn is below this times the
         mean contact force.
+    cone : float
+        A sticking contact is friction-critical only when its margin ``Fs``
+        is also at most this fraction of its cone's half-width ``mu Fn``.
+        A contact whose force is itself of the order of ``critical`` has
+        an absolute margin below ``critical`` wherever it sits in its cone;
+        inside it, its margin reaches zero only together with ``Fn``, at an
+        apex event, and posed as a slip its status problem has no solution
+        (a disk losing its load on two contacts, both 7e-9 of the mean force,
+        both with ``|Ft| = 0.8 mu Fn``).
     rate : float
         Rates (dFs/dsig, Vs, Vn ...) below this times their scale are zero
         when deciding consistency; the scale of a rate is the mean absolute
@@ -118,6 +127,7 @@ class Tolerances:
     equilibrium: float = 1e-9
     prepare_residual: float = 1e-10
     critical: float = 1e-9
+    cone: float = 1e-3
     rate: float = 1e-10
     event_tie: float = 1e-12
     pivot: float = 1e-10

@@ -50,6 +50,7 @@ def _failing_search(packing, n_apex, monkeypatch):
         return None, failed, "ray", None
 
     monkeypatch.setattr(consistency, "_try_assignment", lcp_fails)
+    monkeypatch.setattr(consistency, "_decide_mixed", lambda step: None)  # the search's own stages only
     res = consistency.resolve(model, rs, f, status, sgn, triggers, 1.0, DEFAULT)
     assert not res.solved and res.assignments == len(tries) + len(decided)
     assert (~consistency._local(model, status, res.apex)).sum() == n_apex
@@ -125,6 +126,7 @@ def _cold_search(packing, monkeypatch, natural_solves_warm: bool):
         return None, failed, "ray", None
 
     monkeypatch.setattr(consistency, "_try_assignment", lcp)
+    monkeypatch.setattr(consistency, "_decide_mixed", lambda step: None)  # the search's own stages only
     res = consistency.resolve(model, rs, f, status, sgn, triggers, 1.0, DEFAULT)
     assert (~consistency._local(model, status, res.apex)).sum() == n
     return tries, natural, res

@@ -554,19 +554,19 @@ def test_an_admissible_relaxation_passes_the_check(packing50, monkeypatch):
     assert result.summary["finished"] and result.summary["instabilities"] >= 1
 
 
-@pytest.mark.parametrize("undecided, kind", [(0, "sample"), (3, "solver")])
-def test_no_equilibrium_after_an_undecided_status_problem_is_not_the_samples_failure(packing50, monkeypatch,
-                                                                                     undecided, kind):
+@pytest.mark.parametrize("certificate, kind", [("mixed-milp", "sample"), ("", "solver")])
+def test_no_equilibrium_after_an_unproved_instability_is_not_the_samples_failure(packing50, monkeypatch,
+                                                                                 certificate, kind):
     """Under stress control the run ends "the sample failed" where no equilibrium follows an instability
-    whose status problem was decided; where the friction LCPs of some assignments were left undecided
-    (no solution, no proof of none) at a positive tangent stiffness, it is the solver that stops."""
+    whose status problem is proved to have no solution; without that proof, at a positive tangent
+    stiffness, it is the solver that stops."""
     import pwl.path.solver as solver
     real = solver.resolve
 
     def unsolved(*args, **kw):
         res = real(*args, **kw)
-        if args[6] < 0:  # the A -> -A segment: no consistent set, with `undecided` assignments left open
-            return replace(res, solved=False, reason="forced by the test", undecided=undecided)
+        if args[6] < 0:  # the A -> -A segment: no consistent set, proved or not
+            return replace(res, solved=False, reason="forced by the test", undecided=3, certificate=certificate)
         return res
 
     monkeypatch.setattr(solver, "resolve", unsolved)
@@ -575,4 +575,4 @@ def test_no_equilibrium_after_an_undecided_status_problem_is_not_the_samples_fai
     assert s["failure_kind"] == kind
     assert ("the sample failed" in s["failure"]) == (kind == "sample")
     if kind == "solver":
-        assert "left undecided for 3 assignment(s)" in s["failure"] and "k/Kn = " in s["failure"]
+        assert "could not prove unsolvable" in s["failure"] and "k/Kn = " in s["failure"]

@@ -4,7 +4,8 @@ Contract
 --------
 At an event the *critical* contacts are every sliding contact (``Fs = 0``),
 every sticking frictional contact with ``Fs`` within ``Tolerances.critical``
-of zero on one branch, and the *apex* contacts (``Fn = 0`` closed, or gap 0
+of zero on one branch (and within ``Tolerances.cone`` of its cone's
+half-width ``mu Fn``), and the *apex* contacts (``Fn = 0`` closed, or gap 0
 open).  :func:`resolve` finds statuses for them such that
 
 * a sliding contact has ``Vs >= 0`` and ``dFs = 0``,
@@ -48,11 +49,12 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from pwl.linalg.lcp import LCPResult, solve_lcp
+from pwl.path import mixed
 from pwl.path.events import Forces
 from pwl.path.rates import RateSolver
 from pwl.system.contacts import OPEN, SLIP, STICK, touching
@@ -124,6 +126,12 @@ class Resolution:
         For an unsolved step: the tried assignments whose friction LCP ended
         with neither a solution nor a proof that it has none (0: every tried
         assignment was decided inconsistent).
+    certificate : str
+        For an unsolved step, the proof that the event's mixed LCP
+        (:mod:`pwl.path.mixed`) has no solution: ``"mixed-enumeration"``
+        (every basis tried) or ``"mixed-milp"``
+        (:func:`pwl.linalg.lcp.lcp_milp`); ``""`` where none was found.  It
+        is also the step's ``method``, ``"none"`` without one.
     """
 
     status: np.ndarray
@@ -139,6 +147,7 @@ class Resolution:
     n_local: int = 0
     velocities: np.ndarray | None = None
     undecided: int = 0
+    certificate: str = ""
 
 
 def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
@@ -159,7 +168,8 @@ def critical_sets(model: Model, f: Forces, status: np.ndarray, sgn: np.ndarray,
     apex |= ~closed & (model.kn * f.dn <= crit)
     apex[trig_open] = True
     fs_plus, fs_minus = model.mu * f.fn + f.ft, model.mu * f.fn - f.ft
-    near = (np.minimum(fs_plus, fs_minus) <= crit) | (status == SLIP)
+    margin = np.minimum(fs_plus, fs_minus)
+    near = ((margin <= crit) & (margin <= tol.cone * model.mu * f.fn)) | (status == SLIP)
     for a, k in kinds.items():
         near[a] |= bool(k & {"slip_plus", "slip_minus"})
     fric = np.flatnonzero(closed & model.frictional & near & ~apex)
@@ -398,13 +408,17 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     found, cold, first = _search_pass(step)
     if found is None and first is not None:
         found = _retry_cold(step, cold, first)
+    if found is None:
+        found = _decide_mixed(step)
     if found is None and step.undecided:
         found = _decide_undecided(step)
     if found is not None:
         return found
     rs.set_closed(apex, closed_now)
-    return Resolution(status.copy(), sgn.copy(), False, "none", step.pivots, step.critical, step.reason,
-                      step.tried, apex, 0, int(step.local.sum()), undecided=step.still_undecided())
+    cert = f"mixed-{step.mixed.certificate}" if step.mixed is not None and step.mixed.certificate else ""
+    return Resolution(status.copy(), sgn.copy(), False, cert or "none", step.pivots, step.critical,
+                      step.reason, step.tried, apex, 0, int(step.local.sum()), undecided=step.still_undecided(),
+                      certificate=cert)
 
 
 def _natural(apex: np.ndarray, closed_now: np.ndarray, triggers: Triggers) -> np.ndarray:
@@ -448,6 +462,8 @@ class _Step:
     undecided: list[np.ndarray] = field(default_factory=list)
     #: of those, the ones the MILP stage proved to have no solution
     proved: int = 0
+    #: the mixed LCP's outcome (:func:`_decide_mixed`), once tried
+    mixed: LCPResult | None = None
 
     def still_undecided(self) -> int:
         """The tried assignments whose friction LCP is neither solved nor proved unsolvable."""
@@ -537,6 +553,40 @@ def _decide_undecided(step: _Step) -> Resolution | None:
     step.proved = proved
     step.reason = (f"{reason}; {len(todo)} undecided assignment(s) tried again with the MILP for friction "
                    f"LCPs of at most {MILP_MAX_K} variables ({proved} proved without solution): none is consistent")
+    return None
+
+
+def _decide_mixed(step: _Step) -> Resolution | None:
+    """The event's status problem as one mixed LCP (:mod:`pwl.path.mixed`), its solution checked.
+
+    Every apex contact is closed in ``H_e``; the releases and slips of the
+    critical contacts are solved at once, and the normal assignment that
+    solution gives is then tried as any other (:meth:`_Step.attempt`, warm
+    started from its sliding set), so that the rattlers' carry and the
+    local contacts are judged by the same rules.
+    """
+    model, rs = step.model, step.rs
+    rs.set_closed(step.apex, True)
+    ap = step.apex[rs.effective[step.apex]]
+    keep = rs.effective[step.fric]
+    try:
+        lcp = mixed.build(model, rs, step.fric[keep], step.branch[keep], ap, step.direction)
+    except np.linalg.LinAlgError:
+        return None
+    tol = step.tol
+    res = solve_lcp(lcp.q, lcp.M, None, tol=tol.rate, max_pivots=tol.max_pivots,
+                    enumerate_max=tol.enumerate_max, milp=lcp.q.size <= MILP_MAX_K)
+    step.mixed = res
+    if not res.solved:
+        return None
+    contacts, opened, slip = mixed.statuses(lcp, res.z, tol.rate * max(float(np.abs(res.z).max()), SCALE_FLOOR))
+    closed = {int(c): not o for c, o in zip(contacts.tolist(), opened.tolist())}
+    coupled = np.array([closed.get(int(a), bool(n)) for a, n in zip(step.apex[~step.local].tolist(),
+                                                                   step.natural[~step.local].tolist())], dtype=bool)
+    sliding = {(int(c), float(b)) for c, b in zip(contacts.tolist(), slip.tolist()) if b != 0.0}
+    found, _, _ = step.attempt(coupled, {"sliding": sliding})
+    if found is not None:
+        return replace(found, method=f"mixed-{found.method}")
     return None
 
 

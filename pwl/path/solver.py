@@ -527,10 +527,11 @@ class _NoEquilibrium(Exception):
     pass the spot, which says nothing of the sample's strength.
     """
 
-    def __init__(self, message: str, degenerate: bool = False, undecided: int = 0) -> None:
+    def __init__(self, message: str, degenerate: bool = False, undecided: int = 0, certified: bool = False) -> None:
         super().__init__(message)
         self.degenerate = degenerate
         self.undecided = undecided
+        self.certified = certified
 
 
 def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float) -> tuple[State, Resolution, list[Row]]:
@@ -553,7 +554,7 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
                                  f"({res.reason}) and no equilibrium was found at a slightly "
-                                 "larger load", undecided=res.undecided)
+                                 "larger load", undecided=res.undecided, certified=bool(res.certificate))
         problem = _inadmissible(ctx, s, jump)
         if problem:
             raise SolverError(f"event {s.n_events}: the relaxation at dsig={s.dsig!r} reached a state that "
@@ -672,9 +673,10 @@ def _fail(ctx: Context, s: State, rates: Rates, exc: np.linalg.LinAlgError | _No
                      "degenerate instability this solver cannot pass, docs/limitations.md)",
                      "the run stopped; the sample did not fail there")
     elif kind == "solver":
-        what, end = (f"the relaxation found no equilibrium beyond this load after a status problem whose "
-                     f"friction LCPs the solver left undecided for {exc.undecided} assignment(s), at a "
-                     f"tangent stiffness k/Kn = {k / float(np.mean(ctx.model.kn)):.3g} > 0",
+        what, end = (f"the relaxation found no equilibrium beyond this load after a status problem that the "
+                     f"solver could not prove unsolvable (its mixed LCP undecided; {exc.undecided} friction "
+                     f"LCP(s) of the search undecided), at a tangent stiffness "
+                     f"k/Kn = {k / float(np.mean(ctx.model.kn)):.3g} > 0",
                      "the run stopped; no failure of the sample is proved there")
     else:
         what, end = ("the relaxation found no equilibrium beyond this load (a snap-through or the "
@@ -689,17 +691,18 @@ def _failure_kind(ctx: Context, exc: np.linalg.LinAlgError | _NoEquilibrium, k: 
 
     Under stress control the sample fails where its tangent stiffness is at
     most zero (a singular stiffness), or where no equilibrium follows an
-    instability whose status problem was decided (every tried assignment
-    inconsistent).  No equilibrium after a status problem left undecided,
-    at a positive tangent stiffness, proves nothing of the sample; nor do
-    relaxations that find equilibria without a consistent status set.
+    instability whose status problem is proved to have no solution (the
+    mixed LCP's certificate, :class:`pwl.path.consistency.Resolution`).
+    No equilibrium after an unproved instability, at a positive tangent
+    stiffness, proves nothing of the sample; nor do relaxations that find
+    equilibria without a consistent status set.
     """
     if isinstance(exc, np.linalg.LinAlgError):
         return "sample"
     if exc.degenerate:
         return "solver"
     positive = k > ctx.tol.rate * float(np.mean(ctx.model.kn))
-    return "solver" if exc.undecided and positive else "sample"
+    return "sample" if exc.certified or not positive else "solver"
 
 
 def solve(ctx: Context, s: State, progress: Callable[[State], object] | None = None) -> State:

@@ -38,7 +38,8 @@ It checks, per event,
     load range (all events);
 (c) that the statuses chosen are consistent in high precision: ``Vs >= 0``
     on every sliding contact, ``dFs >= 0`` on every critical sticking
-    contact (``Fs`` below ``Tolerances.critical`` times the force scale),
+    contact (``Fs`` below ``Tolerances.critical`` times the force scale
+    and ``Tolerances.cone`` times ``mu Fn``),
     ``dFn >= 0`` on every critical closed contact, ``vn >= 0`` on every
     open contact with a (near-)zero gap, and ``Fn >= 0``, ``Fs >= 0``,
     gap ``>= 0`` at the event (each relative to its scale).  The worst
@@ -466,10 +467,10 @@ def _replay(model, protocol, rows, states, tol, tie, report):
         direction = 1 if pts[segment + 1] > pts[segment] else -1
         v, vn, vt, ddt = mp.rates(status, sgn, direction)
         (chk.consistency, chk.worst), (chk.admissibility, chk.worst_value) = _consistency(
-            mp, status, sgn, dn, dt, vn, vt, ddt, fscale0, lscale, crit)
+            mp, status, sgn, dn, dt, vn, vt, ddt, fscale0, lscale, crit, mpf(tol.cone))
 
 
-def _consistency(mp, status, sgn, dn, dt, vn, vt, ddt, fscale, lscale, crit):
+def _consistency(mp, status, sgn, dn, dt, vn, vt, ddt, fscale, lscale, crit, cone):
     """Worst normalised rate condition and worst normalised value (Fn, Fs, gap) of a piece.
 
     Both are >= 0 (up to round-off) when the statuses are consistent.
@@ -501,9 +502,9 @@ def _consistency(mp, status, sgn, dn, dt, vn, vt, ddt, fscale, lscale, crit):
                     vs = mp.mu[a] * mp.kn[a] / mp.kt[a] * vn[a] + s * vt[a]
                     see(vs / vscale, f"Vs of sliding contact {a}")
                 elif status[a] == Status.STICK:
-                    if fsp <= crit * fscale:
+                    if fsp <= crit * fscale and fsp <= cone * mp.mu[a] * fn[a]:
                         see((mp.mu[a] * dfn[a] + dft[a]) / rscale, f"dFs+ of critical sticking contact {a}")
-                    if fsm <= crit * fscale:
+                    if fsm <= crit * fscale and fsm <= cone * mp.mu[a] * fn[a]:
                         see((mp.mu[a] * dfn[a] - dft[a]) / rscale, f"dFs- of critical sticking contact {a}")
         else:
             see(dn[a] / lscale, f"gap of contact {a}", 1)
