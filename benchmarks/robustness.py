@@ -11,13 +11,16 @@ and thread count, ``pwl run PACKING --amplitude A --cycles C`` runs in a
 fresh process with ``OPENBLAS_NUM_THREADS`` set, into
 ``WORKDIR/runs/<seed>_<A>_t<threads>/``.  Each row records the exit code
 and its meaning (``pwl --help``), ``summary.json``'s ``failure_kind`` and
-``failure``, the events, the instabilities and the smallest energy one
-released relative to the initial elastic energy, the tangent stiffness
-``k_before / Kn`` of a ``failure`` row, the events per completed cycle, and
-the load ``t`` the run reached.  For each (seed, amplitude) the table says
-whether the thread counts agree: the same outcome and the same events per
-cycle, and the first row where their events.csv name another status change
-(``-`` if none; loads differ in their last bits between thread counts).
+``failure``, the events, the instabilities (and of them the unproved ones,
+whose ``method`` is ``none``: no certificate that the status problem has
+no solution) and the smallest energy one released relative to the initial
+elastic energy, the tangent stiffness ``k_before / Kn`` of a ``failure``
+row, the event of the first branch point (``summary.json``'s
+``first_branch_point``), the events per completed cycle, and the load ``t``
+the run reached.  For each (seed, amplitude) the table says whether the
+thread counts agree up to the first reported branch point (:func:`_agree`),
+and the first row where their events.csv name another status change (``-``
+if none; loads differ in their last bits between thread counts).
 
 What the numbers are for: a run should complete its cycles or end at the
 sample's strength (exit 3 with a tangent stiffness at or below zero); an
@@ -89,8 +92,9 @@ def _row(packing: Path, seed: int, amplitude: float, cycles: float, threads: int
                  "outcome": EXITS.get(code, f"exit {code}"), "seconds": round(time.perf_counter() - t0, 2)}
     if (out / "summary.json").exists():
         s = json.loads((out / "summary.json").read_text())
+        branch = s.get("first_branch_point")
         row.update(events=s["events"], instabilities=s["instabilities"], failure_kind=s.get("failure_kind", ""),
-                   failure=s.get("failure", ""))
+                   failure=s.get("failure", ""), branch_event=None if branch is None else branch["event"])
     if (out / "events.csv").exists():
         with open(out / "events.csv", newline="") as fh:
             rows = list(csv.DictReader(fh))
@@ -98,6 +102,7 @@ def _row(packing: Path, seed: int, amplitude: float, cycles: float, threads: int
         fails = [r for r in rows if r["kind"] == "failure"]
         row["k_failure_over_kn"] = float(fails[-1]["k_before"]) / kn if fails else None
         released = [float(r["released"]) for r in rows if r["kind"] == "instability"]
+        row["unproved_instabilities"] = sum(r["kind"] == "instability" and r["method"] == "none" for r in rows)
         e0 = None
         with open(out / "pieces.csv", newline="") as fh:
             first = next(csv.DictReader(fh), None)
@@ -109,8 +114,9 @@ def _row(packing: Path, seed: int, amplitude: float, cycles: float, threads: int
     return row
 
 
-def _first_difference(a: Path, b: Path) -> int | None:
-    """The first row where two events.csv name another event (its kind, contact or status), None if none does.
+def _first_difference(a: Path, b: Path) -> tuple[int, int] | None:
+    """The first row where two events.csv name another event (its kind, contact or status), with that
+    row's event number (the smaller of the two), None if none does.
 
     Loads and forces differ in their last bits between thread counts (BLAS
     sums in another order); the sequence of status changes is what must agree.
@@ -119,10 +125,28 @@ def _first_difference(a: Path, b: Path) -> int | None:
         with open(a, newline="") as fa, open(b, newline="") as fb:
             for k, (x, y) in enumerate(zip(csv.DictReader(fa), csv.DictReader(fb))):
                 if (x["kind"], x["contact"], x["status"]) != (y["kind"], y["contact"], y["status"]):
-                    return k
+                    return k, min(int(x["event"]), int(y["event"]))
     except OSError:
         return None
     return None
+
+
+def _agree(group: list[dict], diff: tuple[int, int] | None) -> bool:
+    """Whether the thread counts agree up to the first reported branch point.
+
+    Before it, the same status changes in the same order and the same first
+    branch point; where no run reports one, also the same outcome and the
+    same events per cycle.  Past a branch point the quasi-static path is not
+    unique (docs/limitations.md), and the runs may part there.
+    """
+    branches = {g.get("branch_event") for g in group}
+    if branches == {None}:
+        return diff is None and all((g["outcome"], g.get("events_per_cycle"))
+                                    == (group[0]["outcome"], group[0].get("events_per_cycle")) for g in group)
+    if len(branches) > 1:
+        return False
+    branch = branches.pop()
+    return diff is None or diff[1] > branch
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,27 +161,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--output", type=Path, default=None, help="write the rows as JSON here")
     args = ap.parse_args(argv)
     rows = []
-    print("seed     A  " + "  ".join(f"t{t}: outcome (events, inst, k/Kn at failure)" for t in args.threads)
+    print("seed     A  " + "  ".join(f"t{t}: outcome (events, instabilities/unproved, k/Kn at failure, "
+                                      "first branch event)" for t in args.threads)
           + "  agree  first diff", flush=True)
     for seed in args.seeds:
         packing = _prepare(args.disks, seed, args.workdir)
         for amplitude in args.amplitudes:
             group = [_row(packing, seed, amplitude, args.cycles, t, args.workdir, args.timeout) for t in args.threads]
             dirs = [args.workdir / "runs" / f"{seed}_{amplitude:g}_t{t}" for t in args.threads]
-            agree = all((g["outcome"], g.get("events_per_cycle")) == (group[0]["outcome"],
-                                                                      group[0].get("events_per_cycle"))
-                        for g in group)
             diff = _first_difference(dirs[0] / "events.csv", dirs[-1] / "events.csv") if len(dirs) > 1 else None
+            agree = _agree(group, diff)
             for g in group:
-                g.update(threads_agree=agree, first_difference=diff)
+                g.update(threads_agree=agree, first_difference=None if diff is None else diff[0])
             rows += group
             cells = []
             for g in group:
                 k = g.get("k_failure_over_kn")
-                cells.append(f"{g['outcome']} ({g.get('events', '-')}, {g.get('instabilities', '-')}, "
-                             f"{'-' if k is None else f'{k:.3g}'})")
+                b = g.get("branch_event")
+                cells.append(f"{g['outcome']} ({g.get('events', '-')}, {g.get('instabilities', '-')}/"
+                             f"{g.get('unproved_instabilities', '-')}, {'-' if k is None else f'{k:.3g}'}, "
+                             f"{'-' if b is None else b})")
             print(f"{seed:4d} {amplitude:5.2f}  " + "  ".join(cells)
-                  + f"  {'yes' if agree else 'NO'}  {'-' if diff is None else diff}", flush=True)
+                  + f"  {'yes' if agree else 'NO'}  {'-' if diff is None else f'{diff[0]} (event {diff[1]})'}",
+                  flush=True)
             if args.output:
                 args.output.write_text(json.dumps({"disks": args.disks, "cycles": args.cycles, "rows": rows},
                                                   indent=1))

@@ -576,3 +576,33 @@ def test_no_equilibrium_after_an_unproved_instability_is_not_the_samples_failure
     assert ("the sample failed" in s["failure"]) == (kind == "sample")
     if kind == "solver":
         assert "could not prove unsolvable" in s["failure"] and "k/Kn = " in s["failure"]
+
+
+def test_the_first_branch_point_is_the_first_state_with_an_unloaded_disk(packing50, tmp_path):
+    """summary.json's first_branch_point is the first state after which some disk of the structure carries
+    no load (each state's unloaded disks recomputed here), and a resumed run reports the same one."""
+    from pwl.path.observables import unloaded_disks
+    from pwl.system.model import build_model
+
+    model = build_model(packing50)
+    proto = sine(0.5 * packing50.pressure, 1.0)
+    seen = []
+
+    def watch(state):
+        disks = unloaded_disks(model, state.u, state.status)
+        if disks.size and not seen:
+            seen.append((state.n_events - 1, disks.tolist()))
+
+    whole = run(packing50, proto, progress=watch).summary["first_branch_point"]
+    assert seen, "the packing meets no branch point: the test needs one"
+    assert (whole["event"], whole["disks"]) == seen[0]
+    stop = whole["event"] + 3
+
+    def interrupt(state):
+        if state.n_events == stop:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run(packing50, proto, outdir=tmp_path / "r", progress=interrupt,
+            options=RunOptions(checkpoint_every=1))
+    assert resume(tmp_path / "r").summary["first_branch_point"] == whole

@@ -429,6 +429,7 @@ def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _Memory
     ctx.max_residual = float(previous.get("max_residual", 0.0))
     ctx.failure = previous.get("failure", "")
     ctx.failure_kind = previous.get("failure_kind", "")
+    ctx.branch = previous.get("first_branch_point")
     ctx.seconds_before = float(previous.get("seconds", 0.0))
     ctx.costs.update({k: v for k, v in previous.get("costs", {}).items() if k in ctx.costs})
     e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status)
@@ -470,6 +471,7 @@ def _summary(ctx: Context, s: State, e0: float, seconds: float, protocol: Protoc
         "finished": bool(s.finished), "failure": ctx.failure, "failure_kind": ctx.failure_kind,
         "events": s.n_events, "pieces": s.n_pieces, "counts": kinds,
         "instabilities": kinds.get("instability", 0),
+        "first_branch_point": ctx.branch,
         "max_residual": ctx.max_residual,
         "energy_balance_error": (s.work - (e1 - e0) - s.dissipated) / e0,
         "work": s.work, "dissipated": s.dissipated, "elastic_energy0": e0, "elastic_energy1": e1,

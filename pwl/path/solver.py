@@ -53,6 +53,7 @@ from pwl.path.observables import (
     piece_dissipation,
     piece_work,
     stiffness,
+    unloaded_disks,
     vksv,
 )
 from pwl.path.rates import Rates, RateSolver, carry
@@ -179,6 +180,8 @@ class Context:
         self.max_residual = 0.0
         self.failure = ""
         self.failure_kind = ""  # "sample": the sample failed; "solver": the solver could not go on
+        #: the first state with an unloaded disk (:func:`_branch_point`), None before it
+        self.branch: dict[str, Any] | None = None
         self.seconds_before = 0.0
         self.t0 = time.perf_counter()
         self.costs = dict.fromkeys(COST_KEYS, 0.0)
@@ -226,6 +229,7 @@ class Context:
     def totals(self) -> dict[str, Any]:
         """Run totals a checkpoint carries so a resumed run's summary is complete."""
         return {"max_residual": self.max_residual, "failure": self.failure, "failure_kind": self.failure_kind,
+                "first_branch_point": self.branch,
                 "seconds": self.seconds_before + time.perf_counter() - self.t0,
                 "costs": dict(self.costs)}
 
@@ -705,6 +709,23 @@ def _failure_kind(ctx: Context, exc: np.linalg.LinAlgError | _NoEquilibrium, k: 
     return "sample" if exc.certified or not positive else "solver"
 
 
+def _branch_point(ctx: Context, s: State) -> None:
+    """Record the first state with an unloaded disk (:func:`pwl.path.observables.unloaded_disks`).
+
+    From there on the quasi-static path is not unique (docs/limitations.md,
+    "Branch points"): another solver, or this one under another summation
+    order, may follow another continuation.  The run's summary names the
+    event (``-1``: the initial state), its ``t`` and load, and the disks.
+    """
+    if ctx.branch is not None or s.finished:
+        return
+    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol)
+    if disks.size:
+        seg = min(s.segment, ctx.protocol.n_segments - 1)
+        ctx.branch = {"event": s.n_events - 1, "t": ctx.protocol.t_of(seg, s.dsig), "dsig": ctx.stress(s),
+                      "disks": disks.tolist()}
+
+
 def solve(ctx: Context, s: State, progress: Callable[[State], object] | None = None) -> State:
     """Follow the path from ``s`` to the end of the protocol (or a failure) and return the final state.
 
@@ -720,6 +741,7 @@ def solve(ctx: Context, s: State, progress: Callable[[State], object] | None = N
         zero = np.zeros(ctx.model.n_contacts)
         return _fail(ctx, s, Rates(np.zeros(ctx.model.dofs.n_dof), zero, zero, zero, 1.0), exc)
     stall, last_ck = 0, s.n_events
+    _branch_point(ctx, s)
     while not s.finished:
         ev, target = ctx.timed("seconds_step", _next, ctx, s, rates)
         s = ctx.timed("seconds_linear_update", _advance, ctx, s, rates, ev.step,
@@ -729,6 +751,7 @@ def solve(ctx: Context, s: State, progress: Callable[[State], object] | None = N
         except (np.linalg.LinAlgError, _NoEquilibrium) as exc:
             return _fail(ctx, s, rates, exc)
         ctx.timed("seconds_logging", ctx.sink.events, rows)
+        _branch_point(ctx, s)
         stall = 0 if ev.step > 0 else stall + 1
         if stall > MAX_STALL:
             raise SolverError(f"event {s.n_events}: {stall} consecutive events at dsig={s.dsig!r} "
