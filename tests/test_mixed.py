@@ -114,3 +114,104 @@ def test_statuses_read_off_a_solution():
     # both branches of a closed contact slipping at dFn = dFt = 0: it grazes, i.e. opens
     _, opened, slip = mixed.statuses(lcp, np.array([0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]), 1e-12)
     assert opened.tolist() == [False, True, False] and slip.tolist() == [0.0, 0.0, 0.0]
+
+
+def _solvable_by_lp(q, M, rel=1e-9):
+    """Whether ``w = q + M z`` has a solution, by one linear feasibility problem per support.
+
+    Every solution has a support ``B`` (``z_N = 0``) with ``w_B = 0``: so the
+    LCP is solvable iff for some ``B`` the polyhedron ``z_B >= 0, M_BB z_B =
+    -q_B, q_N + M_NB z_B >= 0`` is not empty, which a linear program decides
+    whether or not ``M_BB`` is singular (principal pivoting and enumeration
+    of bases assume it is not).  ``rel`` loosens every constraint by that
+    times the data's size, so a "no" is robust.
+    """
+    from itertools import product
+
+    from scipy.optimize import linprog
+    k = q.size
+    slack = rel * max(1.0, np.abs(q).max(), np.abs(M).max())
+    for bits in product([False, True], repeat=k):
+        B = np.array(bits)
+        if not B.any():
+            if (q >= -slack).all():
+                return True
+            continue
+        MB, MN = M[np.ix_(B, B)], M[np.ix_(~B, B)]
+        A_ub = np.vstack([MB, -MB, -MN])
+        b_ub = np.concatenate([-q[B] + slack, q[B] + slack, q[~B] + slack])
+        if linprog(np.zeros(B.sum()), A_ub=A_ub, b_ub=b_ub, bounds=(0, None), method="highs").status == 0:
+            return True
+    return False
+
+
+def test_the_lp_route_finds_a_solution_where_one_exists():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(4, 4))
+    M = A @ A.T + np.eye(4)                       # positive definite: a unique solution for every q
+    assert _solvable_by_lp(rng.normal(size=4), M)
+    assert not _solvable_by_lp(np.array([-1.0, 1.0]), np.array([[-1.0, 0.0], [0.0, 1.0]]))  # w_0 = -1 - z_0
+
+
+def _dense_mixed(model, effective, lcp):
+    """``(q, M)`` of a mixed LCP from the dense all-stick ``H_e`` of Eq. 17 (tests/_dense.py)."""
+    from pwl.system.matrices import status_matrix, stiffness_diagonal
+
+    from _dense import dense_c
+    C = dense_c(model)
+    status = np.where(effective, Status.STICK, Status.OPEN)
+    _, pins, _ = model.structure(effective)
+    S = status_matrix(status, np.ones(model.n_contacts), model.mu, model.kn, model.kt).toarray()
+    H = C @ np.diag(stiffness_diagonal(model.kn, model.kt, model.mu)) @ S @ C.T
+    H[pins, pins] += model.pin_stiffness
+    c, normal = lcp.contact, lcp.kind == mixed.NORMAL
+    cn, ct = model.cn.toarray()[:, c], model.ct.toarray()[:, c]
+    Q = np.where(normal, model.kn[c] * cn, lcp.kind * model.kt[c] * ct)
+    P = _p(model, lcp).T
+    D = lcp.M + _p(model, lcp) @ lcp.Z                # the direct part, checked in its own test above
+    return -lcp.direction * P.T @ np.linalg.solve(H, model.gdot), D - P.T @ np.linalg.solve(H, Q)
+
+
+@pytest.mark.parametrize("case", ["25 disks, seed 7, A = 0.2 P0", "24 disks, mu = 0.0806, A = 0.4601 P0"])
+def test_every_instability_is_proved_and_its_proof_checks_by_linear_programming(case, monkeypatch):
+    """An ``instability`` row names the proof that its status problem has no solution; the mixed LCP of
+    each, recomputed from the dense Eq. 17 stiffness, has none by one LP per support either."""
+    import pwl.path.consistency as consistency
+    from pwl.errors import SolverError
+    from pwl.path.runner import run
+    from pwl.system.protocol import sine
+
+    from _packings import prepared
+    if case.startswith("25"):
+        packing, amplitude, cycles = prepared(25, seed=7), 0.2, 2.0
+    else:
+        packing, amplitude, cycles = prepared(24, seed=344918, mu=0.0806, kt=0.9949), 0.4601, 2.0
+    model = build_model(packing)
+    built, proved = [], []
+    real_build, real_decide = mixed.build, consistency._decide_mixed
+
+    def build(model_, rs, *args):
+        lcp = real_build(model_, rs, *args)
+        built.append((lcp, rs.effective.copy()))
+        return lcp
+
+    def decide(step):
+        out = real_decide(step)
+        if step.mixed is not None and step.mixed.certificate:
+            proved.append(built[-1])
+        return out
+
+    monkeypatch.setattr(mixed, "build", build)
+    monkeypatch.setattr(consistency, "_decide_mixed", decide)
+    rows = []
+    try:
+        rows = run(packing, sine(amplitude * packing.pressure, cycles)).events
+    except SolverError as exc:  # the 24-disk case: its relaxation ends inadmissible, and the run stops
+        assert "not written" in str(exc)
+    assert proved
+    assert all(r["method"].startswith("mixed-") for r in rows if r["kind"] == "instability")
+    for lcp, effective in proved:
+        q, M = _dense_mixed(model, effective, lcp)
+        np.testing.assert_allclose(lcp.q, q, rtol=0, atol=1e-9 * _scale(q))
+        np.testing.assert_allclose(lcp.M, M, rtol=0, atol=1e-9 * _scale(M))
+        assert not _solvable_by_lp(q, M)
