@@ -574,7 +574,10 @@ def _decide_mixed(step: _Step) -> Resolution | None:
     except np.linalg.LinAlgError:
         return None
     tol = step.tol
-    res = solve_lcp(lcp.q, lcp.M, None, tol=tol.rate, max_pivots=tol.max_pivots,
+    c = lcp.contact
+    start = np.where(lcp.kind == mixed.NORMAL, step.status[c] == OPEN,
+                     (step.status[c] == SLIP) & (step.sgn[c] == lcp.kind))
+    res = solve_lcp(lcp.q, lcp.M, start, tol=tol.rate, max_pivots=tol.max_pivots,
                     enumerate_max=tol.enumerate_max, milp=lcp.q.size <= MILP_MAX_K)
     step.mixed = res
     if not res.solved:

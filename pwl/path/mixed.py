@@ -112,6 +112,20 @@ def _direct(model: Model, contact: np.ndarray, kind: np.ndarray) -> np.ndarray:
     return D
 
 
+def _solves(model: Model, rs: RateSolver, contact: np.ndarray, kind: np.ndarray) -> np.ndarray:
+    """``H_e^{-1} Q``, shape (n_dof, k): the slips' columns ``s Kt z`` from the rate solver's
+    cache of ``z = H_e^{-1} ct`` (the friction LCP's own solves), the releases' ``Kn H_e^{-1} cn`` solved."""
+    Z = np.empty((model.dofs.n_dof, contact.size))
+    slip = np.flatnonzero(kind != NORMAL)
+    if slip.size:
+        Z[:, slip] = rs.tangential_solves(contact[slip]) * (kind[slip] * model.kt[contact[slip]])
+    normal = np.flatnonzero(kind == NORMAL)
+    if normal.size:
+        c = contact[normal]
+        Z[:, normal] = rs.lu.solve(model.cn[:, c].toarray()) * model.kn[c]
+    return Z
+
+
 def build(model: Model, rs: RateSolver, fric: np.ndarray, branch: np.ndarray, apex: np.ndarray,
           direction: float) -> MixedLCP:
     """The mixed LCP of friction-critical contacts ``fric`` (branches ``branch``) and apex contacts ``apex``.
@@ -138,16 +152,12 @@ def build(model: Model, rs: RateSolver, fric: np.ndarray, branch: np.ndarray, ap
     contact = np.concatenate([fric, apex, fa, fa]).astype(int)
     kind = np.concatenate([np.asarray(branch, dtype=float), np.zeros(apex.size),
                            np.ones(fa.size), -np.ones(fa.size)]).astype(int)
-    p_n, p_t = _rows(model, contact, kind)
-    q_n = np.where(kind == NORMAL, model.kn[contact], 0.0)
-    q_t = np.where(kind == NORMAL, 0.0, kind * model.kt[contact])
-    cn, ct = model.cn[:, contact].toarray(), model.ct[:, contact].toarray()
-    Q = cn * q_n + ct * q_t
-    Z = rs.lu.solve(Q) if contact.size else np.zeros((model.dofs.n_dof, 0))
+    Z = _solves(model, rs, contact, kind)
     ve = rs.v_elastic()
-    P = cn * p_n + ct * p_t
-    M = _direct(model, contact, kind) - P.T @ Z
-    q = -direction * (P.T @ ve)
+    p_n, p_t = _rows(model, contact, kind)
+    PZ = p_n[:, None] * (model.cnT @ Z)[contact] + p_t[:, None] * (model.ctT @ Z)[contact]
+    M = _direct(model, contact, kind) - PZ
+    q = -direction * (p_n * (model.cnT @ ve)[contact] + p_t * (model.ctT @ ve)[contact])
     return MixedLCP(contact, kind, q, M, Z, ve, direction)
 
 

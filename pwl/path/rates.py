@@ -394,6 +394,11 @@ class RateSolver:
         (the missing ones solved together, in one multi-column solve)."""
         return self._z.columns(a.tolist(), self._solve_ct)
 
+    def tangential_solves(self, a: np.ndarray) -> np.ndarray:
+        """``H_e^{-1} ct[:, a]``, shape (n_dof, len(a)): a copy from the cache (:meth:`zs`)."""
+        cols = self.zs(a)  # (first: it may grow the block; zs marks them used, so they are carried too)
+        return self._z.block[:, cols]
+
     def _solve_ct(self, a: list[int]) -> np.ndarray:
         return self.lu.solve(_columns(self.model.ct, a))
 
