@@ -73,8 +73,9 @@ def test_user_mistakes(rundir, tmp_path, monkeypatch):
         _main(["check-reference", str(tmp_path)])
     with pytest.raises(SystemExit):
         _parser().parse_args(["check-reference", str(rundir), "--steps", "0"])
-    with pytest.raises(PwlInputError, match="--steps"):
+    with pytest.raises(PwlInputError, match="^steps: must be >= 1") as info:  # the argument, not the option
         check_reference(rundir, steps=0)
+    assert "--steps" not in str(info.value)
     import pwl.validation.branch
     monkeypatch.setattr(pwl.validation.branch, "MAX_DISKS", 10)
     with pytest.raises(PwlInputError, match="smaller run"):

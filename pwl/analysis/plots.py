@@ -2,13 +2,18 @@
 
 Contract
 --------
-* A run is read by :func:`pwl.analysis.rundir.load_run` into a
-  :class:`~pwl.analysis.rundir.RunData`: CSV columns become numpy arrays
-  (float, ``nan`` for empty fields; the text columns ``kind``, ``cause``,
-  ``status``, ``j``, ``method`` stay strings).
-* Every figure function ``figure_*(data, stem)`` takes the loaded run and an
-  output path *stem* (no suffix), writes ``stem.png`` and ``stem.svg`` and
-  returns the list of the two paths.  It never shows a window (Agg backend).
+* A run is given as a :class:`pwl.analysis.runs.Run` (:func:`pwl.run`,
+  :func:`pwl.load_run`), a run directory's path, or the column view
+  :class:`~pwl.analysis.rundir.RunData` (:func:`pwl.analysis.rundir.load_run`:
+  CSV columns become numpy arrays, float with ``nan`` for empty fields; the
+  text columns ``kind``, ``cause``, ``status``, ``j``, ``method`` stay strings).
+* Every figure function ``figure_*(data, stem=None, *, ax=None)`` draws
+  its figure and returns the :class:`matplotlib.figure.Figure`.  With ``ax``
+  it draws into the given axes (a pair of axes for the two-panel figures)
+  and returns their figure; without it, it makes a new figure that no
+  pyplot state holds (a notebook shows it as the cell's value).  With
+  ``stem`` (an output path without suffix) it also writes ``stem.png`` and
+  ``stem.svg``.  Nothing here selects a matplotlib backend or shows a window.
 * :func:`plot_run` writes all figures into ``RUNDIR/figures`` (or ``outdir``)
   and returns the paths written, in order.
 * Pure helpers, tested on their own: :func:`fit_parabola` (least-squares
@@ -31,23 +36,22 @@ picture shows the end state of the run.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
-import matplotlib
+import numpy as np
+import numpy.typing as npt
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection, PatchCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import numpy.typing as npt  # noqa: E402
-from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
-
-from pwl.analysis.rundir import RunData, load_run  # noqa: E402
-from pwl.tolerances import TIME_TIE  # noqa: E402
+from pwl.analysis.rundir import RunData, load_run
+from pwl.tolerances import TIME_TIE
 
 __all__ = ["fit_parabola", "classify", "last_cycle", "has_full_cycle", "cycle_note", "FULL_CYCLE_REVERSALS",
-           "slip_points",
+           "slip_points", "as_data", "end_state_geometry",
            "figure_loop", "figure_ms", "figure_slip_events", "figure_stiffness",
            "figure_packing", "plot_run"]
 
@@ -101,14 +105,15 @@ def has_full_cycle(data: RunData) -> bool:
 
     Parameters
     ----------
-    data : RunData
+    data : Run, RunData or path
+        The run (:func:`as_data`).
 
     Returns
     -------
     bool
         False when :func:`last_cycle` falls back on all the pieces.
     """
-    return bool(_reversal_times(data.events).size >= FULL_CYCLE_REVERSALS)
+    return bool(_reversal_times(as_data(data).events).size >= FULL_CYCLE_REVERSALS)
 
 
 def cycle_note(data: RunData) -> str:
@@ -116,7 +121,8 @@ def cycle_note(data: RunData) -> str:
 
     Parameters
     ----------
-    data : RunData
+    data : Run, RunData or path
+        The run (:func:`as_data`).
 
     Returns
     -------
@@ -124,11 +130,13 @@ def cycle_note(data: RunData) -> str:
         ``"RUNDIR has no full cycle (K reversals; a loop needs 3): ..."``,
         which ``pwl report`` and ``pwl plot`` print as a note.
     """
+    data = as_data(data)
     if has_full_cycle(data):
         return ""
     k = _reversal_times(data.events).size
     n = data.pieces["t0"].size if "t0" in data.pieces else 0
-    return (f"{data.rundir} has no full cycle ({k} reversal{'s' * (k != 1)}; a loop needs "
+    where = data.rundir if data.rundir is not None else "the run"
+    return (f"{where} has no full cycle ({k} reversal{'s' * (k != 1)}; a loop needs "
             f"{FULL_CYCLE_REVERSALS}): the loop, the stiffness and the cycle's energy use all its {n} "
             f"piece{'s' * (n != 1)}")
 
@@ -143,7 +151,18 @@ def last_cycle(data: RunData) -> np.ndarray:
 
     With fewer than three reversals (no complete loop, :func:`has_full_cycle`)
     all pieces are returned.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`).
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Row numbers of the pieces table, increasing.
     """
+    data = as_data(data)
     p = data.pieces
     n = p["t0"].size if "t0" in p else 0
     t_rev = _reversal_times(data.events)
@@ -159,8 +178,19 @@ def slip_points(data: RunData) -> dict:
 
     Each row is multiplied by ``sign(vs)`` (``+1`` where ``vs == 0``), so
     every point has ``Vs >= 0``; ``dk_eq30`` and ``dk_exact`` are unchanged.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``x``, ``y``, ``vs``, ``dk_eq30``, ``dk_exact``, each of shape
+        ``(n,)``, one entry per ``stick_to_slip`` row.
     """
-    ev = data.events
+    ev = as_data(data).events
     if "kind" not in ev:
         empty = np.zeros(0)
         return {"x": empty, "y": empty, "vs": empty, "dk_eq30": empty, "dk_exact": empty}
@@ -175,14 +205,62 @@ def _loading(p: dict, idx) -> np.ndarray:
     return p["dsig1"][idx] > p["dsig0"][idx]
 
 
-def _save(fig, stem) -> list[Path]:
+def _paths(stem: str | os.PathLike) -> list[Path]:
+    """``[stem.png, stem.svg]``."""
     stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    out = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
+    return [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
+
+
+def _save(fig: Figure, stem: str | os.PathLike) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` (150 dpi) and ``stem.svg``; returns the two paths."""
+    out = _paths(stem)
+    out[0].parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out[0], dpi=150)
     fig.savefig(out[1])
-    plt.close(fig)
     return out
+
+
+def as_data(run: Any) -> RunData:
+    """The column view of a run, as the figure functions read it.
+
+    Parameters
+    ----------
+    run : Run, RunData or path
+        A :class:`pwl.analysis.runs.Run`, a :class:`RunData`, or a run directory.
+
+    Returns
+    -------
+    RunData
+    """
+    if isinstance(run, RunData):
+        return run
+    if isinstance(run, (str, os.PathLike)):
+        return load_run(Path(run))
+    if hasattr(run, "data") and callable(run.data):
+        return run.data()
+    raise TypeError(f"expected a pwl Run, RunData or a run directory, got {type(run).__name__}")
+
+
+def _axes(ax: Any, n: int, figsize: tuple[float, float]) -> tuple[Figure, list[Axes]]:
+    """``n`` axes to draw into: ``ax`` as given (one Axes, or a sequence of ``n``), or a new figure's."""
+    if ax is None:
+        fig = Figure(figsize=figsize, layout="constrained")
+        axes = fig.subplots(1, n, squeeze=False)[0]
+        return fig, list(axes)
+    given = [ax] if isinstance(ax, Axes) else list(ax)
+    if len(given) != n or not all(isinstance(a, Axes) for a in given):
+        raise TypeError(f"ax: expected {'one matplotlib Axes' if n == 1 else f'a sequence of {n} Axes'}, "
+                        f"got {ax!r}")
+    root: Any = given[0].figure
+    while not isinstance(root, Figure):  # axes of a subfigure: its root figure
+        root = root.figure
+    return root, given
+
+
+def _done(fig: Figure, stem: str | os.PathLike | None) -> Figure:
+    if stem is not None:
+        _save(fig, stem)
+    return fig
 
 
 def _legend(ax, **kwargs) -> None:
@@ -202,12 +280,28 @@ def _branch_runs(mask: np.ndarray):
 
 # ---------------------------------------------------------------- Figure 1
 
-def figure_loop(data: RunData, stem: str | os.PathLike) -> list[Path]:
-    """Figure 1: dsig/P0 against gamma over the last full cycle, with a parabola per side."""
+def figure_loop(data: Any, stem: str | os.PathLike | None = None, *, ax: Axes | None = None) -> Figure:
+    """Figure 1: dsig/P0 against gamma over the last full cycle, with a parabola per side.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`).
+    stem : path, optional
+        Also write ``stem.png`` and ``stem.svg``.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    data = as_data(data)
     p, p0 = data.pieces, data.pressure
     idx = last_cycle(data)
     load = _loading(p, idx)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    fig, (ax,) = _axes(ax, 1, (6.4, 4.8))
     for side, colour, name in ((True, LOAD_COLOUR, "loading"), (False, UNLOAD_COLOUR, "unloading")):
         sel = idx[load == side]
         if sel.size == 0:
@@ -231,18 +325,34 @@ def figure_loop(data: RunData, stem: str | os.PathLike) -> list[Path]:
     ax.set_title(_cycle_title(data, "Stress-strain loop"))
     _legend(ax, fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
-    return _save(fig, stem)
+    return _done(fig, stem)
 
 
 # ---------------------------------------------------------------- Figure 2
 
-def figure_ms(data: RunData, stem: str | os.PathLike) -> list[Path]:
-    """Figure 2: Ms against cycle time t (step function) over just over one cycle."""
+def figure_ms(data: Any, stem: str | os.PathLike | None = None, *, ax: Axes | None = None) -> Figure:
+    """Figure 2: Ms against cycle time t (step function) over just over one cycle.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`).
+    stem : path, optional
+        Also write ``stem.png`` and ``stem.svg``.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    data = as_data(data)
     p, ev = data.pieces, data.events
     t_end = float(np.nanmax(p["t1"])) if p["t1"].size else 0.0
     t_start = max(0.0, t_end - 1.1)
     sel = np.nonzero(p["t1"] >= t_start)[0]
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), constrained_layout=True)
+    fig, (ax,) = _axes(ax, 1, (6.4, 4.0))
     if sel.size:
         edges = np.concatenate([p["t0"][sel], [p["t1"][sel[-1]]]])
         edges[0] = max(edges[0], t_start)
@@ -260,7 +370,7 @@ def figure_ms(data: RunData, stem: str | os.PathLike) -> list[Path]:
     ax.set_title("Fraction of sliding contacts")
     _legend(ax, fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
-    return _save(fig, stem)
+    return _done(fig, stem)
 
 
 # ---------------------------------------------------------------- Figure 3
@@ -297,26 +407,61 @@ def _slip_panel(ax, pts, dk, a, name):
     ax.legend(fontsize=6.5, loc="lower left")
 
 
-def figure_slip_events(data: RunData, stem: str | os.PathLike) -> list[Path]:
-    """Figure 3: stick-to-slip events in the (Vt sgnDt, Vn) plane, by Eq. 30 and by the exact dk."""
+def figure_slip_events(data: Any, stem: str | os.PathLike | None = None, *,
+                       ax: Sequence[Axes] | None = None) -> Figure:
+    """Figure 3: stick-to-slip events in the (Vt sgnDt, Vn) plane, by Eq. 30 and by the exact dk.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`).
+    stem : path, optional
+        Also write ``stem.png`` and ``stem.svg``.
+    ax : sequence of two matplotlib.axes.Axes, optional
+        Draw into these two axes (left, right panel); default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    data = as_data(data)
     mat = data.packing.material
     a = mat.kt / (mat.mu * mat.kn) if mat.mu > 0 and mat.kn > 0 else np.inf
     pts = slip_points(data)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), constrained_layout=True)
+    fig, axes = _axes(ax, 2, (11, 4.8))
     _slip_panel(axes[0], pts, pts["dk_eq30"], a, "Δk of Eq. 30")
     _slip_panel(axes[1], pts, pts["dk_exact"], a, "exact Δk")
-    fig.suptitle("Stick-to-slip events (V* oriented so that Vs ≥ 0)")
-    return _save(fig, stem)
+    if ax is None:
+        fig.suptitle("Stick-to-slip events (V* oriented so that Vs ≥ 0)")
+    return _done(fig, stem)
 
 
 # ---------------------------------------------------------------- stiffness
 
-def figure_stiffness(data: RunData, stem: str | os.PathLike) -> list[Path]:
-    """Stiffness k/Kn against gamma (one step per piece) and against Ms, last full cycle."""
+def figure_stiffness(data: Any, stem: str | os.PathLike | None = None, *,
+                     ax: Sequence[Axes] | None = None) -> Figure:
+    """Stiffness k/Kn against gamma (one step per piece) and against Ms, last full cycle.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`).
+    stem : path, optional
+        Also write ``stem.png`` and ``stem.svg``.
+    ax : sequence of two matplotlib.axes.Axes, optional
+        Draw into these two axes (left, right panel); default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    data = as_data(data)
     p, kn = data.pieces, data.packing.material.kn
     idx = last_cycle(data)
     load = _loading(p, idx)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    fig, (ax1, ax2) = _axes(ax, 2, (11, 4.5))
     labelled = set()
     for start, stop in _branch_runs(load):
         sel = idx[start:stop]
@@ -335,18 +480,33 @@ def figure_stiffness(data: RunData, stem: str | os.PathLike) -> list[Path]:
     ax2.set_xlabel("Ms")
     ax2.set_ylabel("k / Kn")
     ax2.set_title("Stiffness against the sliding fraction")
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
-        _legend(ax, fontsize=8)
-    return _save(fig, stem)
+    for a in (ax1, ax2):
+        a.grid(alpha=0.3)
+        _legend(a, fontsize=8)
+    return _done(fig, stem)
 
 
 # ---------------------------------------------------------------- packing picture
 
-def end_state_geometry(data: RunData) -> dict:
-    """Disk centres, walls, contact segments, Fn and sliding flags at the checkpoint state."""
+def end_state_geometry(data: Any) -> dict:
+    """Disk centres, walls, contact segments, Fn and sliding flags at the run's end state.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`); its ``state`` (the checkpoint) gives the
+        displacements and statuses, the prepared packing where it has none.
+
+    Returns
+    -------
+    dict
+        ``positions`` (shape ``(N, 2)``), ``radii`` and ``rattler`` (``(N,)``),
+        ``walls`` (the four wall coordinates), ``seg_a``, ``seg_b`` (``(M, 2)``:
+        the ends of each contact's segment), ``fn``, ``closed``, ``sliding`` (``(M,)``).
+    """
     from pwl.system.model import build_model
 
+    data = as_data(data)
     pk = data.packing
     model = build_model(pk)
     n_dof = model.dofs.n_dof
@@ -377,10 +537,28 @@ def end_state_geometry(data: RunData) -> dict:
             "walls": walls, "seg_a": a, "seg_b": b, "fn": fn, "closed": closed, "sliding": status == 2}
 
 
-def figure_packing(data: RunData, stem: str | os.PathLike, title: str = "End state") -> list[Path]:
-    """The packing at ``data.state``: disks (rattlers grey), force network (width by Fn), sliding in red."""
+def figure_packing(data: Any, stem: str | os.PathLike | None = None, title: str = "End state", *,
+                   ax: Axes | None = None) -> Figure:
+    """The packing at the run's end: disks (rattlers grey), force network (width by Fn), sliding in red.
+
+    Parameters
+    ----------
+    data : Run, RunData or path
+        The run (:func:`as_data`); the state drawn is its ``state``.
+    stem : path, optional
+        Also write ``stem.png`` and ``stem.svg``.
+    title : str
+        The start of the title.
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes; default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     g = end_state_geometry(data)
-    fig, ax = plt.subplots(figsize=(7.5, 7.5), constrained_layout=True)
+    fig, (ax,) = _axes(ax, 1, (7.5, 7.5))
     circles = [Circle(c, r) for c, r in zip(g["positions"], g["radii"])]
     face = np.where(g["rattler"][:, None], np.array([[0.6, 0.6, 0.6, 1.0]]), np.array([[0.85, 0.9, 1.0, 1.0]]))
     ax.add_collection(PatchCollection(circles, facecolors=face, edgecolors="0.35", linewidths=0.4))
@@ -406,7 +584,7 @@ def figure_packing(data: RunData, stem: str | os.PathLike, title: str = "End sta
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     _legend(ax, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, frameon=False)
-    return _save(fig, stem)
+    return _done(fig, stem)
 
 
 # ---------------------------------------------------------------- all
@@ -417,18 +595,33 @@ FIGURES = (("fig1_loop", figure_loop), ("fig2_ms", figure_ms), ("fig3_slip_event
 
 def plot_run(rundir: str | Path, outdir: str | os.PathLike | None = None, events: Iterable[int] = (),
              extrema: bool = False) -> list[Path]:
-    """Write every figure of a run (PNG and SVG) into ``outdir`` (default ``RUNDIR/figures``).
+    """Write every figure of a run directory (PNG and SVG) into ``outdir`` (default ``RUNDIR/figures``).
 
-    ``events`` (event numbers) and ``extrema`` (every reversal) add pictures
-    of the packing right after those events, ``packing-eventN``; the states
-    come from replaying the run (:func:`pwl.path.runner.state_at_event`).
+    Parameters
+    ----------
+    rundir : path
+        A run directory.
+    outdir : path, optional
+        Where to write the figures.
+    events : iterable of int
+        Event numbers after which to add a picture of the packing,
+        ``packing-eventN`` (the states come from replaying the run,
+        :func:`pwl.path.runner.state_at_event`).
+    extrema : bool
+        Add such a picture after every reversal.
+
+    Returns
+    -------
+    list of Path
+        The files written, PNG then SVG of each figure, in the order of :data:`FIGURES`.
     """
     data = load_run(rundir)
     outdir = Path(outdir) if outdir is not None else Path(rundir) / "figures"
     os.makedirs(outdir, exist_ok=True)
     files: list[Path] = []
     for name, func in FIGURES:
-        files += func(data, outdir / name)
+        func(data, outdir / name)
+        files += _paths(outdir / name)
     chosen = list(events)
     if extrema:
         ev = data.events
@@ -444,5 +637,7 @@ def _packing_at_event(rundir: str | Path, data: RunData, n: int, outdir: Path) -
     from pwl.path.runner import state_at_event
     st = state_at_event(rundir, n)
     state = {"u": st.u, "dt": st.dt, "status": st.status, "sgn": st.sgn}
-    return figure_packing(replace(data, state=state), outdir / f"packing-event{n}",
-                          title=f"After event {n} (dsig/P0 = {st.dsig / data.packing.pressure:+.4f})")
+    stem = outdir / f"packing-event{n}"
+    figure_packing(replace(data, state=state), stem,
+                   title=f"After event {n} (dsig/P0 = {st.dsig / data.packing.pressure:+.4f})")
+    return _paths(stem)

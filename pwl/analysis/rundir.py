@@ -287,7 +287,8 @@ class RunData:
 
     Attributes
     ----------
-    rundir : Path
+    rundir : Path or None
+        The run directory; None for a run kept in memory (:func:`pwl.run` without ``outdir``).
     pieces, events : dict of str to ndarray
         Every log column as an array (:meth:`Log.columns`).
     packing : Packing
@@ -297,7 +298,7 @@ class RunData:
         The checkpoint arrays ``u``, ``dt``, ``status``, ``sgn`` (None if absent or unreadable).
     """
 
-    rundir: Path
+    rundir: Path | None
     pieces: dict
     events: dict
     packing: Packing

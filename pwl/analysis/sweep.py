@@ -353,9 +353,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
 
 def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.PathLike) -> Path:
     """Scatter plot of columns ``x`` and ``y`` of a sweep table (ok rows), one colour per ``mu``."""
-    import matplotlib.pyplot as plt
-
-    from pwl.analysis import plots  # noqa: F401 - selects the Agg backend and the package's style
+    from matplotlib.figure import Figure
 
     rows = read_table(table_csv)
     cols = set(rows[0]) if rows else set()
@@ -377,7 +375,8 @@ def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.Pa
         if r.get("status") != "ok":
             continue
         groups.setdefault(r.get("mu", ""), []).append((val(r[x]), val(r[y])))
-    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    fig = Figure(figsize=(5.0, 3.8))
+    ax = fig.subplots()
     for mu, pts in sorted(groups.items(), key=lambda kv: val(kv[0])):
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=22, label=f"mu = {mu}")
     ax.set_xlabel(x)
@@ -390,5 +389,4 @@ def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.Pa
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path

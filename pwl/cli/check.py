@@ -10,8 +10,13 @@ __all__ = ["add_check_reference"]
 
 
 def _cmd_check_reference(args: argparse.Namespace) -> int:
+    from pwl.cli.args import as_option
+    from pwl.errors import PwlInputError
     from pwl.validation.branch import check_reference
-    result = check_reference(args.rundir, steps=args.steps)
+    try:
+        result = check_reference(args.rundir, steps=args.steps)
+    except PwlInputError as exc:
+        raise as_option(exc, {"steps": "--steps"}) from None
     print(result.text())
     return 0 if result.passed else 1
 

@@ -156,7 +156,10 @@ def _cmd_export(args) -> int:
             raise PwlInputError("--event", "needs a run directory, not a packing file",
                                 "give the directory written by pwl run -o")
         from pwl.path.runner import state_at_event
-        st = state_at_event(args.source, args.event)
+        try:
+            st = state_at_event(args.source, args.event)
+        except PwlInputError as exc:
+            raise as_option(exc, {"event": "--event"}) from None
         state, label = {"u": st.u, "dt": st.dt, "status": st.status, "sgn": st.sgn}, f"event{args.event}"
     outdir = Path(args.output)
     if outdir.exists() and not outdir.is_dir():

@@ -502,7 +502,11 @@ def _note_cycle(rundir) -> None:
 
 def _cmd_plot(args) -> int:
     from pwl.analysis.plots import plot_run
-    for path in plot_run(args.rundir, args.output, events=args.event, extrema=args.extrema):
+    try:
+        files = plot_run(args.rundir, args.output, events=args.event, extrema=args.extrema)
+    except PwlInputError as exc:
+        raise _as_option(exc, {"event": "--event"}) from None
+    for path in files:
         print(path)
     _note_cycle(args.rundir)
     return 0

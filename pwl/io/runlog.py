@@ -39,7 +39,8 @@ from pwl.errors import PwlInputError
 
 __all__ = ["EVENT_COLUMNS", "PIECE_COLUMNS", "CYCLE_COLUMNS", "CYCLE_KINDS",
            "RECOVER", "RECOVER_CHECKPOINT", "CsvLog", "checked_logs", "log_problems", "check_log", "resume_at",
-           "log_prefix_digest", "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv"]
+           "log_prefix_digest", "write_json", "read_json", "save_checkpoint", "load_checkpoint", "read_csv",
+           "format_row"]
 
 EVENT_COLUMNS = ("index", "event", "kind", "cause", "dsig", "load", "gamma", "t", "contact", "i", "j", "status",
                  "vn", "vt", "vs", "sgn_dt", "fn", "ft", "dk_eq30", "dk_exact", "k_before",
@@ -61,6 +62,24 @@ def _fmt(x: object) -> str:
     if isinstance(x, (np.integer,)):
         return str(int(x))
     return str(x)
+
+
+def format_row(row: dict, columns: Iterable[str]) -> list[str]:
+    """The fields of a log row as the CSV logs write them.
+
+    Parameters
+    ----------
+    row : dict
+        A row as the solver makes it; a missing column is an empty field.
+    columns : iterable of str
+        The log's header.
+
+    Returns
+    -------
+    list of str
+        One field per column: floats by ``repr`` (they read back bit for bit).
+    """
+    return [_fmt(row.get(c, "")) for c in columns]
 
 
 #: How to recover from a checkpoint that cannot be read.
@@ -126,7 +145,7 @@ class CsvLog:
             fh.truncate()
 
     def write(self, row: dict) -> None:
-        line = (",".join(_fmt(row.get(c, "")) for c in self.columns) + "\n").encode()
+        line = (",".join(format_row(row, self.columns)) + "\n").encode()
         self._fh.write(line)
         self._hash.update(line)
         self.bytes += len(line)

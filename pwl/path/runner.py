@@ -41,7 +41,8 @@ from pwl.system.protocol import PACKING_LOAD, Protocol
 from pwl.tolerances import Tolerances
 from pwl.version import __version__
 
-__all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup", "check_outdir", "initial_residual"]
+__all__ = ["run", "resume", "RunResult", "state_at_event", "replay_to_event", "run_setup", "check_outdir",
+           "initial_residual"]
 
 #: A run directory's path, as :func:`run` and :func:`resume` take it.
 PathLike = str | os.PathLike[str]
@@ -176,19 +177,19 @@ def _validate(packing: object, protocol: object, options: RunOptions) -> None:
         raise PwlInputError("packing", f"expected a pwl Packing, got {type(packing).__name__}",
                             "use pwl.prepare(...) or pwl.load_packing(path)")
     if not isinstance(protocol, Protocol):
-        raise PwlInputError("protocol", "expected a pwl Protocol", "use pwl.system.protocol.sine(A, cycles)")
+        raise PwlInputError("protocol", "expected a pwl Protocol", "use pwl.sine(A, cycles) or pwl.points([0, ...])")
     if len(protocol.points) < 2:
         raise PwlInputError("protocol", f"has {len(protocol.points)} turning points, a run needs at least two",
-                            "use pwl.system.protocol.sine(A, cycles) or turning_points([0, ...])")
+                            "use pwl.sine(A, cycles) or pwl.points([0, ...])")
     # the solver starts at the protocol's first point from the packing's state, which is at load 0
     if protocol.points[0] != PACKING_LOAD:
         raise PwlInputError("protocol", f"starts at {float(protocol.points[0])!r}, not at the packing's load "
                             f"{PACKING_LOAD!r} (a packing is in equilibrium at dsig = 0)",
-                            "start the turning points at 0, e.g. turning_points([0, 0.2 * P0, 0])")
+                            "start the turning points at 0, e.g. pwl.points([0, 0.2, 0])")
     options.validate()
 
 
-def check_outdir(outdir: PathLike, field: str = "outdir", resume_with: str = "pwl.path.runner.resume(outdir)") -> None:
+def check_outdir(outdir: PathLike, field: str = "outdir", resume_with: str = "pwl.resume(outdir)") -> None:
     """Refuse a run directory that cannot receive a new run, before anything is computed or written.
 
     A new run goes into a new or an empty directory; an existing run is
@@ -236,9 +237,11 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     Parameters
     ----------
     packing : Packing
-        A packing in equilibrium (e.g. from :func:`pwl.build.prepare`).
+        A packing in equilibrium (e.g. from :func:`pwl.prepare`).
     protocol : Protocol
-        Load path of dsig (e.g. :func:`pwl.system.protocol.sine`).
+        Load path of dsig (e.g. :func:`pwl.system.protocol.sine`); a
+        relative one (:func:`pwl.sine`, :func:`pwl.points`) is resolved
+        against the packing's pressure first (:meth:`Protocol.absolute`).
     outdir : path, optional
         Run directory: a new or an empty directory (created if missing,
         :func:`check_outdir`); an existing run is continued by :func:`resume`.
@@ -251,8 +254,8 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     note : callable, optional
         Called as ``note(text)`` inside a long event: before each
         relaxation of an instability (an event of a large packing can spend
-        minutes in its consistency searches and relaxations, Known
-        limitations of the README), so a progress display can say so.
+        minutes in its consistency searches and relaxations,
+        docs/limitations.md), so a progress display can say so.
 
     Returns
     -------
@@ -267,6 +270,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     """
     options = options or RunOptions()
     _validate(packing, protocol, options)
+    protocol = protocol.absolute(packing.pressure, options.control)
     if outdir is not None:
         check_outdir(outdir)
     model = build_model(packing, options.control)
@@ -398,13 +402,49 @@ class _Stop(Exception):
 
 
 def state_at_event(rundir: PathLike, event: int) -> State:
-    """The solver state right after event ``event`` of a run, by replaying it.
+    """The solver state right after event ``event`` of a run directory, by replaying it.
 
-    The run is repeated in memory from its run.json (packing, protocol,
-    options) up to that event; the path is deterministic, so the state is
-    the one the run had (to the arithmetic of an uninterrupted run).
+    Parameters
+    ----------
+    rundir : path
+        A run directory (its run.json gives the packing, protocol and options).
+    event : int
+        An event number of its events.csv (the ``event`` column).
+
+    Returns
+    -------
+    State
+        As :func:`replay_to_event`.
     """
     packing, protocol, options = run_setup(Path(rundir))
+    return replay_to_event(packing, protocol, options, event)
+
+
+def replay_to_event(packing: Packing, protocol: Protocol, options: RunOptions, event: int) -> State:
+    """The solver state right after event ``event`` of the run of ``(packing, protocol, options)``.
+
+    The run is repeated in memory up to that event; the path is
+    deterministic, so the state is the one the run had (to the arithmetic
+    of an uninterrupted run).
+
+    Parameters
+    ----------
+    packing, protocol, options
+        The run's inputs, as :func:`run` took them.
+    event : int
+        An event number, ``0 <= event < summary["events"]``.
+
+    Returns
+    -------
+    State
+        ``u`` (shape ``(n_dof,)``), ``dt``, ``status``, ``sgn`` (shape
+        ``(n_contacts,)``), ``dsig``, ``segment`` and the totals.
+
+    Raises
+    ------
+    PwlInputError
+        If the run has no event ``event`` (the field is ``"event"``).
+    """
     found: list[State] = []
 
     def stop(state: State) -> None:
@@ -412,12 +452,15 @@ def state_at_event(rundir: PathLike, event: int) -> State:
             found.append(state)
             raise _Stop()
 
+    if event < 0:
+        raise PwlInputError("event", f"must be >= 0, got {event}",
+                            "choose a number from the event column of events.csv")
     try:
-        result = run(packing, protocol, options=options, progress=stop)
+        result = run(packing, protocol, options=options, progress=stop, keep_rows=False)
     except _Stop:
         return found[0]
-    raise PwlInputError("--event", f"the run has events 0..{result.state.n_events - 1}, not {event}",
-                        "choose an event number from events.csv")
+    raise PwlInputError("event", f"the run has events 0..{result.state.n_events - 1}, not {event}",
+                        "choose a number from the event column of events.csv")
 
 
 def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _MemorySink, state: State,

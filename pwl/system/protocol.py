@@ -12,6 +12,15 @@ recovers the cycle time ``t`` of the paper's Figure 2:
   sine on each quarter/half period.
 * ``kind == "points"``: a general list; ``t`` is the segment index plus the
   fraction of the segment travelled (so turning point k is at ``t = k``).
+
+A protocol's points are absolute loads (dsig in the packing's units F/L, or
+the axial strain under strain control), unless it is *relative*
+(``relative=True``, as :func:`pwl.sine` and :func:`pwl.points` make it):
+then they are in the command line's units, multiples of the packing's
+pressure P0 under stress control and strains under strain control, and
+:meth:`Protocol.absolute` turns them into loads once the packing is known.
+A run resolves a relative protocol before it starts and records the
+absolute one.
 """
 from __future__ import annotations
 
@@ -44,11 +53,39 @@ class Protocol:
         ``"sine"`` or ``"points"``.
     amplitude : float
         A for ``"sine"`` (0 otherwise).
+    relative : bool
+        Whether ``points`` and ``amplitude`` are in multiples of P0 (under
+        stress control; strains under strain control) rather than absolute
+        loads (module docstring): :meth:`absolute` resolves them.
     """
 
     points: tuple
     kind: str = "points"
     amplitude: float = 0.0
+    relative: bool = False
+
+    def absolute(self, pressure: float, control: str = "stress") -> "Protocol":
+        """This protocol in absolute loads.
+
+        Parameters
+        ----------
+        pressure : float
+            The packing's pressure P0 (F/L).
+        control : {"stress", "strain"}
+            Under ``"stress"`` a relative protocol's points are multiples of
+            ``pressure``; under ``"strain"`` they are strains, taken as they are.
+
+        Returns
+        -------
+        Protocol
+            ``self`` if it is already absolute, else a copy with
+            ``relative=False`` and its points (and amplitude) scaled.
+        """
+        if not self.relative:
+            return self
+        unit = float(pressure) if control == "stress" else 1.0
+        return Protocol(points=tuple(float(x) * unit for x in self.points), kind=self.kind,
+                        amplitude=float(self.amplitude) * unit)
 
     @property
     def n_segments(self) -> int:
@@ -100,24 +137,46 @@ class Protocol:
         return float(self.amplitude * math.sin(2 * math.pi * phase))
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "amplitude": self.amplitude, "points": list(self.points)}
+        """The protocol as run.json stores it (``relative`` only when it is True)."""
+        out = {"kind": self.kind, "amplitude": self.amplitude, "points": list(self.points)}
+        if self.relative:
+            out["relative"] = True
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "Protocol":
+        """The inverse of :meth:`to_dict`."""
         return cls(points=tuple(float(x) for x in d["points"]), kind=d["kind"],
-                   amplitude=float(d["amplitude"]))
+                   amplitude=float(d["amplitude"]), relative=bool(d.get("relative", False)))
 
 
-def sine(amplitude: float, cycles: float) -> Protocol:
+def sine(amplitude: float, cycles: float, *, relative: bool = False) -> Protocol:
     """The paper's ``dsig = A sin(2 pi t)`` for ``t`` in ``[0, cycles]``.
 
-    ``cycles`` is a whole or half-integer number (0.25 = the first loading
-    quarter only).  Turning points: 0, A, -A, A, ... ending at 0 for whole
-    cycles.
+    Parameters
+    ----------
+    amplitude : float
+        ``A > 0``: an absolute load (F/L), or with ``relative`` a multiple
+        of P0 (:func:`pwl.sine` is this with ``relative=True``).
+    cycles : float
+        A positive multiple of 0.25 (0.25 = the first loading quarter only).
+    relative : bool, default False
+        Make a relative protocol (module docstring).
+
+    Returns
+    -------
+    Protocol
+        Turning points 0, A, -A, A, ..., ending at 0 for whole cycles.
+
+    Raises
+    ------
+    PwlInputError
+        A non-positive amplitude, or ``cycles`` not a positive multiple of 0.25.
     """
     if not np.isfinite(amplitude) or amplitude <= 0:
         raise PwlInputError("amplitude", f"must be a positive number, got {float(amplitude)!r}",
-                            "e.g. sine(0.2 * P0, cycles), dsig_max = 0.2 P0")
+                            "e.g. amplitude=0.2 for dsig_max = 0.2 P0" if relative
+                            else "e.g. sine(0.2 * P0, cycles), dsig_max = 0.2 P0")
     quarters = cycles * 4
     if not np.isfinite(quarters) or quarters < 1 or abs(quarters - round(quarters)) > QUARTER_TOL:
         raise PwlInputError("cycles", f"must be a positive multiple of 0.25, got {float(cycles)!r}",
@@ -128,11 +187,31 @@ def sine(amplitude: float, cycles: float) -> Protocol:
         s = [0.0, 1.0, 0.0, -1.0][k % 4]
         if s != 0.0 or k == q:
             pts.append(s * amplitude)
-    return Protocol(points=tuple(pts), kind="sine", amplitude=float(amplitude))
+    return Protocol(points=tuple(pts), kind="sine", amplitude=float(amplitude), relative=relative)
 
 
-def turning_points(points: Iterable[float]) -> Protocol:
-    """A general protocol through the given loads (consecutive points must differ)."""
+def turning_points(points: Iterable[float], *, relative: bool = False) -> Protocol:
+    """A general protocol through the given loads.
+
+    Parameters
+    ----------
+    points : iterable of float
+        The turning points, at least two, consecutive ones distinct; a run
+        needs the first to be 0 (:data:`PACKING_LOAD`).
+    relative : bool, default False
+        Points in multiples of P0 (strains under strain control) rather than
+        absolute loads; :func:`pwl.points` is this with ``relative=True``.
+
+    Returns
+    -------
+    Protocol
+        ``kind == "points"``.
+
+    Raises
+    ------
+    PwlInputError
+        Fewer than two points, a non-finite point, or two equal consecutive points.
+    """
     pts = tuple(float(x) for x in points)
     if len(pts) < 2:
         raise PwlInputError("points", "need at least two turning points", "e.g. 0,1e-4,-1e-4")
@@ -140,4 +219,4 @@ def turning_points(points: Iterable[float]) -> Protocol:
         if not (np.isfinite(a) and np.isfinite(b)) or a == b:
             raise PwlInputError(f"points[{k + 1}]", "must be finite and differ from the previous point",
                                 "list distinct consecutive loads")
-    return Protocol(points=pts, kind="points")
+    return Protocol(points=pts, kind="points", relative=relative)

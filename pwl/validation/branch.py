@@ -267,7 +267,7 @@ def check_reference(rundir: str | Path, steps: int = 100) -> CheckResult:
     """Compare a finished run with the small-step reference (see the module docstring)."""
     from pwl.validation.reference import counts_compared, incremental_path, protocol_loads
     if int(steps) < 1:
-        raise PwlInputError("--steps", f"must be >= 1, got {steps}", "e.g. --steps 100")
+        raise PwlInputError("steps", f"must be >= 1, got {steps}", "e.g. steps=100")
     packing, protocol, options, pieces, events = _load_run(Path(rundir))
     if not pieces or not pieces.get("segment"):
         raise PwlInputError(str(rundir), "pieces.csv is empty", "rerun pwl run")
@@ -277,8 +277,8 @@ def check_reference(rundir: str | Path, steps: int = 100) -> CheckResult:
     try:
         ref = incremental_path(packing, loads)
     except SolverError as exc:
-        raise PwlInputError("--steps", f"the small-step reference cannot follow the path at {steps} "
-                            f"steps per segment ({exc})", "try another --steps") from None
+        raise PwlInputError("steps", f"the small-step reference cannot follow the path at {steps} "
+                            f"steps per segment ({exc})", "try another number of steps") from None
     pts = np.asarray(protocol.points, dtype=float)
     h = float(np.max(np.abs(np.diff(pts)))) / int(steps)
     ev_loads = np.array([float(x) for x in events.get("dsig", [])])
