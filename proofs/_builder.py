@@ -14,7 +14,7 @@ Contents
 * **The symbolic system** (:class:`System`, :func:`two_disk_system`,
   :func:`free_pair_system`): the contact matrix ``c``, ``K``, ``S`` and
   ``H = c K S c^T`` built with exactly the conventions of ``pwl/system/matrices.py``
-  (DESIGN.md section 2): dofs ``(x, y, r*theta)`` per disk, then the right
+  (docs/theory.md): dofs ``(x, y, r*theta)`` per disk, then the right
   wall (x) and the top wall (y); contact ``a`` owns columns ``2a`` (normal)
   and ``2a+1`` (tangential); ``n`` points from j to i, ``t = (n_y, -n_x)``;
   the tangential column has ``+1`` on both disks' ``r*theta`` rows; a moving

@@ -2,14 +2,14 @@
 
 Definitions used: equilibrium ``f_ext = c K D`` (Eq. 16 with Eqs. 11-12),
 ``dD/dt = S V`` (Eq. 14), ``V = c^T v`` (Eq. 13), Eq. 7 for Vs, the linearised
-stress control of Eq. 1 (DESIGN.md section 3): the walls are pushed inward by
+stress control of Eq. 1 (docs/theory.md): the walls are pushed inward by
 ``Fx = P0 Ly0`` (right wall) and ``Fy = Lx0 (P0 + dsig)`` (top wall), i.e.
 ``f_ext = -Fx`` on the right-wall dof, ``-Fy`` on the top-wall dof, and the
 load parameter ``lambda = dsig`` has ``gdot = d f_ext / d lambda = -Lx0`` on
-the top-wall dof.  The strain is DESIGN.md's ``gamma = dLx/Lx0 - dLy/Ly0``.
+the top-wall dof.  The strain is pwl's ``gamma = dLx/Lx0 - dLy/Ly0``.
 
 **Sign note.** The paper's Eq. 2 prints ``gamma = Ly/Ly0 - Lx/Lx0``;
-DESIGN.md (and pwl) use the opposite sign, so that compression along y gives
+pwl uses the opposite sign, so that compression along y gives
 ``gamma > 0`` and a positive stiffness.  Step 2 below shows why the printed
 pair of Eqs. 18/22 forces that choice: the paper's Eq. 18 is *minus* the
 power injected by the walls, while Eq. 22 is the injected power.
@@ -20,7 +20,7 @@ Derived:
    ``(K D) . V = d/dt (1/2 D^T K D) + sum over sliding contacts of
    Kt |Dt| Vs`` (from Eq. 8; zero extra for sticking ones).
 2. ``f_ext . v = -(Fx dLx/dt + Fy dLy/dt) = -P_Eq18``; at constant volume to
-   first order ``f_ext . v = (Lx0 Ly0 / 2) dsig dgamma/dt`` with DESIGN's
+   first order ``f_ext . v = (Lx0 Ly0 / 2) dsig dgamma/dt`` with pwl's
    gamma (``= (Lx0 Ly0/2) dsig dgamma_paper/dt`` for the printed Eq. 18).
 3. Eq. 25: ``dV*/dgamma = 0`` (``r`` linear in gamma in a piece) and Eq. 27:
    ``d/dgamma [(K D) . V*] = V*^T K S V*`` when ``dD/dgamma = S V*``.
@@ -47,7 +47,7 @@ Lx0, Ly0, P0 = sp.symbols("L_x0 L_y0 P_0", positive=True)
 dsig, k = sp.symbols("Delta_sigma k", real=True)
 vLx, vLy = sp.symbols("dLx/dt dLy/dt", real=True)
 
-#: the constant-volume factor V*^T K S V* / k (DESIGN.md section 6)
+#: the constant-volume factor V*^T K S V* / k (docs/theory.md, Eq. 27')
 CV_FACTOR = Lx0 * Ly0 / 2
 
 
@@ -128,16 +128,16 @@ def _eq18_section(p, cv_factor):
     gdot_paper = -gdot_design
     P_cv = sp.simplify(P_inj.subs(vLx, cv))
     p.show("  f_ext . v at constant volume", P_cv)
-    p.show("  ... / (dsig * dgamma/dt) with DESIGN gamma = dLx/Lx0 - dLy/Ly0",
+    p.show("  ... / (dsig * dgamma/dt) with pwl gamma = dLx/Lx0 - dLy/Ly0",
            sp.simplify(P_cv / (dsig * gdot_design.subs(vLx, cv))))
     p.show("  ... / (dsig * dgamma/dt) with the paper's Eq. 2 gamma",
            sp.simplify(P_cv / (dsig * gdot_paper.subs(vLx, cv))))
-    p.equal("Eq20 injected power, DESIGN gamma", P_cv, cv_factor * dsig * gdot_design.subs(vLx, cv),
-            "f_ext . v = (Lx0 Ly0/2) dsig dgamma/dt with gamma = dLx/Lx0 - dLy/Ly0 (DESIGN.md)")
+    p.equal("Eq20 injected power, pwl gamma", P_cv, cv_factor * dsig * gdot_design.subs(vLx, cv),
+            "f_ext . v = (Lx0 Ly0/2) dsig dgamma/dt with gamma = dLx/Lx0 - dLy/Ly0 (docs/theory.md)")
     p.equal("Eq20 printed Eq18, paper gamma", sp.simplify(P18.subs(vLx, cv)),
             cv_factor * dsig * gdot_paper.subs(vLx, cv),
             "printed Eq. 18 = (Lx0 Ly0/2) dsig dgamma_paper/dt: consistent with printed Eq. 2, "
-            "but it is minus the injected power of Eq. 22, hence DESIGN's sign flip")
+            "but it is minus the injected power of Eq. 22, hence pwl's sign flip")
     p.say("  (The printed Eq. 20, P = gamma_dot dsig, omits this factor Lx0 Ly0/2.)")
 
 
@@ -253,7 +253,7 @@ def derive(verbose=False, cv_factor=CV_FACTOR, dissipation=slip_dissipation):
     """Run the derivation.  ``cv_factor`` (expression in ``L_x0, L_y0``) and
     ``dissipation(kt, dt, s, vs)`` may be altered copies (tests)."""
     p = Proof(TITLE, verbose)
-    p.say("Sign convention: gamma = dLx/Lx0 - dLy/Ly0 (DESIGN.md section 3), the opposite "
+    p.say("Sign convention: gamma = dLx/Lx0 - dLy/Ly0 (docs/theory.md), the opposite "
           "of the paper's printed Eq. 2 (gamma = Ly/Ly0 - Lx/Lx0).")
     p.run(_power_section, "Eq22 section", dissipation)
     p.run(_eq18_section, "Eq18/20 section", cv_factor)

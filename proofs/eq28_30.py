@@ -2,7 +2,7 @@
 
 Definitions used: ``S' - S`` from the Eq. 15 blocks (:mod:`proofs.eq15`),
 ``K``, Eq. 7 for Vs, the symbolic system of ``_builder``, ``H = c K S c^T``
-(Eq. 17), ``H v = gdot`` per unit load ``lambda`` (DESIGN.md section 3),
+(Eq. 17), ``H v = gdot`` per unit load ``lambda`` (docs/theory.md),
 ``gamma = Gamma . r`` with ``Gamma = e_right/Lx0 - e_top/Ly0``.
 
 Derived:
@@ -10,7 +10,7 @@ Derived:
 1. Eq. 30 from Eq. 28: ``V^T K (S'-S) V = -Kt Vt Vs sgnDt`` for one block,
    for ``s = +1``, ``s = -1`` and symbolic ``s`` (``s**2 = 1``); on the whole
    symbolic two-disk system only the flipping contact's block enters.
-2. The rank-one form (DESIGN.md section 5): ``c K (S'-S) c^T = -q p^T`` with
+2. The rank-one form (docs/theory.md, "The split used by the solver"): ``c K (S'-S) c^T = -q p^T`` with
    ``q = s Kt c_t``, ``p = (mu Kn/Kt) c_n + s c_t``; ``p . v = Vs`` and
    ``q . v = s Kt Vt``, so Eq. 28 is ``v^T (H' - H) v = -(q.v)(p.v)``.
 3. Sherman-Morrison: ``v' = v + H^-1 q (p.v) / (1 - p.H^-1 q)`` solves
@@ -202,7 +202,7 @@ def _system_section(p, eq30):
     p.show("  q = s Kt c_t", q.T)
     p.show("  p = (mu Kn/Kt) c_n + s c_t", pv.T)
     p.zero("Eq29 c K(S'-S) c^T = -q p^T", c * K * dS * c.T + q * pv.T,
-           "stick-to-slip is the rank-one change H' = H - q p^T (DESIGN.md section 5)", rel)
+           "stick-to-slip is the rank-one change H' = H - q p^T (docs/theory.md)", rel)
     p.equal("Eq7 p.v = Vs", (pv.T * v)[0], vs_a, "p . v is the contact's Eq. 7 Vs", rel)
     p.equal("Eq30 q.v = s Kt Vt", (q.T * v)[0], ss[a] * ct.kt * Vt_a, "q . v = s Kt Vt", rel)
     p.equal("Eq30 = -(q.v)(p.v)", -(q.T * v)[0] * (pv.T * v)[0], e30,

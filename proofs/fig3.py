@@ -123,7 +123,7 @@ def _angle_section(p, softening, hardening):
             f"softening - hardening = {sp.simplify(soft - hard)} > 0 for every a > 0")
     share = sp.simplify(soft / slide)
     p.show("  share of sliding directions that soften", share)
-    p.show("  ... at DESIGN.md's mu = 1/2, Kt/Kn = 1/2 (a = 1)", share.subs(a, 1))
+    p.show("  ... at the defaults mu = 1/2, Kt/Kn = 1/2 (a = 1)", share.subs(a, 1))
 
 
 def _monte_carlo_section(p, softening, hardening, n=200_000, seed=20240604):

@@ -3,7 +3,7 @@
 It assembles H = c K S c^T with pwl.system.matrices (Eq. 17 as printed: the status
 matrix S of Eq. 15, not the slip-rate/Woodbury formulation of pwl.path.rates) and
 solves it with numpy.linalg, then checks the consistency conditions of
-DESIGN.md section 4 for the critical contacts.
+docs/theory.md (the status problem) for the critical contacts.
 """
 import numpy as np
 

@@ -127,7 +127,7 @@ def test_eq18_27_fails_with_wrong_volume_factor():
     res = eq18_27.check(cv_factor=eq18_27.Ly0 / eq18_27.Lx0)
     _shape(res)
     assert not _ok(res, "Eq27 constant-volume factor")
-    assert not _ok(res, "Eq20 injected power, DESIGN gamma")
+    assert not _ok(res, "Eq20 injected power, pwl gamma")
     assert _ok(res, "Eq27 routes A and B agree")  # the exact factor does not use it
 
 

@@ -237,7 +237,7 @@ def test_general_turning_points(packing50):
 
 
 def test_gv_links_vksv_and_k_on_every_piece(run50):
-    """V*^T K S V* = (gdot . v*) k exactly (DESIGN.md section 6), loading and unloading."""
+    """V*^T K S V* = (gdot . v*) k exactly (docs/theory.md, Eq. 27'), loading and unloading."""
     result = run50[0]
     for row in result.pieces:
         assert row["vksv"] == pytest.approx(row["gv"] * row["k"], rel=1e-9)

@@ -15,7 +15,7 @@ Contract
     rotation is not drawn), the right and top walls moved by their dofs.
 
   ``Fn = -Kn Dn`` and ``Ft = -Kt Dt`` on non-open contacts, 0 on open ones
-  (``Kt = 0`` on frictionless contacts).  Signs as in DESIGN.md: normal from
+  (``Kt = 0`` on frictionless contacts).  Signs as in docs/theory.md: normal from
   j to i, ``t = (n_y, -n_x)``.
 * :func:`write_packing_vtk` writes two legacy ASCII VTK ``POLYDATA`` files
   (``<stem>-disks.vtk``: one vertex per disk with point data ``radius``,

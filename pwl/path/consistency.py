@@ -14,7 +14,7 @@ open).  :func:`resolve` finds statuses for them such that
   closing tendency with the rattler held still, or the rattler, carried by
   its other contacts, must run into it: :func:`_run_into`),
 
-i.e. it solves the linear complementarity problem of DESIGN.md section 4.
+i.e. it solves the status problem of docs/theory.md ("The split used by the solver").
 Friction is the LCP ``w = q + M xi`` of :mod:`pwl.path.rates`, solved by single
 principal pivots (each a one-contact stick/slip flip) with the least-index
 rule, then Lemke, then enumeration (:func:`pwl.linalg.lcp.solve_lcp`).  An apex
@@ -36,8 +36,8 @@ stay rattlers whatever the assignment (:func:`_local`) change no rate and no
 When no consistent set exists, :class:`Resolution` has ``solved = False``:
 the quasi-static path does not continue (a genuine instability).
 
-A note on DESIGN.md section 4 ("at a reversal every sliding contact gets
-``Vs < 0`` and sticks"): that holds under the *pre-reversal* S.  Once the
+At a reversal the paper predicts that every sliding contact gets ``Vs < 0``
+and sticks: that holds under the *pre-reversal* S.  Once the
 other contacts stick, the reversed load can push a contact further along
 the same side of its cone; the LCP then keeps it sliding, and sticking it
 would violate ``Fs >= 0`` (tests/test_solver.py checks this with a dense

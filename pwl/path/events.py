@@ -1,4 +1,4 @@
-"""Candidate events of a piece: exact roots of the linear functions of DESIGN.md section 4.
+"""Candidate events of a piece: exact roots of the linear functions of the contact law.
 
 Contract
 --------

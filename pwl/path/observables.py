@@ -4,15 +4,15 @@ Contract
 --------
 Pure functions of the model, the state arrays and the piece rates:
 
-* strain (DESIGN.md section 3): ``gamma = dLx/Lx0 - dLy/Ly0`` (the paper's
-  Eq. 2 with the sign flipped so that compression along y gives
-  ``gamma > 0`` and a positive stiffness; DESIGN.md says why);
+* strain: ``gamma = dLx/Lx0 - dLy/Ly0`` (the paper's Eq. 2 with the sign
+  flipped so that compression along y gives ``gamma > 0`` and a positive
+  stiffness; docs/theory.md says why);
 * elastic energy ``E = sum_closed (Kn Dn^2 + Kt Dt^2) / 2``;
 * the equilibrium residual ``max |c K D - f_ext|`` relative to the mean
   contact force;
 * the microscopic stiffness ``V*^T K S V*`` (Eq. 27) and the macroscopic
   ``k = d dsig / d gamma`` of a piece, linked exactly by
-  ``V*^T K S V* = (gdot . v*) d dsig / d gamma`` (DESIGN.md section 6);
+  ``V*^T K S V* = (gdot . v*) d dsig / d gamma`` (docs/theory.md, Eq. 27');
 * the *unloaded disks* of a state: disks in the load-bearing structure (not
   rattlers of its closed set) whose closed contacts all carry zero normal
   force.  Such a disk is in equilibrium wherever it moves without closing

@@ -3,7 +3,7 @@
 Contract
 --------
 :class:`RateSolver` keeps a :class:`~pwl.linalg.factor.LowRankLU` of the all-stick
-stiffness ``H_e`` (DESIGN.md section 5) for the current closed set and
+stiffness ``H_e`` (docs/theory.md) for the current closed set and
 caches ``v_e = H_e^{-1} gdot`` and ``z_a = H_e^{-1} ct[:, a]``.  With slip
 rates ``xi`` of the sliding contacts as unknowns
 

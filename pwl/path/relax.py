@@ -2,7 +2,7 @@
 
 Contract
 --------
-When no consistent status set exists (DESIGN.md section 5) the quasi-static
+When no consistent status set exists (docs/algorithm.md) the quasi-static
 path ends and the packing jumps.  :func:`relax` finds the equilibrium it
 jumps to, within the linearised model (``c`` fixed):
 

@@ -25,7 +25,7 @@ the event (no silent loop).
 
 Under stress control a singular stiffness means the sample has failed: the
 run ends with a ``failure`` event.  When no consistent status set exists
-(a genuine instability, DESIGN.md section 5) the run logs an
+(a genuine instability) the run logs an
 ``instability`` event, jumps to a new equilibrium at (almost) the same load
 by the relaxation of :mod:`pwl.path.relax`, logs the status changes of the jump
 (cause ``jump``) and the energy it released, makes the new statuses
@@ -328,7 +328,7 @@ def _cause(a: int, kind: str, ev: Event, turning: bool) -> str:
 
 def _change_rows(ctx: Context, s_old: State, s_new: State, pre: Rates, post: Rates, ev: Event,
                  res: Resolution) -> list[Row]:
-    """One log row per status change at this event (DESIGN.md section 7)."""
+    """One log row per status change at this event, with Eqs. 23 and 30 (docs/theory.md)."""
     m = ctx.model
     changed = np.flatnonzero((s_old.status != s_new.status) |
                              ((s_new.status == SLIP) & (s_old.sgn != s_new.sgn)))

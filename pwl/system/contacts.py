@@ -5,7 +5,7 @@ Contract
 * A contact is the pair ``(i, j)`` with ``i`` a disk index and ``j`` either a
   disk index ``> i`` or a wall code (negative int, see :class:`Wall`).
   The normal ``n`` points **from j to i**, the tangent is
-  ``t = n x z = (n_y, -n_x)`` (DESIGN.md section 2).
+  ``t = n x z = (n_y, -n_x)`` (docs/theory.md, "Signs").
 * :class:`Status` is the status of one contact: open, sticking (non-sliding)
   or sliding.  The slip direction ``sgn Dt`` is stored separately.
 * :func:`find_rattlers` prunes the contact graph (networkx) iteratively:
@@ -37,10 +37,9 @@ Contract
   statuses the 6400-disk relaxations could not settle (seed 1, the
   active-set polish cycling between its two contacts at +0.011 P0 after
   the first cycle).  Preparation (:mod:`pwl.build.prepare`, :mod:`pwl.build.equilibrate`)
-  keeps the plain rule, so prepared packings do not change.
-  (DESIGN.md section 1 defines rattlers as disks with fewer than two
-  closed contacts; for the frictional problem that is too few, by the two
-  two-contact cases above, and pwl departs from it there.)
+  keeps the plain rule (fewer than two contacts, and the wall
+  connectivity), so prepared packings do not depend on the friction
+  coefficients or the normals.
 """
 from __future__ import annotations
 
@@ -56,7 +55,7 @@ __all__ = ["Status", "OPEN", "STICK", "SLIP", "Wall", "WALL_NAMES", "wall_code",
 
 
 class Status(IntEnum):
-    """Status of a potential contact (DESIGN.md section 1)."""
+    """Status of a potential contact: open, sticking or sliding (docs/theory.md)."""
 
     OPEN = 0
     STICK = 1

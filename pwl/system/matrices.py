@@ -1,4 +1,4 @@
-"""The matrices of the paper's Section 3 (Eqs. 10-17) in the DESIGN.md conventions.
+"""The matrices of the paper's Section 3 (Eqs. 10-17) in the conventions of docs/theory.md.
 
 Contract
 --------
@@ -121,7 +121,7 @@ def stiffness_diagonal(kn: np.ndarray, kt: np.ndarray, mu: np.ndarray) -> np.nda
     """Diagonal of K, shape (2M,): ``[Kn_0, Kt_0, Kn_1, Kt_1, ...]``.
 
     ``Kt`` is set to 0 where ``mu == 0`` (a frictionless contact has no
-    tangential spring, DESIGN.md section 2).
+    tangential spring, docs/theory.md).
     """
     kdiag = np.empty(2 * kn.size)
     kdiag[0::2] = kn

@@ -14,16 +14,15 @@ box and the load direction.  Under the paper's small-strain assumption
   solver state.
 
 :meth:`Model.elastic_stiffness` assembles ``H_e = c K c^T`` over the closed
-contacts with every frictional contact sticking (DESIGN.md section 5), plus a
+contacts with every frictional contact sticking (docs/theory.md), plus a
 *pin* of stiffness ``mean Kn`` on every free dof (:meth:`Model.structure`):
 
 * a rotation dof with no closed frictional contact (e.g. a disk touching
   only frictionless walls).  Nothing loads it, so pinning it changes no
   other dof's solution and only fixes the choice ``omega = 0`` for it;
 * every dof of a *dynamic rattler*: a disk that the closed set leaves with
-  fewer than two load-bearing contacts (DESIGN.md section 5), or with two
-  not both frictional (which hold no load either, :mod:`pwl.system.contacts`;
-  DESIGN.md counts only the number), the prepared
+  fewer than two load-bearing contacts, or with two that cannot hold
+  load (:mod:`pwl.system.contacts`), the prepared
   packing's rattlers included (every disk has dofs).  It is frozen
   (``v = 0``), its contacts are decoupled, and its gaps are still tracked;
   when a gap closes on it, the consistency step re-engages it if the closed

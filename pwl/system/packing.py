@@ -3,7 +3,7 @@
 Contract
 --------
 :class:`Packing` is an immutable description of a 2D packing of disks in a
-rectangular box of four walls, in the conventions of DESIGN.md:
+rectangular box of four walls, in the conventions of docs/theory.md:
 
 * disk ``k`` has centre ``positions[k]`` and radius ``radii[k]``;
 * the box is ``x_left <= x <= x_right``, ``y_bottom <= y <= y_top``;
