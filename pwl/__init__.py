@@ -94,7 +94,7 @@ def save_packing(packing: Packing, path: str | os.PathLike) -> None:
         The file to write.
     """
     from pwl.io import save_packing as _save
-    return _save(packing, path)
+    _save(packing, path)
 
 
 def sine(amplitude: float, cycles: float) -> Protocol:

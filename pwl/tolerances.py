@@ -37,7 +37,7 @@ __all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITA
 class Tolerances:
     """Named tolerances, each relative to the scale given in its description.
 
-    Attributes
+    Parameters
     ----------
     equilibrium : float
         Largest allowed force residual on any disk or wall, relative to the

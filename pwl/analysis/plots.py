@@ -66,10 +66,19 @@ FULL_CYCLE_REVERSALS = 3
 # ---------------------------------------------------------------- pure helpers
 
 def fit_parabola(x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, float]:
-    """Least-squares ``y = c[0] x^2 + c[1] x + c[2]``; returns ``(c, r2)``.
+    """Least-squares ``y = c[0] x^2 + c[1] x + c[2]``.
 
-    ``r2 = 1 - SS_res/SS_tot`` (1.0 when ``y`` is constant and fitted exactly).
-    Needs at least 3 points with distinct ``x``.
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        At least 3 points with distinct ``x``.
+
+    Returns
+    -------
+    c : ndarray, shape (3,)
+        The coefficients, highest power first.
+    r2 : float
+        ``1 - SS_res/SS_tot`` (1.0 when ``y`` is constant and fitted exactly).
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
     c = np.polyfit(x, y, 2)
@@ -83,10 +92,22 @@ def fit_parabola(x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, float]
 def classify(x: float, y: float, a: float) -> str:
     """Region of the paper's Figure 3 of a point ``(x, y) = (Vt sgnDt, Vn)``.
 
-    ``a = Kt / (mu Kn)``.  Since ``Vs = (mu Kn / Kt)(y + a x)``, the point is
-    ``"non-sliding"`` when ``y + a x < 0`` (Vs < 0); otherwise Eq. 30,
-    ``dk = -Kt x Vs``, makes it ``"softening"`` for ``x > 0`` and
-    ``"hardening"`` for ``x < 0`` (``x == 0`` counts as hardening: dk = 0).
+    Since ``Vs = (mu Kn / Kt)(y + a x)``, the point is ``"non-sliding"``
+    when ``y + a x < 0`` (Vs < 0); otherwise Eq. 30, ``dk = -Kt x Vs``,
+    makes it ``"softening"`` for ``x > 0`` and ``"hardening"`` for
+    ``x < 0`` (``x == 0`` counts as hardening: dk = 0).
+
+    Parameters
+    ----------
+    x, y : float
+        ``Vt sgnDt`` and ``Vn`` of a contact.
+    a : float
+        ``Kt / (mu Kn)``.
+
+    Returns
+    -------
+    str
+        ``"non-sliding"``, ``"softening"`` or ``"hardening"``.
     """
     if y + a * x < 0:
         return "non-sliding"

@@ -406,7 +406,25 @@ def _measure_dem(data, eps) -> dict:
 
 
 def measure(rundir: str | Path, eps: float | None = None) -> dict[str, Any]:
-    """All measured claims of a run directory as a JSON-ready dict (module docstring)."""
+    """All measured claims of a run directory as a JSON-ready dict.
+
+    Parameters
+    ----------
+    rundir : str or Path
+        A run directory.
+    eps : float, optional
+        The user's DEM threshold, added to :data:`DEFAULT_EPS` (``dem_ms``).
+
+    Returns
+    -------
+    dict
+        One entry per claim (the keys of the module docstring).
+
+    Raises
+    ------
+    PwlInputError
+        If ``rundir`` is not a run directory.
+    """
     from pwl.system.model import build_model
     data = load_run(rundir)
     p = data.pieces

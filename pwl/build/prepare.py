@@ -563,6 +563,7 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         All parameters; keyword arguments (``pressure=``, ``mu=`` ...)
         override its fields.
     tolerances : Tolerances
+        The tolerances (``prepare_residual`` is the bound of the polish).
     progress : callable, optional
         Called as ``progress(stage, value)`` once the options and the size
         are accepted (``"start"``, 0), after every enthalpy evaluation of the
@@ -570,6 +571,9 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         Newton step (``"newton"``, steps so far), before the rattlers are
         freed (``"rattlers"``, 0) and before the potential contacts are
         listed (``"contacts"``, 0).
+    **kwargs
+        Fields of :class:`PrepareOptions` (``pressure``, ``kn``, ``kt``,
+        ``mu``, ``mu_wall``, ``polydispersity``, ``radius``, ``gap_cutoff``, ...).
 
     Returns
     -------

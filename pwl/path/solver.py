@@ -126,7 +126,7 @@ def initial_state(model: Model, protocol: Protocol) -> State:
 class RunOptions:
     """Options of a run.
 
-    Attributes
+    Parameters
     ----------
     linear_algebra : {"woodbury", "refactor"}
         ``"woodbury"`` (default) or ``"refactor"`` (reference: refactor at

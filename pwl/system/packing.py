@@ -30,7 +30,7 @@ __all__ = ["Material", "Box", "Packing"]
 class Material:
     """Contact law parameters (Eqs. 3-4).
 
-    Attributes
+    Parameters
     ----------
     kn, kt : float
         Normal and tangential spring constants (> 0 and >= 0).
@@ -48,7 +48,15 @@ class Material:
 
 @dataclass(frozen=True)
 class Box:
-    """Positions of the four walls."""
+    """Positions of the four walls.
+
+    Parameters
+    ----------
+    x_left, x_right : float
+        x of the left and the right wall (``x_left < x_right``).
+    y_bottom, y_top : float
+        y of the bottom and the top wall (``y_bottom < y_top``).
+    """
 
     x_left: float
     x_right: float
@@ -57,28 +65,40 @@ class Box:
 
     @property
     def lx(self) -> float:
+        """The box width ``x_right - x_left``."""
         return self.x_right - self.x_left
 
     @property
     def ly(self) -> float:
+        """The box height ``y_top - y_bottom``."""
         return self.y_top - self.y_bottom
 
 
 @dataclass(frozen=True)
 class Packing:
-    """A packing in (or near) static equilibrium.
+    """A packing in (or near) static equilibrium (docs/formats.md, the packing file).
 
-    Attributes
+    Parameters
     ----------
     positions : ndarray, shape (N, 2)
+        Disk centres.
     radii : ndarray, shape (N,)
+        Disk radii.
     rattler : ndarray of bool, shape (N,)
+        The disks that carry no load in the prepared state.
     box : Box
+        The walls.
     material : Material
+        The contact law.
     pressure : float
         The confining pressure P0.
     contacts_i, contacts_j : ndarray of int, shape (M,)
+        The bodies of each potential contact: ``i`` a disk, ``j`` a disk
+        ``> i`` or a wall code (``-1`` left, ``-2`` right, ``-3`` bottom,
+        ``-4`` top).
     dn, dt : ndarray, shape (M,)
+        Normal elongation (``< 0``: overlap, closed) or gap (``> 0``: open),
+        and tangential elongation.
     meta : dict
         Free-form provenance (seed, generator, residual ...).
     """

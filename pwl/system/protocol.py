@@ -44,7 +44,7 @@ PACKING_LOAD = 0.0
 class Protocol:
     """A monotone-segment load path.
 
-    Attributes
+    Parameters
     ----------
     points : tuple of float
         Turning points, ``points[0]`` is the start (:data:`PACKING_LOAD`:
@@ -89,14 +89,39 @@ class Protocol:
 
     @property
     def n_segments(self) -> int:
+        """The number of segments, ``len(points) - 1``."""
         return len(self.points) - 1
 
     def direction(self, segment: int) -> float:
-        """+1 on a loading segment, -1 on an unloading one."""
+        """The load's direction on a segment.
+
+        Parameters
+        ----------
+        segment : int
+            A segment, ``0 <= segment < n_segments``.
+
+        Returns
+        -------
+        float
+            +1 on a loading segment, -1 on an unloading one.
+        """
         return 1.0 if self.points[segment + 1] > self.points[segment] else -1.0
 
     def t_of(self, segment: int, dsig: float) -> float:
-        """Cycle time t at load ``dsig`` on ``segment``."""
+        """The cycle time t of the paper's Figure 2 at a load on a segment.
+
+        Parameters
+        ----------
+        segment : int
+            A segment, ``0 <= segment < n_segments``.
+        dsig : float
+            A load on it (dsig under stress control).
+
+        Returns
+        -------
+        float
+            ``t`` (module docstring), the inverse of :meth:`load_of`.
+        """
         a, b = self.points[segment], self.points[segment + 1]
         if self.kind != "sine":
             return segment + (dsig - a) / (b - a)
@@ -137,7 +162,13 @@ class Protocol:
         return float(self.amplitude * math.sin(2 * math.pi * phase))
 
     def to_dict(self) -> dict:
-        """The protocol as run.json stores it (``relative`` only when it is True)."""
+        """The protocol as run.json stores it.
+
+        Returns
+        -------
+        dict
+            ``kind``, ``amplitude``, ``points`` and, only when it is True, ``relative``.
+        """
         out = {"kind": self.kind, "amplitude": self.amplitude, "points": list(self.points)}
         if self.relative:
             out["relative"] = True
@@ -145,7 +176,17 @@ class Protocol:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Protocol":
-        """The inverse of :meth:`to_dict`."""
+        """The inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            As :meth:`to_dict` makes it.
+
+        Returns
+        -------
+        Protocol
+        """
         return cls(points=tuple(float(x) for x in d["points"]), kind=d["kind"],
                    amplitude=float(d["amplitude"]), relative=bool(d.get("relative", False)))
 
