@@ -63,7 +63,11 @@ def test_disk_between_left_and_right_walls_is_not_a_rattler():
 def test_two_contacts_hold_a_disk_only_if_both_are_frictional():
     """Torque balance: a frictionless contact's force passes through the
     centre, so the other's has no tangential part; two central forces are
-    collinear only at opposite contacts, so generically both vanish."""
+    collinear only at opposite contacts, so generically both vanish.
+
+    The path of the 30-disk packing of seed 1 with mu = 0 stalls when such a
+    disk is kept in the structure: its two zero forces wander by rounding
+    across Fn = 0, one status change after another at the same load."""
     chain = [(0, L), (0, 1), (1, R)]
     assert rattlers(2, chain, frictional=[True, True, True]) == set()
     assert rattlers(2, chain, frictional=[False, True, True]) == {0, 1}  # 0 goes, then 1
@@ -161,7 +165,11 @@ def test_two_contacts_hold_a_disk_only_if_their_chord_is_inside_both_cones():
     """Disk 0 sits on disk 1 (contact a, normal from 1 to 0 at angle theta_a)
     and touches disk 2 (contact b).  Two forces on a disk balance only along
     the chord of their points, at (pi - phi)/2 from each normal (phi the
-    central angle): held iff that is within atan(mu) of both normals."""
+    central angle): held iff that is within atan(mu) of both normals.
+
+    Kept in the structure, such a disk stops a run: in the 6400-disk packing
+    of seed 1, at +0.011 P0 after the first cycle, the relaxation's
+    active-set polish cycles between its two zero-force contacts."""
     from pwl.system.contacts import find_rattlers, find_rattlers_fast
     mu = 0.5
     limit = np.pi - 2 * np.arctan(mu)  # smallest central angle that holds: 126.87 degrees

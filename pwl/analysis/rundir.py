@@ -11,8 +11,7 @@ reads each file once, on demand:
   solver's resume does), :meth:`RunDir.model`;
 * ``events.csv`` / ``pieces.csv`` / ``cycles.csv`` — :meth:`RunDir.log`, a
   :class:`Log` read back as text with numeric columns parsed on demand
-  (``cycles.csv`` is absent in runs written before it existed:
-  :meth:`RunDir.has`);
+  (a run directory may have no ``cycles.csv``: :meth:`RunDir.has`);
 * ``checkpoint.json`` and the ``.npz`` it names — :meth:`RunDir.checkpoint`,
   its arrays checked against the packing's shapes;
 * ``summary.json`` — :meth:`RunDir.summary`.

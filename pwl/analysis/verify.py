@@ -168,7 +168,7 @@ class _Run:
     scalars: dict
     events: Log
     pieces: Log
-    cycles: Log | None  # None: a run written before cycles.csv existed
+    cycles: Log | None  # None: a run directory without cycles.csv
     protocol: Protocol
 
 
@@ -522,7 +522,7 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     -------
     (bool, str)
         Whether it holds, and the first problems or a summary. A run without
-        cycles.csv (written before it existed) passes with a note.
+        cycles.csv passes with a note.
     """
     cy = run.cycles
     if cy is None:

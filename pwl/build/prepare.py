@@ -54,7 +54,7 @@ disks, seed 1: 1080 L-BFGS evaluations with two threads, 1066 with one),
 and the seeded tests depend on those bytes, so the limit cannot start at
 small N.  It starts where the level-1 split adds to the loss, below the
 sizes the benchmark needs (6400, 10^4) and above every seeded case, so
-every packing below 5000 disks stays as it was; a lower start would also
+no packing below 5000 disks depends on the rule; a lower start would also
 speed up smaller preparations on a loaded machine, at the price of their
 bytes.  Packings of N >= 5000 disks are the same on any core count;
 smaller ones depend on it (see :func:`prepare`).

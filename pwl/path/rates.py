@@ -101,7 +101,7 @@ def _columns(A: sp.csc_matrix, a: Sequence[int] | np.ndarray) -> np.ndarray:
 def _regular_lu(M: np.ndarray, pivot: float) -> tuple[np.ndarray, np.ndarray] | None:
     """LAPACK's ``(lu, piv)`` of ``M`` when ``1 / cond_2(M) >= pivot`` is
     beyond doubt, else None ("not decided here": the caller computes
-    ``cond`` by an SVD, as before).
+    ``cond`` by an SVD).
 
     ``cond_2(M) <= k cond_1(M)`` for k x k, and ``gecon`` estimates
     ``cond_1`` from the LU in O(k^2) (Higham's method, an underestimate that

@@ -164,10 +164,10 @@ def _free_rotations(m: Model, stick: np.ndarray) -> np.ndarray:
     disk's rotation, so a disk whose closed contacts all slide has a zero
     column in the system of :func:`_linear_system`: any rotation gives the
     same forces.  The polish after the Tresca route (``du_pin`` given) holds
-    it at the Tresca iterate's, which minimised the friction potential; it
-    was singular there before (the 6400-disk packing of seed 1 at +0.182 P0
-    under one BLAS thread: a disk on two closed contacts at zero force, both
-    sliding).  Where the sliding contacts leave a torque on the disk no
+    it at the Tresca iterate's, which minimised the friction potential;
+    without that hold the system is singular there (the 6400-disk packing
+    of seed 1 has such a disk at +0.182 P0 under one BLAS thread: on two
+    closed contacts at zero force, both sliding).  Where the sliding contacts leave a torque on the disk no
     rotation balances it and the system has no solution: the polish checks
     that (:func:`_rotations_held`).  The iteration from the path's statuses
     keeps its fallback to the Tresca route on a singular system.
@@ -317,7 +317,7 @@ def _active_set(m: Model, base: _Start, st: np.ndarray, sg: np.ndarray, du_pin: 
         except RuntimeError:
             return None
         if du_pin is not None and not _rotations_held(m, st_eff, du, du_pin):
-            return None  # a free rotation's torque is not balanced: singular, as before
+            return None  # a free rotation's torque is not balanced: no solution
         dn1 = dn0 + m.cnT @ du
         dt_trial = dt_base + m.ctT @ du
         new, new_sg = _update_statuses(m, st_eff, sg, dn1, dt_trial)

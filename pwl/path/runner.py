@@ -119,7 +119,7 @@ class _DirSink(_MemorySink):
         # every log is checked before any is cut back or written
         self.ev = CsvLog(outdir / "events.csv", EVENT_COLUMNS, rows=ev_rows, record=records.get("events.csv"))
         self.pc = CsvLog(outdir / "pieces.csv", PIECE_COLUMNS, rows=pc_rows, record=records.get("pieces.csv"))
-        # a resumed run whose checkpoint has no cycles.csv (written before it existed) goes on without one
+        # a resumed run whose checkpoint records no cycles.csv (a run directory without one) goes on without one
         self.cy = None if rows and cy_rows is None else CsvLog(
             outdir / "cycles.csv", CYCLE_COLUMNS, rows=cy_rows, record=records.get("cycles.csv"), batch=1)
 
@@ -372,7 +372,7 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
         raise _damaged(outdir, exc) from None
     model = build_model(packing, options.control)
     records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
-    cycles = "cycles" in sc  # a checkpoint written before cycles.csv existed has none
+    cycles = "cycles" in sc  # a run directory without cycles.csv has no cycle records
     if records is not None:
         _check_logs(outdir, sc)
     try:

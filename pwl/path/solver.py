@@ -421,9 +421,10 @@ def _rebalance(ctx: Context, before: State | None, after: State) -> tuple[State,
 
     ``before = None`` (after a jump, :func:`_jump`) removes the whole
     residual ``c K D - f_ext`` instead: the relaxation's end state is an
-    equilibrium only up to what the consistency step after it changed.  At
-    6400 disks a disk that became a rattler there was left pressed on the
-    left wall by 9.8e-10 of the mean force, the run's largest residual.
+    equilibrium only up to what the consistency step after it changed (a
+    disk that becomes a rattler there stays pressed on its contacts: by
+    9.8e-10 of the mean force on the left wall in the 6400-disk run of
+    seed 1, which would be that run's largest residual).
     """
     m = ctx.model
     df = _force_added(ctx, before, after)

@@ -25,18 +25,17 @@ Contract
   at diametrically opposite contacts.  Such a disk is a rattler too (the
   3-contact rule of frictionless isostaticity, for the disks it concerns:
   a frictionless run, mu = 0 or Kt = 0, has no stable two-contact disk).
-  Treated as part of the structure, its two zero forces would only wander
-  by rounding across Fn = 0 and stall the path (30 disks, seed 1, mu = 0).
+  Kept in the structure, its two zero forces would only wander by
+  rounding across Fn = 0 and stall the path (tests/test_contacts.py).
   With the contact normals and friction coefficients given (the solver's
   model does), the same holds for two frictional contacts whose chord
   leaves a friction cone: two forces balance on a disk only along the
   chord of their points, at ``(pi - phi)/2`` from each normal (``phi`` the
   central angle between the points), so the disk carries load only if
   ``tan((pi - phi)/2) <= mu`` at both (``phi >= 126.9`` degrees for mu = 0.5).
-  Such a disk kept in the structure had two zero-force contacts whose
-  statuses the 6400-disk relaxations could not settle (seed 1, the
-  active-set polish cycling between its two contacts at +0.011 P0 after
-  the first cycle).  Preparation (:mod:`pwl.build.prepare`, :mod:`pwl.build.equilibrate`)
+  Kept in the structure, such a disk has two zero-force contacts whose
+  statuses a relaxation's active-set polish cannot settle
+  (tests/test_contacts.py).  Preparation (:mod:`pwl.build.prepare`, :mod:`pwl.build.equilibrate`)
   keeps the plain rule (fewer than two contacts, and the wall
   connectivity), so prepared packings do not depend on the friction
   coefficients or the normals.

@@ -167,12 +167,12 @@ at -0.091 P0) and agrees beyond it as well.  Measured:
   does not settle there and the enumeration (:func:`_enumerate`) does.
   It keeps 22 sliding and 45 stuck (as few changes as possible; the
   solver's LCP swaps them).  Gamma is within the bound (2.7e-3, 3.7e-4,
-  3.4e-4 of its scale at 50, 100, 200 steps).  From about -0.19 P0 on
-  the counts differed at 8, 41, 121 grid loads, on the zero-force disks
-  21 (contacts 22, 45, 55) and 11 (4, 27, 40; the tether lets it wander
-  at zero force, with 4 and 27 sliding, where the solver keeps 27 stuck
-  and 40 shut), until disk 21 on 22 and 45 counted as a rattler (the
-  chord rule): the two paths now agree over the whole cycle.  At disk
+  3.4e-4 of its scale at 50, 100, 200 steps).  Without the chord rule
+  the counts differ from about -0.19 P0 on, at 8, 41, 121 grid loads, on
+  the zero-force disks 21 (contacts 22, 45, 55) and 11 (4, 27, 40; the
+  tether lets it wander at zero force, with 4 and 27 sliding, where the
+  solver keeps 27 stuck and 40 shut); with it, disk 21 on 22 and 45 is a
+  rattler and the two paths agree over the whole cycle.  At disk
   21's loss of load (-0.153 P0) the event solver keeps 22 and 45 shut and
   carries the rattler on both (45 opens with it held still, but the
   rattler pushed by 22 runs into it: :func:`pwl.path.consistency._run_into`).
