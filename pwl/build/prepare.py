@@ -119,16 +119,22 @@ PEAK_FILL_EXPONENT = 0.2
 class PrepareOptions:
     """Parameters of :func:`prepare` (defaults of the paper's setup).
 
-    Attributes
+    Parameters
     ----------
     n_disks : int
+        Number of disks N.
     seed : int
+        Seed of the random configuration and radii (>= 0).
     polydispersity : float
         p: radii uniform in [1-p, 1+p] x radius, 0 <= p < 1.
     radius : float
+        Mean radius.
     pressure : float
         P0, in units of kn (force per length in 2D).
-    kn, kt, mu, mu_wall : float
+    kn, kt : float
+        Normal and tangential spring constants.
+    mu, mu_wall : float
+        Disk-disk and disk-wall friction coefficients.
     phi0 : float
         Initial packing fraction of the random configuration.
     gap_cutoff : float
