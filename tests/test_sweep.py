@@ -75,7 +75,7 @@ def test_plot_file_written(swept, tmp_path):
     _, table, _ = swept
     path = plot_columns(table, "mu", "stiffness_loading_k_first", tmp_path / "p.png")
     assert path.exists() and path.stat().st_size > 1000
-    with pytest.raises(PwlInputError):
+    with pytest.raises(PwlInputError, match="^y: no column"):  # the argument; pwl sweep says --plot y
         plot_columns(table, "mu", "no_such_column", tmp_path / "q.png")
 
 

@@ -277,7 +277,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
     points = grid_points(grid)
     if scheduler is None and (not isinstance(n_workers, int) or n_workers < 1):
         raise PwlInputError("n_workers", f"must be a positive whole number, got {n_workers!r}",
-                            "e.g. --workers 2")
+                            "e.g. n_workers=2")
     outdir = Path(outdir)
     try:
         (outdir / "runs").mkdir(parents=True, exist_ok=True)
@@ -315,7 +315,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
             try:
                 client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as exc:
-                raise PwlInputError("--scheduler", f"cannot connect to {scheduler!r}: {exc}",
+                raise PwlInputError("scheduler", f"cannot connect to {scheduler!r}: {exc}",
                                     "give the address of a running dask scheduler, "
                                     "e.g. tcp://host:8786") from None
             cluster = None
@@ -357,10 +357,10 @@ def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.Pa
 
     rows = read_table(table_csv)
     cols = set(rows[0]) if rows else set()
-    for name, opt in ((x, "x"), (y, "y")):
+    for name, arg in ((x, "x"), (y, "y")):
         if name not in cols:
-            raise PwlInputError(f"--plot {opt}", f"no column {name!r} in {table_csv}",
-                                "use a column of table.csv, e.g. mu,soften_frac_exact")
+            raise PwlInputError(arg, f"no column {name!r} in {table_csv}",
+                                "use a column of table.csv, e.g. mu or soften_frac_exact")
 
     def val(s):
         if s in ("True", "False"):

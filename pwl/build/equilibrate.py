@@ -76,8 +76,8 @@ def _refuse(disp, max_displacement, where):
     raise PwlInputError(
         "packing", f"not a near-equilibrium state: equilibrating it moves a disk or wall by "
         f"{disp:.3g} mean radii {where} (bound {max_displacement:g})",
-        "relax the packing further in the DEM code first, or raise --max-displacement if "
-        "such a change is intended")
+        "relax the packing further in the DEM code first, or raise max_displacement "
+        "(pwl equilibrate --max-displacement) if such a change is intended")
 
 
 def equilibrate(packing: Packing, *, max_displacement: float = 0.05,

@@ -63,8 +63,12 @@ def _cmd_sweep(args) -> int:
                                 "e.g. --plot mu,soften_frac_exact")
     if args.workers < 1:
         raise PwlInputError("--workers", f"must be at least 1, got {args.workers}", "e.g. --workers 2")
-    table = sweep(grid, args.output, scheduler=args.scheduler, n_workers=args.workers,
-                  progress=not args.quiet)
+    from pwl.cli.args import as_option
+    try:
+        table = sweep(grid, args.output, scheduler=args.scheduler, n_workers=args.workers,
+                      progress=not args.quiet)
+    except PwlInputError as exc:
+        raise as_option(exc, {"scheduler": "--scheduler", "n_workers": "--workers"}) from None
     rows = read_table(table)
     errors = [r for r in rows if r.get("status") != "ok"]
     print(f"wrote {table}: {len(rows)} runs, {len(rows) - len(errors)} ok, {len(errors)} failed")
@@ -72,7 +76,10 @@ def _cmd_sweep(args) -> int:
         print(f"  {r['key']}: {r['error']}")
     if plot:
         stem = f"{plot[1]}_vs_{plot[0]}".replace("/", "_")
-        path = plot_columns(table, plot[0], plot[1], table.parent / f"{stem}.png")
+        try:
+            path = plot_columns(table, plot[0], plot[1], table.parent / f"{stem}.png")
+        except PwlInputError as exc:
+            raise as_option(exc, {"x": "--plot x", "y": "--plot y"}) from None
         print(f"plot: {path}")
     return 1 if errors else 0
 
