@@ -284,13 +284,14 @@ def open_run(path: str | Path, require: tuple[str, ...] = ()) -> RunDir:
 class RunData:
     """A run directory in columns, for the figures and the report (see :func:`load_run`).
 
-    Attributes
+    Parameters
     ----------
     rundir : Path or None
         The run directory; None for a run kept in memory (:func:`pwl.run` without ``outdir``).
     pieces, events : dict of str to ndarray
-        Every log column as an array (:meth:`Log.columns`).
+        Every log column as an array of shape ``(n_rows,)`` (:meth:`Log.columns`).
     packing : Packing
+        The packing of ``run.json``.
     protocol, options : dict
         As written in ``run.json``.
     state : dict or None

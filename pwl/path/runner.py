@@ -50,9 +50,9 @@ PathLike = str | os.PathLike[str]
 
 @dataclass(frozen=True)
 class RunResult:
-    """What a run returns.
+    """What :func:`run` and :func:`resume` return.
 
-    Attributes
+    Parameters
     ----------
     events, pieces : list of dict
         The log rows (as written to events.csv / pieces.csv) of this call:
@@ -355,8 +355,26 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
            note: Callable[[str], object] | None = None) -> RunResult:
     """Continue a run from its last checkpoint (logs truncated to it).
 
-    ``progress``, ``keep_rows`` and ``note`` as in :func:`run`; kept rows are
-    those this call adds.
+    Parameters
+    ----------
+    outdir : path
+        A run directory written by :func:`run`.
+    progress : callable, optional
+        Called as ``progress(state)`` after every event.
+    keep_rows : bool, default True
+        As in :func:`run`; the rows kept are those this call adds.
+    note : callable, optional
+        As in :func:`run`.
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    PwlInputError
+        If ``outdir`` is not a run directory, is damaged, or its logs do
+        not match the checkpoint's records.
     """
     outdir = Path(outdir)
     packing, protocol, options = run_setup(outdir)
@@ -429,8 +447,12 @@ def replay_to_event(packing: Packing, protocol: Protocol, options: RunOptions, e
 
     Parameters
     ----------
-    packing, protocol, options
-        The run's inputs, as :func:`run` took them.
+    packing : Packing
+        The packing the run started from.
+    protocol : Protocol
+        The run's (absolute) protocol.
+    options : RunOptions
+        The run's options.
     event : int
         An event number, ``0 <= event < summary["events"]``.
 

@@ -82,7 +82,7 @@ COST_KEYS = ("seconds_step", "seconds_linear_update", "seconds_status_update", "
 class State:
     """Solver state after an event (all that a resume needs).
 
-    Attributes
+    Parameters
     ----------
     dsig : float
         The load parameter: dsig under stress control, the axial strain
@@ -101,6 +101,8 @@ class State:
         Cumulative external work and slip dissipation.
     n_events, n_pieces : int
         Event counter (status-change groups) and piece counter.
+    finished : bool
+        The protocol has been followed to its end.
     """
 
     dsig: float

@@ -242,6 +242,20 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
     parameter is the axial strain ``eps = -dLy/Ly0`` of the top wall, whose
     force is then a reaction; the right wall keeps ``P0 Ly0`` in both.
 
+    Parameters
+    ----------
+    packing : Packing
+        The packing; its positions are the reference configuration.
+    control : {"stress", "strain"}
+        What the protocol prescribes.
+
+    Returns
+    -------
+    Model
+        The contact matrix split in ``cn``, ``ct`` (shape ``(n_dof, M)``), the
+        per-contact constants (shape ``(M,)``), the box and ``gdot``
+        (shape ``(n_dof,)``).
+
     Raises
     ------
     PwlInputError
