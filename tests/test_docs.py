@@ -1,7 +1,10 @@
 """The documentation site: ``sphinx-build -W`` on docs/ (MyST pages, the numpydoc API reference, the demo's figures).
 
-Needs the ``docs`` extra (``pip install '.[docs]'``, as .ci/run installs it);
-without it the test is skipped and says so. Warnings are errors: a broken
+The build is a slow test (about 20 s: it runs the demo's protocol for the
+figures), so .ci/run runs it apart: ``python -m pytest -m slow
+tests/test_docs.py``. It needs the ``docs`` extra (``pip install
+'.[docs]'``, as .ci/run installs it); without it the test is skipped and
+says so. Warnings are errors: a broken
 cross-reference, a malformed docstring, or a public function whose docstring
 lacks a parameter or its Returns section (docs/conf.py's numpydoc checks)
 fails the build.
@@ -20,6 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 MISSING = [m for m in ("sphinx", "myst_parser", "numpydoc") if importlib.util.find_spec(m) is None]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(MISSING), reason=f"the docs extra is not installed (no {', '.join(MISSING)}): "
                                           "pip install '.[docs]'")
 def test_site_builds_without_warnings(tmp_path):

@@ -53,8 +53,13 @@ def readme_python_example() -> str:
 
 
 def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
-    """The README's example, as a user pastes it into a notebook cell, prints its table and draws."""
+    """The README's example, as a user pastes it into a notebook cell, prints its table and draws.
+
+    ``pwl.prepare`` gives the stored packing of the same size and seed (the
+    tests load their packings, tests/_packings.py), so the example costs its
+    run only."""
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(pwl, "prepare", lambda n_disks, seed=1, **kwargs: pwl.load_packing(path_of(n_disks, seed)))
     namespace: dict = {}
     exec(compile(readme_python_example(), "README.md", "exec"), namespace)
     out = capsys.readouterr().out
