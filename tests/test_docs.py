@@ -45,3 +45,9 @@ def test_docs_name_no_file_the_repository_does_not_ship():
     for path in [ROOT / "README.md", *ROOT.glob("docs/*.md"), *ROOT.glob("pwl/**/*.py"), *ROOT.glob("proofs/*.py")]:
         text = path.read_text(encoding="utf-8")
         assert "DESIGN.md" not in text and "shared/seeds" not in text, path
+
+
+def test_readme_is_a_page_for_users():
+    """README.md stays short (about 200 lines): the details are in docs/."""
+    lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
+    assert len(lines) <= 210, f"README.md has {len(lines)} lines; move details to docs/"
