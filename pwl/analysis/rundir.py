@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 __all__ = ["FIX", "DAMAGED", "TEXT_COLUMNS", "NEEDED_COLUMNS", "to_float", "read_json", "read_log", "Log",
            "Checkpoint", "RunDir", "open_run", "RunData", "load_run"]
 
-FIX = "give the directory written by pwl run -o"
+FIX = "give the directory written by pwl run -o (or pwl.run(..., outdir=...))"
 DAMAGED = "the run directory is damaged: re-run it, or resume from an intact copy"
 #: Columns of the logs that hold text, not numbers.
 TEXT_COLUMNS = ("kind", "cause", "status", "j", "method")

@@ -351,8 +351,10 @@ def _protocol(args, pressure):
 def _add_run(sub) -> None:
     d = RUN_DEFAULTS
     p = sub.add_parser("run", help="follow the exact quasi-static path under a stress- or strain-controlled protocol",
-                       description="Run the paper's protocol dsig = A sin(2 pi t) on a packing and "
-                                   "write events.csv, pieces.csv, summary.json and a checkpoint.")
+                       description="Follow the exact quasi-static path of a packing under the paper's "
+                                   "protocol dsig = A P0 sin(2 pi t) (or the turning points of --points) and "
+                                   "write run.json, events.csv, pieces.csv, cycles.csv, summary.json and a "
+                                   "checkpoint into a new run directory.")
     p.add_argument("packing", nargs="?", help="packing JSON file (from pwl prepare)")
     p.add_argument("--amplitude", type=_finite_float, default=None,
                    help=f"A = dsig_max / P0 (default {d['amplitude']:g}); under --control strain the strain amplitude")

@@ -338,7 +338,7 @@ def run_setup(outdir: Path) -> tuple[Packing, Protocol, RunOptions]:
     from pwl.io import packing_from_dict
     if not (outdir / "run.json").exists() or not (outdir / "checkpoint.json").exists():
         raise PwlInputError(str(outdir), "is not a pwl run directory (no run.json/checkpoint.json)",
-                            "give the directory written by pwl run -o")
+                            "give the directory written by pwl run -o (or pwl.run(..., outdir=...))")
     meta = read_json(outdir / "run.json")
     try:
         o = meta["options"]
