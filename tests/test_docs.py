@@ -51,3 +51,17 @@ def test_readme_is_a_page_for_users():
     """README.md stays short (about 200 lines): the details are in docs/."""
     lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
     assert len(lines) <= 210, f"README.md has {len(lines)} lines; move details to docs/"
+
+
+def test_no_history_in_the_docs_and_the_code():
+    """Docs and comments state what is, not how it came to be: no session numbers, issue numbers or
+    commit hashes.  Kernel names may stay in performance.md, whose table they describe."""
+    pattern = re.compile(r"session|issue [0-9]|[0-9a-f]{7,} \(|haswell|skylake", re.IGNORECASE)
+    paths = [ROOT / "README.md", *ROOT.glob("docs/*.md"), *ROOT.glob("pwl/**/*.py"), *ROOT.glob("proofs/*.py")]
+    found = []
+    for path in paths:
+        for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+            hit = pattern.search(line.replace("Yade session", "Yade shell"))  # Yade's own word for its shell
+            if hit and not (path.name == "performance.md" and hit.group().lower() in ("haswell", "skylake")):
+                found.append(f"{path.relative_to(ROOT)}:{k}: {line.strip()}")
+    assert not found, "\n".join(found)
