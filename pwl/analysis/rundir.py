@@ -11,8 +11,7 @@ reads each file once, on demand:
   solver's resume does), :meth:`RunDir.model`;
 * ``events.csv`` / ``pieces.csv`` / ``cycles.csv`` — :meth:`RunDir.log`, a
   :class:`Log` read back as text with numeric columns parsed on demand
-  (``cycles.csv`` is absent in runs written before it existed:
-  :meth:`RunDir.has`);
+  (a run directory may have no ``cycles.csv``: :meth:`RunDir.has`);
 * ``checkpoint.json`` and the ``.npz`` it names — :meth:`RunDir.checkpoint`,
   its arrays checked against the packing's shapes;
 * ``summary.json`` — :meth:`RunDir.summary`.
@@ -46,7 +45,7 @@ if TYPE_CHECKING:
 __all__ = ["FIX", "DAMAGED", "TEXT_COLUMNS", "NEEDED_COLUMNS", "to_float", "read_json", "read_log", "Log",
            "Checkpoint", "RunDir", "open_run", "RunData", "load_run"]
 
-FIX = "give the directory written by pwl run -o"
+FIX = "give the directory written by pwl run -o (or pwl.run(..., outdir=...))"
 DAMAGED = "the run directory is damaged: re-run it, or resume from an intact copy"
 #: Columns of the logs that hold text, not numbers.
 TEXT_COLUMNS = ("kind", "cause", "status", "j", "method")
@@ -285,19 +284,21 @@ def open_run(path: str | Path, require: tuple[str, ...] = ()) -> RunDir:
 class RunData:
     """A run directory in columns, for the figures and the report (see :func:`load_run`).
 
-    Attributes
+    Parameters
     ----------
-    rundir : Path
+    rundir : Path or None
+        The run directory; None for a run kept in memory (:func:`pwl.run` without ``outdir``).
     pieces, events : dict of str to ndarray
-        Every log column as an array (:meth:`Log.columns`).
+        Every log column as an array of shape ``(n_rows,)`` (:meth:`Log.columns`).
     packing : Packing
+        The packing of ``run.json``.
     protocol, options : dict
         As written in ``run.json``.
     state : dict or None
         The checkpoint arrays ``u``, ``dt``, ``status``, ``sgn`` (None if absent or unreadable).
     """
 
-    rundir: Path
+    rundir: Path | None
     pieces: dict
     events: dict
     packing: Packing

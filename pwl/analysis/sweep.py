@@ -277,7 +277,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
     points = grid_points(grid)
     if scheduler is None and (not isinstance(n_workers, int) or n_workers < 1):
         raise PwlInputError("n_workers", f"must be a positive whole number, got {n_workers!r}",
-                            "e.g. --workers 2")
+                            "e.g. n_workers=2")
     outdir = Path(outdir)
     try:
         (outdir / "runs").mkdir(parents=True, exist_ok=True)
@@ -315,7 +315,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
             try:
                 client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as exc:
-                raise PwlInputError("--scheduler", f"cannot connect to {scheduler!r}: {exc}",
+                raise PwlInputError("scheduler", f"cannot connect to {scheduler!r}: {exc}",
                                     "give the address of a running dask scheduler, "
                                     "e.g. tcp://host:8786") from None
             cluster = None
@@ -353,16 +353,14 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
 
 def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.PathLike) -> Path:
     """Scatter plot of columns ``x`` and ``y`` of a sweep table (ok rows), one colour per ``mu``."""
-    import matplotlib.pyplot as plt
-
-    from pwl.analysis import plots  # noqa: F401 - selects the Agg backend and the package's style
+    from matplotlib.figure import Figure
 
     rows = read_table(table_csv)
     cols = set(rows[0]) if rows else set()
-    for name, opt in ((x, "x"), (y, "y")):
+    for name, arg in ((x, "x"), (y, "y")):
         if name not in cols:
-            raise PwlInputError(f"--plot {opt}", f"no column {name!r} in {table_csv}",
-                                "use a column of table.csv, e.g. mu,soften_frac_exact")
+            raise PwlInputError(arg, f"no column {name!r} in {table_csv}",
+                                "use a column of table.csv, e.g. mu or soften_frac_exact")
 
     def val(s):
         if s in ("True", "False"):
@@ -377,7 +375,8 @@ def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.Pa
         if r.get("status") != "ok":
             continue
         groups.setdefault(r.get("mu", ""), []).append((val(r[x]), val(r[y])))
-    fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    fig = Figure(figsize=(5.0, 3.8))
+    ax = fig.subplots()
     for mu, pts in sorted(groups.items(), key=lambda kv: val(kv[0])):
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=22, label=f"mu = {mu}")
     ax.set_xlabel(x)
@@ -390,5 +389,4 @@ def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.Pa
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path

@@ -54,7 +54,7 @@ disks, seed 1: 1080 L-BFGS evaluations with two threads, 1066 with one),
 and the seeded tests depend on those bytes, so the limit cannot start at
 small N.  It starts where the level-1 split adds to the loss, below the
 sizes the benchmark needs (6400, 10^4) and above every seeded case, so
-every packing below 5000 disks stays as it was; a lower start would also
+no packing below 5000 disks depends on the rule; a lower start would also
 speed up smaller preparations on a loaded machine, at the price of their
 bytes.  Packings of N >= 5000 disks are the same on any core count;
 smaller ones depend on it (see :func:`prepare`).
@@ -119,16 +119,22 @@ PEAK_FILL_EXPONENT = 0.2
 class PrepareOptions:
     """Parameters of :func:`prepare` (defaults of the paper's setup).
 
-    Attributes
+    Parameters
     ----------
     n_disks : int
+        Number of disks N.
     seed : int
+        Seed of the random configuration and radii (>= 0).
     polydispersity : float
         p: radii uniform in [1-p, 1+p] x radius, 0 <= p < 1.
     radius : float
+        Mean radius.
     pressure : float
         P0, in units of kn (force per length in 2D).
-    kn, kt, mu, mu_wall : float
+    kn, kt : float
+        Normal and tangential spring constants.
+    mu, mu_wall : float
+        Disk-disk and disk-wall friction coefficients.
     phi0 : float
         Initial packing fraction of the random configuration.
     gap_cutoff : float
@@ -563,6 +569,7 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         All parameters; keyword arguments (``pressure=``, ``mu=`` ...)
         override its fields.
     tolerances : Tolerances
+        The tolerances (``prepare_residual`` is the bound of the polish).
     progress : callable, optional
         Called as ``progress(stage, value)`` once the options and the size
         are accepted (``"start"``, 0), after every enthalpy evaluation of the
@@ -570,6 +577,9 @@ def prepare(n_disks: int = 400, seed: int = 1, *, options: PrepareOptions | None
         Newton step (``"newton"``, steps so far), before the rattlers are
         freed (``"rattlers"``, 0) and before the potential contacts are
         listed (``"contacts"``, 0).
+    **kwargs
+        Fields of :class:`PrepareOptions` (``pressure``, ``kn``, ``kt``,
+        ``mu``, ``mu_wall``, ``polydispersity``, ``radius``, ``gap_cutoff``, ...).
 
     Returns
     -------

@@ -3,7 +3,7 @@
 Contract
 --------
 :class:`RateSolver` keeps a :class:`~pwl.linalg.factor.LowRankLU` of the all-stick
-stiffness ``H_e`` (DESIGN.md section 5) for the current closed set and
+stiffness ``H_e`` (docs/theory.md) for the current closed set and
 caches ``v_e = H_e^{-1} gdot`` and ``z_a = H_e^{-1} ct[:, a]``.  With slip
 rates ``xi`` of the sliding contacts as unknowns
 
@@ -101,7 +101,7 @@ def _columns(A: sp.csc_matrix, a: Sequence[int] | np.ndarray) -> np.ndarray:
 def _regular_lu(M: np.ndarray, pivot: float) -> tuple[np.ndarray, np.ndarray] | None:
     """LAPACK's ``(lu, piv)`` of ``M`` when ``1 / cond_2(M) >= pivot`` is
     beyond doubt, else None ("not decided here": the caller computes
-    ``cond`` by an SVD, as before).
+    ``cond`` by an SVD).
 
     ``cond_2(M) <= k cond_1(M)`` for k x k, and ``gecon`` estimates
     ``cond_1`` from the LU in O(k^2) (Higham's method, an underestimate that

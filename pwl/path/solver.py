@@ -25,7 +25,7 @@ the event (no silent loop).
 
 Under stress control a singular stiffness means the sample has failed: the
 run ends with a ``failure`` event.  When no consistent status set exists
-(a genuine instability, DESIGN.md section 5) the run logs an
+(a genuine instability) the run logs an
 ``instability`` event, jumps to a new equilibrium at (almost) the same load
 by the relaxation of :mod:`pwl.path.relax`, logs the status changes of the jump
 (cause ``jump``) and the energy it released, makes the new statuses
@@ -83,7 +83,7 @@ COST_KEYS = ("seconds_step", "seconds_linear_update", "seconds_status_update", "
 class State:
     """Solver state after an event (all that a resume needs).
 
-    Attributes
+    Parameters
     ----------
     dsig : float
         The load parameter: dsig under stress control, the axial strain
@@ -102,6 +102,8 @@ class State:
         Cumulative external work and slip dissipation.
     n_events, n_pieces : int
         Event counter (status-change groups) and piece counter.
+    finished : bool
+        The protocol has been followed to its end.
     """
 
     dsig: float
@@ -127,7 +129,7 @@ def initial_state(model: Model, protocol: Protocol) -> State:
 class RunOptions:
     """Options of a run.
 
-    Attributes
+    Parameters
     ----------
     linear_algebra : {"woodbury", "refactor"}
         ``"woodbury"`` (default) or ``"refactor"`` (reference: refactor at
@@ -332,7 +334,7 @@ def _cause(a: int, kind: str, ev: Event, turning: bool) -> str:
 
 def _change_rows(ctx: Context, s_old: State, s_new: State, pre: Rates, post: Rates, ev: Event,
                  res: Resolution) -> list[Row]:
-    """One log row per status change at this event (DESIGN.md section 7)."""
+    """One log row per status change at this event, with Eqs. 23 and 30 (docs/theory.md)."""
     m = ctx.model
     changed = np.flatnonzero((s_old.status != s_new.status) |
                              ((s_new.status == SLIP) & (s_old.sgn != s_new.sgn)))
@@ -425,9 +427,10 @@ def _rebalance(ctx: Context, before: State | None, after: State) -> tuple[State,
 
     ``before = None`` (after a jump, :func:`_jump`) removes the whole
     residual ``c K D - f_ext`` instead: the relaxation's end state is an
-    equilibrium only up to what the consistency step after it changed.  At
-    6400 disks a disk that became a rattler there was left pressed on the
-    left wall by 9.8e-10 of the mean force, the run's largest residual.
+    equilibrium only up to what the consistency step after it changed (a
+    disk that becomes a rattler there stays pressed on its contacts: by
+    9.8e-10 of the mean force on the left wall in the 6400-disk run of
+    seed 1, which would be that run's largest residual).
     """
     m = ctx.model
     df = _force_added(ctx, before, after)
