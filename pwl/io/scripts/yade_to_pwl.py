@@ -18,13 +18,17 @@ What it assumes and converts (see docs/interop.md):
   interactions (``kn``, ``ks``; their mean over the real interactions),
   ``mu`` from ``tangensOfFrictionAngle`` (sphere-sphere), ``mu_wall`` from
   the sphere-wall interactions (0 if there are none);
-* the pressure ``P0`` is the mean of the wall force per unit length on the
-  right and top walls (``O.forces.f(id)``, normal component divided by the
-  box side), i.e. a 2D force per length as pwl uses;
+* the pressure ``P0`` is given (``export_pwl(path, pressure=P0)``, the
+  servo's target) or else the mean of the contact force per unit length on
+  the right and top walls (the normal and shear forces of their
+  interactions, normal component divided by the box side; a force applied
+  to the wall by a servo is not counted), a 2D force per length as pwl uses;
 * overlap sign: Yade's ``penetrationDepth > 0`` is pwl's ``dn < 0``
   (``dn = -penetrationDepth``); the normal points from j to i as in pwl;
   every pair with a gap below 0.1 mean radii is written (open ones with
-  their gap).  The shear history (``shearForce``) is *not* imported: the
+  their gap); the file's ``meta`` counts Yade's closed interactions and
+  those that the overlap listing misses (0 in a consistent scene).  The
+  shear history (``shearForce``) is *not* imported: the
   file has ``dt = 0`` and must go through ``pwl equilibrate`` (which makes
   it frictionless-exact, like ``pwl prepare``) before ``pwl run``.
 
@@ -78,25 +82,67 @@ def _contacts(disks, box, cutoff):
     return out
 
 
-def export_pwl(path, O=None):
-    """Write the scene ``O`` (default: Yade's global ``O``) to ``path``."""
+def _wall_pressure(O, walls, lx, ly):
+    """Mean of the contact force per wall length on the right and top walls."""
+    def push(wall, axis):
+        total = 0.0
+        for i in O.interactions.withBody(wall.id):
+            if i.isReal:  # Yade's laws put -F on id1 and +F on id2
+                f = i.phys.normalForce + i.phys.shearForce
+                total += (-1.0 if i.id1 == wall.id else 1.0) * f[axis]
+        return total
+    return 0.5 * (push(walls["right"], 0) / ly + push(walls["top"], 1) / lx)
+
+
+def _real_pairs(O, index, wall_of):
+    """The closed contacts of the scene as pwl (i, j) pairs, j a disk index or a wall name."""
+    out = set()
+    for i in O.interactions:
+        if not i.isReal or i.phys.normalForce.norm() <= 0.0:
+            continue
+        a, b = i.id1, i.id2
+        if a in wall_of:
+            a, b = b, a
+        if a in wall_of:
+            continue
+        out.add((index[a], wall_of[b]) if b in wall_of else tuple(sorted((index[a], index[b]))))
+    return out
+
+
+def export_pwl(path, O=None, pressure=None, cutoff=0.1):
+    """Write the scene ``O`` (default: Yade's global ``O``) to ``path``.
+
+    ``pressure`` is the packing's ``P0`` (F/L); by default the mean of the
+    contact force per wall length on the right and top walls.  ``cutoff`` is
+    the potential-contact gap in mean radii.  Returns the document written.
+    """
     from yade import Omega, Sphere, Wall  # noqa: F401  (only inside Yade)
     O = O or Omega()
     walls = _walls(O, Wall)
     box = {"x_left": walls["left"].state.pos[0], "x_right": walls["right"].state.pos[0],
            "y_bottom": walls["bottom"].state.pos[1], "y_top": walls["top"].state.pos[1]}
-    disks = [{"x": b.state.pos[0], "y": b.state.pos[1], "r": b.shape.radius, "rattler": False}
-             for b in O.bodies if b is not None and isinstance(b.shape, Sphere)]
+    spheres = [b for b in O.bodies if b is not None and isinstance(b.shape, Sphere)]
+    disks = [{"x": b.state.pos[0], "y": b.state.pos[1], "r": b.shape.radius, "rattler": False} for b in spheres]
     lx, ly = box["x_right"] - box["x_left"], box["y_top"] - box["y_bottom"]
-    pressure = 0.5 * (abs(O.forces.f(walls["right"].id)[0]) / ly + abs(O.forces.f(walls["top"].id)[1]) / lx)
+    if pressure is None:
+        pressure = _wall_pressure(O, walls, lx, ly)
     rmean = sum(d["r"] for d in disks) / len(disks)
+    contacts = _contacts(disks, box, cutoff * rmean)
+    index = {b.id: k for k, b in enumerate(spheres)}
+    wall_of = {b.id: name for name, b in walls.items()}
+    closed = {(c["i"], c["j"]) for c in contacts if c["dn"] < 0}
+    real = _real_pairs(O, index, wall_of)
     doc = {"format": "pwl.packing", "version": 1, "pressure": pressure, "box": box,
-           "material": _material(O, Sphere, walls), "disks": disks,
-           "contacts": _contacts(disks, box, 0.1 * rmean),
-           "meta": {"generator": "pwl yade_to_pwl.py", "note": "dt not imported; run pwl equilibrate"}}
+           "material": _material(O, Sphere, walls), "disks": disks, "contacts": contacts,
+           "meta": {"generator": "pwl yade_to_pwl.py", "note": "dt not imported; run pwl equilibrate",
+                    "yade_ids": [b.id for b in spheres], "yade_closed": len(real),
+                    "yade_closed_not_overlapping": len(real - closed),
+                    "overlapping_not_yade_closed": len(closed - real)}}
     with open(path, "w") as fh:
         json.dump(doc, fh, indent=1)
-    print(f"yade_to_pwl: wrote {path}: {len(disks)} disks, P0 = {pressure:.6g}")
+    print(f"yade_to_pwl: wrote {path}: {len(disks)} disks, {len(contacts)} potential contacts "
+          f"({len(closed)} closed, Yade: {len(real)}), P0 = {pressure:.6g}")
+    return doc
 
 
 if __name__ == "__main__":
