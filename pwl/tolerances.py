@@ -30,7 +30,8 @@ __all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITA
            "SETTLE", "BISECTION_RTOL", "NEWTON_REGULARISATION", "POLISHABLE", "DIVERGED", "LBFGS_FTOL",
            "LBFGS_GTOL", "RATTLER_CLEARANCE", "RATTLER_GAP", "QUARTER_TOL", "ENERGY_BALANCE", "ENERGY_MATCH",
            "CYCLE_BALANCE", "ROW_MATCH", "RERUN_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL",
-           "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE", "REPLAY_CONSISTENCY"]
+           "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE", "REPLAY_CONSISTENCY", "COMPARE_WINDOW",
+           "COMPARE_TIME_SLACK"]
 
 
 @dataclass(frozen=True)
@@ -265,3 +266,13 @@ REPLAY_TIE = 1e-10
 #: The replay accepts consistency and admissibility margins down to minus
 #: this (relative to the rate scale of the replayed event).
 REPLAY_CONSISTENCY = 1e-9
+
+# comparison with a DEM run (pwl.analysis.compare)
+
+#: The stiffness after an extremum is the secant over this fraction of the
+#: protocol's peak-to-peak load, from the extremum on (and Ms "after" a
+#: reversal is read at the window's end).
+COMPARE_WINDOW = 0.05
+#: A DEM sample belongs to the run's time range, and to a cycle ``[k, k+1]``,
+#: within this fraction of the median sample spacing.
+COMPARE_TIME_SLACK = 0.5

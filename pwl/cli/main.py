@@ -544,9 +544,10 @@ def _add_report(sub) -> None:
 
 def _add_interop(sub) -> None:
     from pwl.cli.check import add_check_reference
+    from pwl.cli.compare import add_compare
     from pwl.cli.interop import add_equilibrate, add_export, add_import
     from pwl.cli.sweep import add_sweep
-    for add in (add_sweep, add_equilibrate, add_import, add_export, add_check_reference):
+    for add in (add_sweep, add_equilibrate, add_import, add_export, add_check_reference, add_compare):
         add(sub)
 
 
