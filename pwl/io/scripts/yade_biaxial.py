@@ -252,6 +252,9 @@ def mean_normal_force():
 
 
 def cyclic(a, w):
+    for e in O.engines:
+        if isinstance(e, NewtonIntegrator):
+            e.damping = a.damping  # (a loaded scene keeps its own)
     lx0, ly0 = box_lengths(w)
     t0 = O.time
     amp = a.amplitude * a.pressure
