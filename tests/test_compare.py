@@ -160,6 +160,18 @@ def test_cli_errors_name_the_option_or_the_file(rundir, tmp_path, capsys):
     assert "--period" in capsys.readouterr().err
 
 
+def test_a_strain_controlled_run_is_refused(rundir, tmp_path, capsys):
+    import shutil
+    other = tmp_path / "strain"
+    shutil.copytree(rundir, other)
+    meta = json.loads((other / "run.json").read_text())
+    meta["options"]["control"] = "strain"
+    (other / "run.json").write_text(json.dumps(meta))
+    _write(tmp_path / "d.csv", ["t", "dsig", "gamma"], [np.arange(5.0) / 4, np.zeros(5), np.zeros(5)])
+    assert main(["compare", str(other), str(tmp_path / "d.csv")]) == 2
+    assert "strain-controlled" in capsys.readouterr().err
+
+
 def test_read_dem_csv_refuses_bad_rows(tmp_path):
     (tmp_path / "a.csv").write_text("t,dsig,gamma\n0,0,0\n0.1,1,x\n0.2,0,0\n0.3,0,0\n")
     with pytest.raises(PwlInputError, match=r"a\.csv:3"):

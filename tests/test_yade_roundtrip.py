@@ -112,13 +112,13 @@ def test_pwl_follows_the_dem_within_a_few_percent(trip):
     res = json.loads((trip / "run" / "compare" / "compare.json").read_text())
     assert res["samples"]["compared"] == 101
     err = res["error"]
-    assert err["max_abs"] < 0.05         # of the peak-to-peak gamma
-    assert abs(err["in_phase"]) < 0.03
-    assert abs(err["lag"]) < 0.02
+    assert err["max_abs"] < 0.03         # of the peak-to-peak gamma
+    assert abs(err["in_phase"]) < 0.02
+    assert abs(err["lag"]) < 0.01
     assert len(res["reversals"]) == 2
     for r in res["reversals"]:
-        assert abs(r["k_rel_diff"]) < 0.2
+        assert abs(r["k_rel_diff"]) < 0.15
         assert abs(r["ms_dem_before"] - r["ms_exact_before"]) < 0.05
     (cycle,) = res["cycles"]
-    assert abs(cycle["area_rel_diff"]) < 0.5
+    assert abs(cycle["area_rel_diff"]) < 0.3
     assert (trip / "run" / "compare" / "compare.png").stat().st_size > 1000

@@ -519,6 +519,9 @@ def compare_run(rundir: str | os.PathLike, dem_csv: str | os.PathLike, outdir: s
         ``compare.json``, ``compare.png``, ``compare.svg``.
     """
     run = open_run(Path(rundir), require=("pieces.csv",))
+    if run.control != "stress":
+        raise PwlInputError(str(run.path), f"a {run.control}-controlled run: the DEM script loads by stress",
+                            "compare a stress-controlled run (pwl run without --control strain)")
     pieces = run.log("pieces").columns()
     path = ExactPath(pieces)
     dem = read_dem_csv(dem_csv, columns, period, dsig_scale, gamma_sign)
