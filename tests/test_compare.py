@@ -181,3 +181,11 @@ def test_read_dem_csv_refuses_bad_rows(tmp_path):
         read_dem_csv(tmp_path / "b.csv")
     assert parse_columns(None)["gamma"] == "gamma"
     assert parse_columns(" gamma = e ")["gamma"] == "e"
+
+
+def test_a_dem_that_does_not_move_gives_nan_stiffness_not_a_crash(rundir):
+    p, p0, t, dsig, g = _series(rundir, per_cycle=100)
+    res = compare(ExactPath(p), DemSeries(t=t, dsig=dsig, gamma=np.zeros_like(t), ms=None))
+    assert res["error"]["max_abs"] > 0.4  # the whole exact path is the error
+    assert all(math.isnan(r["k_dem"]) for r in res["reversals"])
+    assert all(math.isnan(c["area_rel_diff"]) or c["area_rel_diff"] == -1.0 for c in res["cycles"])

@@ -327,6 +327,11 @@ def _dem_at_load(dem: DemSeries, mask: np.ndarray, load: float, values: np.ndarr
     return float(np.interp(load, d[order], v[order]))
 
 
+def _ratio(a: float, b: float) -> float:
+    """``a / b``, nan where ``b`` is 0 or either is nan (a DEM that did not move)."""
+    return float(a) / float(b) if b != 0 and math.isfinite(a) and math.isfinite(b) else float("nan")
+
+
 def _piece_ms(path: ExactPath, k: int, load: float) -> float:
     """``Ms`` of the piece of segment ``k`` at ``load``."""
     xs, _, pieces = path._segment_points(k)
@@ -403,13 +408,13 @@ def compare(path: ExactPath, dem: DemSeries, cycle_areas: Mapping[int, float] | 
         g_dem_ext = float(np.interp(ext["t"], d.t, d.gamma))
         g_dem_w = _dem_at_load(d, on | (np.abs(d.t - ext["t"]) <= slack), target, d.gamma)
         row = {"t": ext["t"], "dsig": ext["dsig"], "k_exact_first": float(p["k"][path.first[k]]),
-               "k_exact": (target - ext["dsig"]) / (g_w - ext["gamma"]),
-               "k_dem": (target - ext["dsig"]) / (g_dem_w - g_dem_ext),
+               "k_exact": _ratio(target - ext["dsig"], g_w - ext["gamma"]),
+               "k_dem": _ratio(target - ext["dsig"], g_dem_w - g_dem_ext),
                "ms_exact_before": _piece_ms(path, k - 1, target), "ms_exact_after": _piece_ms(path, k, target)}
         if d.ms is not None:
             row["ms_dem_before"] = _nearest(d, seg == k - 1, target, d.ms)
             row["ms_dem_after"] = _nearest(d, on, target, d.ms)
-        row["k_rel_diff"] = row["k_dem"] / row["k_exact"] - 1.0
+        row["k_rel_diff"] = _ratio(row["k_dem"], row["k_exact"]) - 1.0
         reversals.append(row)
     cycles = []
     for c in range(int(math.floor(d.t[0] + slack)), int(math.floor(d.t[-1] + slack))):
@@ -418,7 +423,7 @@ def compare(path: ExactPath, dem: DemSeries, cycle_areas: Mapping[int, float] | 
             continue
         a_dem, a_grid = loop_area(d.dsig[m], d.gamma[m]), loop_area(d.dsig[m], g_exact[m])
         row = {"cycle": c, "area_dem": a_dem, "area_exact_at_samples": a_grid,
-               "area_rel_diff": a_dem / a_grid - 1.0 if a_grid else float("nan")}
+               "area_rel_diff": _ratio(a_dem, a_grid) - 1.0}
         if cycle_areas and c in cycle_areas:
             row["area_exact"] = float(cycle_areas[c])
         cycles.append(row)
