@@ -14,8 +14,8 @@ What it does (docs/interop.md, "Yade round trip"):
    fraction of 0.35 in a square box of four ``Wall`` bodies: left ``x = 0``
    and bottom ``y = 0`` fixed, right and top free along their normal
    (mass ``--wall-mass`` times the mean disk mass).  The walls are pushed
-   with ``P0 Ly`` and ``P0 Lx`` (``--pressure``), the contacts are
-   frictionless (the state ``pwl prepare`` makes), and the scene relaxes
+   with ``P0 Ly`` and ``P0 Lx`` (``--pressure``, kept in the saved scene),
+   the contacts are frictionless (the state ``pwl prepare`` makes), and the scene relaxes
    until Yade's ``unbalancedForce()`` is below ``--settle``.  Then every
    disk-disk contact gets the friction ``--mu`` (walls stay frictionless)
    with no tangential force yet, and the state is written as a pwl packing
@@ -88,7 +88,8 @@ def parse(argv):
     ap.add_argument("--disks", type=int, default=80)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--polydispersity", type=float, default=0.2)
-    ap.add_argument("--pressure", type=float, default=1e-3, help="P0 (F/L)")
+    ap.add_argument("--pressure", type=float, default=None,
+                    help="P0 (F/L); default 1e-3, or that of the scene given to --load")
     ap.add_argument("--kn", type=float, default=1.0)
     ap.add_argument("--kt-ratio", type=float, default=0.5)
     ap.add_argument("--mu", type=float, default=0.5)
@@ -307,8 +308,13 @@ def main(argv):
     a = parse(argv)
     if a.load:
         O.load(a.load)
-    else:
+        if a.pressure is None and "pwl_pressure" in O.tags.keys():
+            a.pressure = float(O.tags["pwl_pressure"])
+    if a.pressure is None:
+        a.pressure = 1e-3
+    if not a.load:
         build_sample(a)
+    O.tags["pwl_pressure"] = repr(a.pressure)
     w = walls()
     if not a.load:
         compact(a, w)
