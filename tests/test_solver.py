@@ -606,3 +606,30 @@ def test_the_first_branch_point_is_the_first_state_with_an_unloaded_disk(packing
         run(packing50, proto, outdir=tmp_path / "r", progress=interrupt,
             options=RunOptions(checkpoint_every=1))
     assert resume(tmp_path / "r").summary["first_branch_point"] == whole
+
+
+def test_a_relaxation_ending_in_a_singular_structure_is_a_solver_error(monkeypatch):
+    """A relaxation whose end statuses have a singular all-stick stiffness stops the run as a solver
+    error naming the event, not as "the sample failed" (the tangent stiffness of the path was positive)."""
+    import pwl.path.solver as solver
+    from pwl.errors import SolverError
+
+    from _packings import prepared
+    packing = prepared(25, seed=7)
+    real_relax, real_refresh, relaxed = solver.relax, solver.Context.refresh, []
+
+    def relax(*args):
+        jump = real_relax(*args)
+        relaxed.append(jump is not None)
+        return jump
+
+    def refresh(ctx, state):
+        if relaxed:
+            raise np.linalg.LinAlgError("forced by the test")
+        real_refresh(ctx, state)
+
+    monkeypatch.setattr(solver, "relax", relax)
+    monkeypatch.setattr(solver.Context, "refresh", refresh)
+    with pytest.raises(SolverError, match=r"event \d+: the relaxation .* singular \(forced by the test\)"):
+        run(packing, sine(0.2 * packing.pressure, 2))
+    assert relaxed == [True]

@@ -574,7 +574,14 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
                     work=s.work + jump.work, dissipated=s.dissipated + jump.released)
         rows.append(row)
         rows += _jump_rows(ctx, old, s, jump)
-        ctx.refresh(s)
+        try:
+            ctx.refresh(s)
+        except np.linalg.LinAlgError as exc:
+            # a floppy all-stick structure at the relaxation's end: statuses the relaxation chose,
+            # not a stiffness of the path (that of the last piece is in the row above)
+            raise SolverError(f"event {old.n_events}: the relaxation at dsig={old.dsig!r} reached statuses "
+                              f"whose all-stick stiffness is singular ({exc}); the state is not written (a "
+                              "solver error, not a property of the sample)") from None
         zero = Rates(v=np.zeros(m.dofs.n_dof), vn=np.zeros(m.n_contacts), vt=np.zeros(m.n_contacts),
                      ddt=np.zeros(m.n_contacts), direction=direction)
         f = forces(m, s.u, s.dt, s.status, zero)
