@@ -240,3 +240,14 @@ def test_prepare_refuses_a_size_beyond_the_machine_memory(tmp_path, capsys, monk
     assert main(["prepare", "--disks", "30", "--seed", "1", "-o", str(tmp_path / "p.json")]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert err and err[0].startswith("prepare: 30 disks") and "estimated peak memory" in err[0], err
+
+
+def test_prepare_refuses_to_replace_a_file_without_force(tmp_path, capsys, monkeypatch):
+    """An existing packing file is not overwritten unless --force is given (no lost data)."""
+    out = tmp_path / "p.json"
+    out.write_text("precious")
+    line = _one_line_error(capsys, ["prepare", "--disks", "5", "-q", "-o", str(out)])
+    assert "--output" in line and "exists" in line and "--force" in line
+    assert out.read_text() == "precious"
+    assert main(["prepare", "--disks", "12", "--seed", "2", "-q", "--force", "-o", str(out)]) == 0
+    assert out.read_text().startswith("{")

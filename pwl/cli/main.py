@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -63,6 +64,9 @@ def _cmd_prepare(args) -> int:
     from pwl.progress import Progress
 
     _check_writable(args.output, "--output")
+    if os.path.exists(args.output) and not args.force:
+        raise PwlInputError("--output", f"{args.output!r} exists", "choose another file, or pass --force to "
+                            "replace it")
     if not args.kt_ratio >= 0:  # kt = kt_ratio * kn: checked here, in the user's units
         raise PwlInputError("--kt-ratio", f"must be >= 0, got {args.kt_ratio!r}", "Kt/Kn, e.g. --kt-ratio 0.5")
     bar = Progress("prepare", enabled=not args.quiet)
@@ -114,6 +118,7 @@ def _add_prepare(sub) -> None:
     p.add_argument("--gap-cutoff", type=_finite_float, default=0.1,
                    help="list open pairs with gap below this many mean radii (default 0.1)")
     p.add_argument("-o", "--output", default="packing.json", help="output file (default packing.json)")
+    p.add_argument("--force", action="store_true", help="replace the output file if it exists")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=_cmd_prepare)
 
