@@ -30,7 +30,8 @@ __all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITA
            "SETTLE", "BISECTION_RTOL", "NEWTON_REGULARISATION", "POLISHABLE", "DIVERGED", "LBFGS_FTOL",
            "LBFGS_GTOL", "RATTLER_CLEARANCE", "RATTLER_GAP", "QUARTER_TOL", "ENERGY_BALANCE", "ENERGY_MATCH",
            "CYCLE_BALANCE", "ROW_MATCH", "RERUN_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL",
-           "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE", "REPLAY_CONSISTENCY"]
+           "KINK_MARGIN", "KINK_FLOOR", "REPLAY_TIE", "REPLAY_CONSISTENCY",
+           "LIMIT_LOAD", "LIMIT_STATE"]
 
 
 @dataclass(frozen=True)
@@ -265,3 +266,23 @@ REPLAY_TIE = 1e-10
 #: The replay accepts consistency and admissibility margins down to minus
 #: this (relative to the rate scale of the replayed event).
 REPLAY_CONSISTENCY = 1e-9
+
+# limit cycles (pwl.path.cycles, pwl.path.limit)
+
+#: A cycle repeats the previous one only if the loads of its events (same
+#: contacts, kinds and order) agree within this, relative to the protocol's
+#: load amplitude (largest ``|load|`` of its turning points).  On the
+#: 400-disk packing of docs/cycles.md, the cycles of its limit agree within
+#: 4e-12 of the amplitude; the near-periodic plateau before it has runs of
+#: two or three cycles with the same event sequence whose loads differ by
+#: 3.9e-10 to 1.1e-9 (contacts at zero force open near a turning point, where
+#: a state difference of 1e-13 of a radius moves the load of the event by that).
+LIMIT_LOAD = 1e-10
+#: Two start-of-cycle states are one (no drift), and two increments of the
+#: state per cycle are one (a constant drift), when no translation, rotation
+#: (arc length ``r theta``), wall displacement or tangential spring differs by
+#: more than this times the mean radius.  Repeated cycles of a 400-disk
+#: packing converge to within 4e-16 of a radius; the state of a cycle that
+#: still changes (a converging plateau) moves by more, and is told apart by
+#: its event sequence (:mod:`pwl.path.limit`), not by this alone.
+LIMIT_STATE = 1e-11

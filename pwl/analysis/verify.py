@@ -528,7 +528,7 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     if cy is None:
         return True, "no cycles.csv (a run written before per-cycle rows existed): not checked"
     m, ev, pc = run.model, run.events, run.pieces
-    p = _header(cy, CYCLE_COLUMNS) + _rows(cy, lambda r, c: c not in _DISTANCE or r > 0, (), "cycle")
+    p = _header(cy, CYCLE_COLUMNS) + _rows(cy, _cycle_required(cy), _CYCLE_TEXT, "cycle")
     if p:
         return _result(p, "")
     # the rows the checkpoint covers (a killed run may have written more, ahead of the other logs)
@@ -557,11 +557,74 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
                 lambda r: f"cycles.csv row {r}: dgamma = {cy.text('dgamma')[r]} is not gamma1 - gamma0")
     checked, more = _cycle_boundaries(run, col, e_init, tol)
     p += more
-    return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
-                      f"cycle, chained boundaries; {checked} boundaries against pieces.csv")
+    p += _cycle_sequences(cy, ev, n, run.protocol)
+    return _result(p, f"{len(cy)} cycles: event counts, released energy and event sequences of events.csv, "
+                      f"energy balance per cycle, chained boundaries; {checked} boundaries against pieces.csv")
 
 
-_DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus")  # empty on cycle 0 (no previous cycle start)
+_DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus", "dwall", "same_events")  # empty on cycle 0
+_CYCLE_TEXT = ("rot_disks", "signature")
+
+
+def _cycle_required(cy: Log):
+    """Which cycles.csv fields may be empty: the distances on cycle 0, ``dinc`` on 0 and 1, ``rot_disks``,
+    and ``dload`` where the event sequence differs from the previous cycle's."""
+    same = cy.text("same_events") if "same_events" in cy.header else []
+
+    def required(r: int, c: str) -> bool:
+        if c == "rot_disks":
+            return False
+        if c == "dinc":
+            return r > 1
+        if c == "dload":
+            return r > 0 and r < len(same) and same[r] == "1"
+        return c not in _DISTANCE or r > 0
+    return required
+
+
+def _cycle_sequences(cy: Log, ev: Log, n: int, protocol) -> list[str]:
+    """``signature``, ``same_events`` and ``dload`` of the first ``n`` cycles against events.csv (rows by ``t``).
+
+    Parameters
+    ----------
+    cy, ev : Log
+        cycles.csv and events.csv.
+    n : int
+        The rows of cycles.csv to check.
+    protocol : Protocol
+        The run's protocol (its load amplitude scales ``dload``).
+
+    Returns
+    -------
+    list of str
+        The first problem (and how many more), or nothing.
+    """
+    from pwl.path.limit import compare_loads, signature
+
+    t, number, load = ev.num("t"), ev.text("event"), ev.num("load")
+    kind, contact, status = ev.text("kind"), ev.text("contact"), ev.text("status")
+    amplitude = max(abs(float(x)) for x in protocol.points) or 1.0
+    cyc = np.floor(t)
+    p: list[str] = []
+    prev: tuple[list, list] | None = None
+    for r in range(n):
+        rows = np.flatnonzero(cyc == r)
+        keys = [(int(contact[i]) if contact[i] != "" else -1, kind[i], status[i],
+                 j == 0 or number[i] != number[rows[j - 1]]) for j, i in enumerate(rows)]
+        loads = [float(load[i]) for i in rows]
+        if cy.text("signature")[r] != signature(keys):
+            p.append(f"cycles.csv row {r}: signature = {cy.text('signature')[r]}, the event rows of events.csv in "
+                     f"t in [{r}, {r + 1}) give {signature(keys)}")
+        elif prev is not None:
+            same, dload = compare_loads(keys, loads, *prev, amplitude)
+            logged = cy.num("dload")[r]
+            if cy.text("same_events")[r] != str(int(same)):
+                p.append(f"cycles.csv row {r}: same_events = {cy.text('same_events')[r]}, events.csv gives "
+                         f"{int(same)}")
+            elif dload is not None and not abs(logged - dload) <= ROW_MATCH * max(abs(dload), SCALE_FLOOR):
+                p.append(f"cycles.csv row {r}: dload = {cy.text('dload')[r]}, events.csv gives {dload!r}")
+        prev = (keys, loads)
+    return p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
 
 
 def _cycle_counts(cy: Log, ev: Log, n: int) -> list[str]:
@@ -694,10 +757,11 @@ def _check_recomputed(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     """
     from pwl.errors import SolverError
     from pwl.path.runner import run as rerun
+    from pwl.path.runner import run_until
 
     packing, protocol, options = open_run(run.rundir).setup()
     try:
-        again = rerun(packing, protocol, options=options)
+        again = rerun(packing, protocol, options=options, until_settled=run_until(run.rundir))
         events, pieces = again.events, again.pieces
     except SolverError as exc:
         return True, f"not compared: the rerun stops with a solver error ({exc})"

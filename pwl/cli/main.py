@@ -216,7 +216,7 @@ def _run_note(bar):
     return lambda text: bar.update(text, force=True)
 
 
-def _print_run_summary(outdir, summary) -> None:
+def _print_run_summary(outdir, summary, to_strain: float | None = None) -> None:
     c = summary["counts"]
     # an event is one load at which statuses change; each contact that changes there is a row of its own
     changes = sum(c.get(k, 0) for k in ("stick_to_slip", "slip_to_stick", "slip_reversal", "open", "close"))
@@ -230,6 +230,26 @@ def _print_run_summary(outdir, summary) -> None:
           f"{summary['seconds']:.2f} s")
     if summary.get("failure"):
         print(f"the run ended early: {summary['failure']}")
+    limit = summary.get("limit")
+    if limit:
+        stopped = " (stopped: it has held for --hold cycles)" if summary.get("stopped") == "settled" else ""
+        print(f"verdict: {limit['evidence']}{stopped}")
+        if to_strain is not None:
+            print(_to_strain_line(limit, to_strain))
+
+
+def _to_strain_line(limit, target: float) -> str:
+    """The ``--to-strain`` line of a run's verdict (summary.json's ``limit``)."""
+    from pwl.path.limit import Verdict, cycles_to_strain
+    v = Verdict(limit["verdict"], limit["since"], limit["held"], limit["cycles"], limit["hold"],
+                increment=limit.get("increment") or {})
+    gamma = limit.get("gamma")
+    n = None if gamma is None else cycles_to_strain(v, float(gamma), target)
+    if n is None:
+        return (f"--to-strain {target:g}: no extrapolation (the verdict is {v.verdict}"
+                + (", its walls do not advance toward that strain)" if v.verdict == "ratcheting" else ")"))
+    return (f"--to-strain {target:g}: {n} more cycles at dgamma = {v.increment['dgamma']:.4g} per cycle "
+            f"(from gamma = {float(gamma):.6g}; this holds while the increment stays constant)")
 
 
 #: Defaults of ``pwl run``'s protocol and solver options.  The parser leaves them None, so
@@ -246,7 +266,8 @@ def _check_resume_alone(args) -> None:
     """Refuse the options a resume would ignore: it continues with the run directory's own."""
     given = [("PACKING", args.packing), ("--output", args.output), ("--amplitude", args.amplitude),
              ("--cycles", args.cycles), ("--control", args.control), ("--points", args.points),
-             ("--linear-algebra", args.linear_algebra)]
+             ("--linear-algebra", args.linear_algebra), ("--until", args.until),
+             ("--max-cycles", args.max_cycles), ("--hold", args.hold)]
     shown = [f"{name} {value:g}" if isinstance(value, float) else f"{name} {value!r}"
              for name, value in given if value is not None]
     if shown:
@@ -275,6 +296,7 @@ def _cmd_run(args) -> int:
             raise PwlInputError("PACKING", "missing", "give a packing file, or --resume RUNDIR")
         if args.output is None:
             raise PwlInputError("--output", "missing", "give a run directory with -o RUNDIR")
+        until = _check_until(args)
         check_outdir(args.output, "--output", f"pwl run --resume {args.output}")
         from pwl.io import load_packing
         packing = load_packing(args.packing)
@@ -284,11 +306,37 @@ def _cmd_run(args) -> int:
         bar = Progress("run", enabled=not args.quiet)
         result = run(packing, proto, outdir=args.output, options=options,
                      progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
-                     note=_run_note(bar))
+                     note=_run_note(bar), until_settled=until)
         outdir = args.output
     bar.close()
-    _print_run_summary(outdir, result.summary)
+    _print_run_summary(outdir, result.summary, args.to_strain)
     return EXIT_OF_FAILURE.get(result.summary.get("failure_kind", ""), EXIT_OK)
+
+
+#: ``pwl run --until settled``'s protocol length when ``--max-cycles`` is not given.
+MAX_CYCLES = 200
+
+
+def _check_until(args) -> int | None:
+    """The ``until_settled`` hold of ``--until``/``--max-cycles``/``--hold``; refuse options that do not go together.
+
+    ``--until settled`` runs the sine of ``--amplitude`` for at most
+    ``--max-cycles`` cycles (:data:`MAX_CYCLES`), so ``--cycles`` and
+    ``--points`` do not go with it, and ``--max-cycles`` and ``--hold`` need it.
+    """
+    from pwl.path.limit import HOLD
+    if args.until is None:
+        for name, value in (("--max-cycles", args.max_cycles), ("--hold", args.hold)):
+            if value is not None:
+                raise PwlInputError(name, f"{value} is only used with --until settled",
+                                    f"add --until settled, or drop {name}")
+        return None
+    for name, value in (("--cycles", args.cycles), ("--points", args.points)):
+        if value is not None:
+            raise PwlInputError(name, "does not go with --until settled, which runs the sine of --amplitude for at "
+                                "most --max-cycles cycles", f"drop {name}; give the limit as --max-cycles N")
+    args.cycles = float(args.max_cycles if args.max_cycles is not None else MAX_CYCLES)
+    return int(args.hold if args.hold is not None else HOLD)
 
 
 def _parse_points(text: str, unit_name: str) -> list[float]:
@@ -365,6 +413,17 @@ def _add_run(sub) -> None:
                                     "(units of P0, or strains under --control strain)")
     p.add_argument("--linear-algebra", choices=("woodbury", "refactor"), default=None,
                    help="low-rank updates (default) or refactor at every change (reference)")
+    p.add_argument("--until", choices=("settled",), default=None,
+                   help="settled: stop once the cycles have repeated themselves (elastic shakedown, alternating "
+                        "plasticity or ratcheting, docs/cycles.md) for --hold cycles, or at --max-cycles")
+    p.add_argument("--max-cycles", type=_positive_int, default=None,
+                   help=f"with --until settled: the most cycles to run (default {MAX_CYCLES})")
+    p.add_argument("--hold", type=_positive_int, default=None,
+                   help="with --until settled: how many cycles in a row must repeat the one before them "
+                        "(default 3)")
+    p.add_argument("--to-strain", type=_finite_float, default=None, metavar="GAMMA",
+                   help="for a ratcheting run, print how many more cycles its increment per cycle takes to "
+                        "reach the strain GAMMA")
     p.add_argument("-o", "--output", help="run directory to create (new or empty)")
     p.add_argument("--resume", metavar="RUNDIR",
                    help="continue a killed run from its checkpoint (with its own packing, protocol and options)")

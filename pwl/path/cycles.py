@@ -26,29 +26,44 @@ event logged there: the events at ``t = k`` belong to cycle ``k``.  Event
 rows are counted in the cycle of their ``t`` (rows logged after the current
 cycle started, in it at least); a boundary that a jump passed between two
 pieces is taken at the start of the piece after the jump.
+
+Each row also compares the cycle with the one before it, for
+:mod:`pwl.path.limit`: its event sequence (the rows' :func:`~pwl.path.limit.event_key`
+in log order, ``signature``) against the previous cycle's (``same_events``,
+and ``dload``, how far apart the loads of the matched events are), and the
+increment of the state between the two cycles' starts against the increment
+before it (``dinc``).  The tracker keeps the event sequences of the current
+and the previous cycle and the starts of the current and the previous
+cycle, no more.
 """
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from pwl.io.runlog import CYCLE_KINDS
+from pwl.path.limit import compare_loads, event_key, signature
 from pwl.path.observables import elastic_energy, gamma, piece_dissipation, piece_work
 from pwl.path.rates import Rates
 from pwl.path.solver import Row, State
 from pwl.system.contacts import OPEN
 from pwl.system.model import Model
 from pwl.system.protocol import Protocol
+from pwl.tolerances import LIMIT_STATE
 
-__all__ = ["CycleTracker", "Boundary", "state_distance", "CYCLE_ARRAYS"]
+__all__ = ["CycleTracker", "Boundary", "state_distance", "increment_distance", "CYCLE_ARRAYS", "ROT_DISKS"]
 
 #: The arrays a checkpoint's ``.npz`` holds for the tracker: the state at the
-#: start of the current cycle.
-CYCLE_ARRAYS = ("cycle_u", "cycle_dt", "cycle_status")
+#: start of the current cycle, and the ``u`` and ``Dt`` at the start of the
+#: previous one (empty in cycle 0).
+CYCLE_ARRAYS = ("cycle_u", "cycle_dt", "cycle_status", "cycle_prev_u", "cycle_prev_dt")
+
+#: At most this many disks are named in a row's ``rot_disks``.
+ROT_DISKS = 8
 
 #: The scalar values of a :class:`Boundary`, in the order a checkpoint stores them.
 _VALUES = ("t", "work", "dissipated", "elastic", "gamma", "dsig", "dlx", "dly")
@@ -116,6 +131,42 @@ def state_distance(model: Model, a: Boundary, b: Boundary) -> tuple[float, float
     return trans, rot, ddt, int(np.count_nonzero(a.status != b.status))
 
 
+def increment_distance(model: Model, prev: Boundary, a: Boundary, b: Boundary) -> tuple[float, float, str]:
+    """How the increment of the state from ``a`` to ``b`` compares with that from ``prev`` to ``a``.
+
+    Parameters
+    ----------
+    model : Model
+    prev, a, b : Boundary
+        Three consecutive cycle starts.
+
+    Returns
+    -------
+    dwall : float
+        ``max(|dlx_b - dlx_a|, |dly_b - dly_a|)`` over the mean radius: the walls' drift.
+    dinc : float
+        ``max |(x_b - x_a) - (x_a - x_prev)|`` over every dof (translations,
+        rotations ``r theta``, walls) and every tangential spring, over the mean radius.
+    rot_disks : str
+        The non-rattler disks whose rotation ``|r theta_b - r theta_a|`` exceeds
+        :data:`~pwl.tolerances.LIMIT_STATE` of the mean radius, largest first,
+        separated by ``;`` (at most :data:`ROT_DISKS`).
+    """
+    r = model.length_scale
+    dwall = max(abs(b.dlx - a.dlx), abs(b.dly - a.dly)) / r
+    dinc = max(float(np.abs((b.u - a.u) - (a.u - prev.u)).max(initial=0.0)),
+               float(np.abs((b.dt - a.dt) - (a.dt - prev.dt)).max(initial=0.0))) / r
+    return dwall, dinc, rotating_disks(model, a, b)
+
+
+def rotating_disks(model: Model, a: Boundary, b: Boundary) -> str:
+    """The disks whose rotation from ``a`` to ``b`` exceeds ``LIMIT_STATE`` radii, as ``rot_disks`` lists them."""
+    disks = np.flatnonzero(model.dofs.disk_dof >= 0)
+    rot = np.abs(b.u[model.dofs.disk_dof[disks] + 2] - a.u[model.dofs.disk_dof[disks] + 2]) / model.length_scale
+    order = np.argsort(-rot, kind="stable")
+    return ";".join(str(int(disks[i])) for i in order[:ROT_DISKS] if rot[i] > LIMIT_STATE)
+
+
 class CycleTracker:
     """Running per-cycle sums of a run; writes one row per completed cycle.
 
@@ -137,7 +188,11 @@ class CycleTracker:
         self.area = 0.0
         self.last = (self.start.gamma, self.start.dsig)  # the last (gamma, dsig) point of the path
         self.ms_max = 0.0
-        self.distance: list[float] | None = None  # to the previous cycle's start (none for cycle 0)
+        #: du_trans, du_rot, ddt, dstatus, dwall, dinc, rot_disks of the current start (none for cycle 0)
+        self.distance: list[Any] | None = None
+        self.prev_start: Boundary | None = None  # the start of the previous cycle
+        self.previous: tuple[list[list[Any]], list[float]] | None = None  # its event keys and loads
+        self.amplitude = max(abs(float(p)) for p in protocol.points) or 1.0
         #: event counts per cycle index (a jump can log rows past a boundary before its cycle starts)
         self.counts: dict[int, dict[str, Any]] = {}
 
@@ -215,10 +270,14 @@ class CycleTracker:
         """Take event rows: counted in the cycle of their ``t``."""
         for r in rows:
             c = self.counts.setdefault(max(math.floor(r["t"]), self.cycle), {"n_events": 0, "last_event": -1,
-                                                                             "released": 0.0})
-            if r["event"] != c["last_event"]:
+                                                                             "released": 0.0, "keys": [],
+                                                                             "loads": []})
+            first = r["event"] != c["last_event"]
+            if first:
                 c["n_events"] += 1
                 c["last_event"] = r["event"]
+            c["keys"].append(list(event_key(r, first)))
+            c["loads"].append(float(r["load"]))
             if r["kind"] in CYCLE_KINDS:
                 c[r["kind"]] = c.get(r["kind"], 0) + 1
             if r["kind"] in ("instability", "rebalance"):
@@ -228,6 +287,7 @@ class CycleTracker:
         """Write the row of the current cycle, which ends at ``b``; start the next one there."""
         a, c = self.start, self.counts.pop(self.cycle, {"released": 0.0})
         released = float(c.get("released", 0.0))
+        keys, loads = c.get("keys", []), c.get("loads", [])
         self._to((a.gamma, a.dsig))  # close the loop
         row: Row = {"cycle": self.cycle, "t0": a.t, "t1": b.t, "n_events": c.get("n_events", 0),
                     **{f"n_{k}": c.get(k, 0) for k in CYCLE_KINDS},
@@ -237,11 +297,23 @@ class CycleTracker:
                     "released": released, "delastic": b.elastic - a.elastic, "loop_area": self.area,
                     "ms_max": self.ms_max}
         if self.distance is not None:
-            row.update(zip(("du_trans", "du_rot", "ddt", "dstatus"), self.distance))
+            row.update(zip(("du_trans", "du_rot", "ddt", "dstatus", "dwall", "dinc", "rot_disks"), self.distance))
+        row.setdefault("rot_disks", "")
+        if self.previous is not None:
+            same, dload = compare_loads(keys, loads, *self.previous, self.amplitude)
+            row.update({"same_events": int(same), "dload": "" if dload is None else dload})
+        row["signature"] = signature(keys)
         self.write(row)
         trans, rot, ddt, dst = state_distance(self.model, a, b)
-        self.distance = [trans, rot, ddt, dst]
+        dinc: float | str = ""  # no increment before the first one
+        if self.prev_start is None:
+            dwall = max(abs(b.dlx - a.dlx), abs(b.dly - a.dly)) / self.model.length_scale
+            disks = rotating_disks(self.model, a, b)
+        else:
+            dwall, dinc, disks = increment_distance(self.model, self.prev_start, a, b)
+        self.distance = [trans, rot, ddt, dst, dwall, dinc, disks]
         self.cycle += 1
+        self.prev_start, self.previous = a, (keys, loads)
         self.start, self.area, self.last = b, 0.0, (b.gamma, b.dsig)
 
     # ------------------------------------------------------------------
@@ -250,11 +322,14 @@ class CycleTracker:
 
     def saved(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """What a checkpoint stores of the tracker: ``(arrays, scalars)`` (JSON-ready scalars)."""
-        s = self.start
-        arrays = dict(zip(CYCLE_ARRAYS, (s.u, s.dt, s.status)))
+        s, p = self.start, self.prev_start
+        empty = np.zeros(0)
+        arrays = dict(zip(CYCLE_ARRAYS, (s.u, s.dt, s.status, empty if p is None else p.u,
+                                         empty if p is None else p.dt)))
         scalars = {"cycle": self.cycle, "start": [getattr(s, k) for k in _VALUES], "area": self.area,
                    "last": list(self.last), "ms_max": self.ms_max, "distance": self.distance,
-                   "counts": {str(k): v for k, v in self.counts.items()}}
+                   "counts": {str(k): v for k, v in self.counts.items()},
+                   "previous": None if self.previous is None else list(self.previous)}
         return arrays, scalars
 
     @classmethod
@@ -276,13 +351,18 @@ class CycleTracker:
         CycleTracker
         """
         t = cls(model, protocol, write, state)
-        u, dt, status = (np.asarray(arrays[k]) for k in CYCLE_ARRAYS)
+        u, dt, status, pu, pdt = (np.asarray(arrays[k]) for k in CYCLE_ARRAYS)
         values = dict(zip(_VALUES, (float(x) for x in scalars["start"])))
         t.start = Boundary(**values, u=u, dt=dt, status=status)
+        if pu.size:  # only u and dt of the previous start are used (increment_distance)
+            t.prev_start = replace(t.start, u=pu, dt=pdt)
+        p = scalars["previous"]
+        t.previous = None if p is None else ([list(k) for k in p[0]], [float(x) for x in p[1]])
         t.cycle, t.area, t.ms_max = int(scalars["cycle"]), float(scalars["area"]), float(scalars["ms_max"])
         g, sg = (float(x) for x in scalars["last"])
         t.last = (g, sg)
         d = scalars["distance"]
-        t.distance = None if d is None else [float(d[0]), float(d[1]), float(d[2]), int(d[3])]
+        t.distance = None if d is None else [float(d[0]), float(d[1]), float(d[2]), int(d[3]), float(d[4]),
+                                             "" if d[5] == "" else float(d[5]), str(d[6])]
         t.counts = {int(k): dict(v) for k, v in scalars["counts"].items()}
         return t

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import platform
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +32,7 @@ from pwl.io.runlog import (
     write_json,
 )
 from pwl.path.cycles import CycleTracker
+from pwl.path.limit import LimitWatch, Verdict
 from pwl.path.observables import elastic_energy
 from pwl.path.rates import Rates
 from pwl.path.solver import Context, Row, RunOptions, State, initial_state, solve
@@ -41,7 +42,8 @@ from pwl.system.protocol import PACKING_LOAD, Protocol
 from pwl.tolerances import Tolerances
 from pwl.version import __version__
 
-__all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup", "check_outdir", "initial_residual"]
+__all__ = ["run", "resume", "RunResult", "state_at_event", "run_setup", "run_until", "check_outdir",
+           "initial_residual", "verdict_dict"]
 
 #: A run directory's path, as :func:`run` and :func:`resume` take it.
 PathLike = str | os.PathLike[str]
@@ -65,6 +67,10 @@ class RunResult:
     cycles : list of dict
         The rows of cycles.csv (one per completed protocol cycle,
         :mod:`pwl.path.cycles`) this call wrote, kept as ``events`` are.
+    verdict : Verdict or None
+        How the run ends, cycle by cycle (:mod:`pwl.path.limit`), over all its
+        cycles (a resumed run's earlier ones included); None for a resumed
+        run whose checkpoint has no cycles.csv.
     """
 
     events: list[Row]
@@ -72,6 +78,7 @@ class RunResult:
     summary: dict[str, Any]
     state: State
     cycles: list[Row] = field(default_factory=list)
+    verdict: Verdict | None = None
 
 
 class _MemorySink:
@@ -82,9 +89,12 @@ class _MemorySink:
         self.piece_rows: list[Row] = []
         self.cycle_rows: list[Row] = []
         self.tracker: CycleTracker | None = None
+        self.watch: LimitWatch | None = None  # the verdict, fed every cycle row
 
     def cycle(self, row: Row) -> None:
         self.cycle_rows.append(row)
+        if self.watch is not None:
+            self.watch.feed(row)
 
     def piece(self, row: Row, start: State, end: State, rates: Rates) -> None:
         row["index"] = len(self.piece_rows)
@@ -127,6 +137,8 @@ class _DirSink(_MemorySink):
             self.cycle_rows.append(row)
         if self.cy is not None:
             self.cy.write(row)
+        if self.watch is not None:
+            self.watch.feed(row)
 
     def piece(self, row: Row, start: State, end: State, rates: Rates) -> None:
         row["index"] = self.pc.rows
@@ -230,7 +242,7 @@ def check_outdir(outdir: PathLike, field: str = "outdir", resume_with: str = "pw
 
 def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None, options: RunOptions | None = None,
         progress: Callable[[State], object] | None = None, keep_rows: bool = True,
-        note: Callable[[str], object] | None = None) -> RunResult:
+        note: Callable[[str], object] | None = None, until_settled: int | None = None) -> RunResult:
     """Follow the exact quasi-static path of a packing along a protocol.
 
     Parameters
@@ -253,6 +265,12 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
         relaxation of an instability (an event of a large packing can spend
         minutes in its consistency searches and relaxations, Known
         limitations of the README), so a progress display can say so.
+    until_settled : int, optional
+        Stop once the verdict of :mod:`pwl.path.limit` has held for this many
+        cycles (its ``hold``): after the event that ends the piece in which
+        the last of them completes; the run is then finished, its summary's
+        ``stopped`` is ``"settled"``.  None runs the whole protocol.  Recorded
+        in run.json (``until``), so a resume and ``pwl verify`` stop alike.
 
     Returns
     -------
@@ -262,11 +280,16 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     ------
     PwlInputError
         A packing or protocol of the wrong type, a protocol that does not
-        start at the packing's load 0, an unusable ``outdir``, or a packing
-        not in equilibrium (:func:`initial_residual`).
+        start at the packing's load 0, an unusable ``outdir``, a packing
+        not in equilibrium (:func:`initial_residual`), or an ``until_settled``
+        below 1.
     """
     options = options or RunOptions()
     _validate(packing, protocol, options)
+    if until_settled is not None and (isinstance(until_settled, bool) or not isinstance(until_settled, int)
+                                      or until_settled < 1):
+        raise PwlInputError("until_settled", f"must be a whole number of cycles >= 1, got {until_settled!r}",
+                            "e.g. 3 (the default hold of pwl.path.limit)")
     if outdir is not None:
         check_outdir(outdir)
     model = build_model(packing, options.control)
@@ -279,12 +302,29 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
         write_json(outdir / "run.json", {"format": "pwl.run", "version": 1, "pwl": __version__,
                                          "protocol": protocol.to_dict(),
                                          "options": _options_dict(options),
+                                         "until": _until_dict(until_settled),
                                          "packing": packing_to_dict(packing)})
         sink = _DirSink(outdir, keep=keep_rows)
     state = initial_state(model, protocol)
     sink.tracker = CycleTracker(model, protocol, sink.cycle, state)
+    sink.watch = LimitWatch(until_settled or LimitWatch().hold)
     sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": "", "failure_kind": ""})
-    return _finish(model, protocol, options, sink, state, progress, outdir, {}, note)
+    return _finish(model, protocol, options, sink, state, progress, outdir, {}, note, until_settled)
+
+
+def _until_dict(until_settled: int | None) -> dict[str, Any] | None:
+    return None if until_settled is None else {"rule": "settled", "hold": int(until_settled)}
+
+
+def run_until(outdir: PathLike) -> int | None:
+    """The ``until_settled`` a run directory's run.json records (None: the whole protocol)."""
+    until = read_json(Path(outdir) / "run.json").get("until")
+    if until is None:
+        return None
+    try:
+        return int(until["hold"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _damaged(outdir, exc) from None
 
 
 def initial_residual(model: Model) -> float:
@@ -367,8 +407,10 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
     except (KeyError, TypeError, ValueError, OSError) as exc:
         raise _damaged(outdir, exc) from None
     model = build_model(packing, options.control)
+    until = run_until(outdir)
     records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
-    cycles = "cycles" in sc  # a checkpoint written before cycles.csv existed has none
+    # a checkpoint written before cycles.csv (or its comparison with the previous cycle) existed goes on without it
+    cycles = "cycles" in sc and isinstance(sc["cycles"], dict) and "previous" in sc["cycles"]
     if records is not None:
         _check_logs(outdir, sc)
     try:
@@ -379,10 +421,16 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
         raise _damaged(outdir, exc) from None
     sink = _DirSink(outdir, rows=(sc["n_events_rows"], sc["n_piece_rows"], n_cycle_rows), keep=keep_rows,
                     records=records)
-    if tracker is not None:
+    if tracker is not None and n_cycle_rows is not None:
         tracker.write = sink.cycle
         sink.tracker = tracker
-    return _finish(model, protocol, options, sink, state, progress, outdir, sc, note)
+        from pwl.io.runlog import read_csv
+        watch = LimitWatch(until or LimitWatch().hold)
+        columns = read_csv(outdir / "cycles.csv")
+        for r in range(n_cycle_rows):  # the rows the checkpoint covers (checked above)
+            watch.feed({c: v[r] for c, v in columns.items()})
+        sink.watch = watch
+    return _finish(model, protocol, options, sink, state, progress, outdir, sc, note, until)
 
 
 def _check_logs(outdir: Path, scalars: dict[str, Any]) -> None:
@@ -395,6 +443,14 @@ def _check_logs(outdir: Path, scalars: dict[str, Any]) -> None:
 
 class _Stop(Exception):
     pass
+
+
+class _Settled(Exception):
+    """Raised after an event once the verdict has held for the run's ``until_settled`` cycles."""
+
+    def __init__(self, state: State) -> None:
+        super().__init__("settled")
+        self.state = state
 
 
 def state_at_event(rundir: PathLike, event: int) -> State:
@@ -422,8 +478,12 @@ def state_at_event(rundir: PathLike, event: int) -> State:
 
 def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _MemorySink, state: State,
             progress: Callable[[State], object] | None, outdir: PathLike | None, previous: dict[str, Any],
-            note: Callable[[str], object] | None = None) -> RunResult:
-    """Run the solver from ``state``; ``previous`` holds the checkpoint's totals."""
+            note: Callable[[str], object] | None = None, until_settled: int | None = None) -> RunResult:
+    """Run the solver from ``state``; ``previous`` holds the checkpoint's totals.
+
+    With ``until_settled``, the solver is stopped after the first event at
+    which the verdict (``sink.watch``) has held for that many cycles.
+    """
     ctx = Context(model, protocol, options, sink)
     ctx.note = note
     ctx.max_residual = float(previous.get("max_residual", 0.0))
@@ -432,19 +492,44 @@ def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _Memory
     ctx.seconds_before = float(previous.get("seconds", 0.0))
     ctx.costs.update({k: v for k, v in previous.get("costs", {}).items() if k in ctx.costs})
     e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status)
+    watch = sink.watch
+    step = progress
+    if until_settled is not None and watch is not None:
+        def step(s: State) -> None:
+            if progress is not None:
+                progress(s)
+            if watch.verdict().settled:
+                raise _Settled(s)
+
+    stopped = str(previous.get("stopped", ""))
     try:
-        final = state if state.finished else solve(ctx, state, progress)
-        totals = ctx.totals()
+        try:
+            final = state if state.finished else solve(ctx, state, step)
+        except _Settled as stop:
+            final, stopped = replace(stop.state, finished=True), "settled"
+        totals = {**ctx.totals(), "stopped": stopped}
         seconds = totals["seconds"]
         sink.checkpoint(final, totals)
     finally:
         sink.close()
     kinds = _count_kinds(outdir, sink)
     summary = _summary(ctx, final, e0, seconds, protocol, options, kinds)
+    verdict = None if watch is None else watch.verdict(ctx.failure)
+    summary["stopped"] = stopped
+    summary["until"] = _until_dict(until_settled)
+    summary["limit"] = None if verdict is None else verdict_dict(verdict)
     if outdir is not None:
         write_json(Path(outdir) / "summary.json", summary)
     return RunResult(events=sink.events_rows, pieces=sink.piece_rows, summary=summary, state=final,
-                     cycles=sink.cycle_rows)
+                     cycles=sink.cycle_rows, verdict=verdict)
+
+
+def verdict_dict(v: Verdict) -> dict[str, Any]:
+    """A verdict as summary.json's ``limit`` holds it (JSON-ready)."""
+    return {"verdict": v.verdict, "since": v.since, "events_from": v.events_from, "held": v.held, "hold": v.hold,
+            "cycles": v.cycles,
+            "dissipated": v.dissipated, "dload": v.dload, "dstate": v.dstate, "dinc": v.dinc,
+            "increment": dict(v.increment), "gamma": v.gamma, "evidence": v.evidence()}
 
 
 def _count_kinds(outdir: PathLike | None, sink: _MemorySink) -> dict[str, int]:
