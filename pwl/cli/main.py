@@ -232,7 +232,8 @@ def _print_run_summary(outdir, summary, to_strain: float | None = None) -> None:
         print(f"the run ended early: {summary['failure']}")
     limit = summary.get("limit")
     if limit:
-        stopped = " (stopped: it has held for --hold cycles)" if summary.get("stopped") == "settled" else ""
+        stopped = (f"; the run stopped there, after {limit['cycles']} complete cycles: the verdict has held for "
+                   f"{limit['hold']} cycles (--hold)" if summary.get("stopped") == "settled" else "")
         print(f"verdict: {limit['evidence']}{stopped}")
         if to_strain is not None:
             print(_to_strain_line(limit, to_strain))
