@@ -275,7 +275,8 @@ def test_verify_checks_cycles(runs, tmp_path):
     rows = _rows(outdir / "cycles.csv")
     for col, value in (("work", repr(float(rows[1]["work"]) * 1.001)), ("n_open", str(int(rows[1]["n_open"]) + 1)),
                        ("dissipated", repr(float(rows[1]["dissipated"]) * 0.999)),
-                       ("gamma1", repr(float(rows[1]["gamma1"]) * 1.0001))):
+                       ("gamma1", repr(float(rows[1]["gamma1"]) * 1.0001)), ("signature", "0" * 16),
+                       ("same_events", str(1 - int(rows[1]["same_events"])))):
         bad = _copy(outdir, tmp_path / f"bad_{col}")
         text = (bad / "cycles.csv").read_text().splitlines(keepends=True)
         fields = text[2].rstrip("\n").split(",")

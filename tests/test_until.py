@@ -1,0 +1,126 @@
+"""``pwl run --until settled`` (``run(until_settled=...)``) on a real run, its resume, verify and CLI errors.
+
+The run is the 50-disk packing (seed 1) under ``sine(0.05 P0, 40)``: its
+contacts open and close every cycle while, after a transient, none slides.
+Independent routes: events.csv and pieces.csv read as text (which kinds of
+event each cycle has, the cumulative dissipation along the pieces).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import pytest
+
+from pwl.analysis.verify import verify_run
+from pwl.cli.main import main
+from pwl.path.limit import HOLD
+from pwl.path.runner import resume, run
+from pwl.path.solver import RunOptions
+from pwl.system.protocol import sine
+
+from _packings import prepared
+
+AMPLITUDE, MAX_CYCLES = 0.05, 40
+OPTIONS = RunOptions(checkpoint_every=4)
+
+
+def _rows(path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+class _Kill(Exception):
+    pass
+
+
+@pytest.fixture(scope="module")
+def packing():
+    return prepared(50, seed=1)
+
+
+@pytest.fixture(scope="module")
+def settled(packing, tmp_path_factory):
+    outdir = tmp_path_factory.mktemp("until") / "run"
+    result = run(packing, sine(AMPLITUDE * packing.pressure, MAX_CYCLES), outdir=outdir, options=OPTIONS,
+                 until_settled=HOLD)
+    return outdir, result
+
+
+def test_until_settled_stops_at_the_elastic_shakedown(settled):
+    """The run stops HOLD cycles into its limit, which the logs show to be one without slip.
+
+    Real pwl run.  From the cycle the verdict holds from, events.csv has open and close rows only (no stick ->
+    slip, no instability) and the cumulative dissipation of pieces.csv no longer grows: no contact slides.
+    """
+    outdir, result = settled
+    summary = json.loads((outdir / "summary.json").read_text())
+    limit = summary["limit"]
+    assert summary["stopped"] == "settled" and summary["finished"]
+    assert summary["until"] == {"rule": "settled", "hold": HOLD}
+    assert limit["verdict"] == "elastic shakedown"
+    since = limit["since"]
+    cycles = _rows(outdir / "cycles.csv")
+    assert len(cycles) == since + HOLD == limit["cycles"] < MAX_CYCLES
+    events = _rows(outdir / "events.csv")
+    late = [r["kind"] for r in events if since <= float(r["t"]) < since + HOLD]
+    assert late and set(late) <= {"open", "close", "reversal"}
+    assert any(r["kind"] == "stick_to_slip" for r in events if float(r["t"]) < since)
+    pieces = _rows(outdir / "pieces.csv")
+    tail = [float(p["dissipated"]) for p in pieces if float(p["t0"]) >= since]
+    assert tail and max(tail) == min(tail)
+    # the run stops after the event that ends the piece in which cycle since + HOLD - 1 completes
+    t1 = [float(p["t1"]) for p in pieces]
+    assert math.floor(t1[-1]) == since + HOLD and all(t < since + HOLD for t in t1[:-1])
+    assert result.verdict is not None and result.verdict.since == since
+
+
+def test_until_settled_run_verifies_and_resumes_to_the_same_bytes(packing, settled, tmp_path):
+    """Killed mid-run and resumed: the same logs byte for byte and the same stop; pwl verify (with its rerun,
+    which follows run.json's ``until``) passes.  Real pwl run."""
+    outdir, result = settled
+    report = verify_run(outdir)
+    assert report.ok, report.first_failure
+    kill_at = result.summary["events"] // 2
+
+    def killer(state):
+        if state.n_events == kill_at:
+            raise _Kill()
+
+    with pytest.raises(_Kill):
+        run(packing, sine(AMPLITUDE * packing.pressure, MAX_CYCLES), outdir=tmp_path / "b", options=OPTIONS,
+            progress=killer, until_settled=HOLD)
+    again = resume(tmp_path / "b")
+    for name in ("events.csv", "pieces.csv", "cycles.csv"):
+        assert (outdir / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert again.summary["stopped"] == "settled"
+    assert again.summary["limit"] == result.summary["limit"]
+    # a finished, settled run resumes to nothing more
+    resume(tmp_path / "b")
+    assert (outdir / "events.csv").read_bytes() == (tmp_path / "b" / "events.csv").read_bytes()
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--max-cycles", "5"], "--max-cycles"),
+    (["--hold", "2"], "--hold"),
+    (["--until", "settled", "--cycles", "3"], "--cycles"),
+    (["--until", "settled", "--points", "0,0.1,0"], "--points"),
+])
+def test_until_options_that_do_not_go_together_are_one_line_errors(tmp_path, capsys, argv, option):
+    """Each names the option and the fix, exit 2, before the packing is read."""
+    code = main(["run", str(tmp_path / "missing.json"), "-o", str(tmp_path / "r"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith(f"pwl: error: {option}:") and len(err.splitlines()) == 1
+
+
+def test_resume_refuses_until_options(settled, capsys):
+    """A resume follows run.json's ``until``: --until/--max-cycles/--hold are refused."""
+    outdir, _ = settled
+    assert main(["run", "--resume", str(outdir), "--until", "settled"]) == 2
+    assert "--until" in capsys.readouterr().err
+
+
+def test_until_below_one_is_refused(packing):
+    with pytest.raises(Exception, match="until_settled"):
+        run(packing, sine(AMPLITUDE * packing.pressure, 1), until_settled=0)
