@@ -124,3 +124,27 @@ def test_resume_refuses_until_options(settled, capsys):
 def test_until_below_one_is_refused(packing):
     with pytest.raises(Exception, match="until_settled"):
         run(packing, sine(AMPLITUDE * packing.pressure, 1), until_settled=0)
+
+
+def test_report_has_a_cycles_section_with_the_runs_verdict(settled):
+    """pwl report's section 9: the summary's verdict, the first and the limit loop side by side, every cycle
+    (a short run is not thinned).  Real pwl run."""
+    from pwl.analysis.report import write_report
+    outdir, result = settled
+    md = write_report(outdir).read_text()
+    assert "## 9. Cycles" in md and "**elastic shakedown**" in md
+    r = json.loads((outdir / "report.json").read_text())["cycles"]
+    assert r["limit"]["verdict"] == result.summary["limit"]["verdict"]
+    assert r["limit"]["since"] == result.summary["limit"]["since"]
+    assert set(r["compare"]) == {"first", "limit"}
+    assert r["compare"]["limit"]["t0"] >= r["limit"]["since"]
+    # no slip in the limit's loop: the pieces there dissipate nothing
+    assert r["compare"]["limit"]["energy"]["dissipated"] == 0.0 < r["compare"]["first"]["energy"]["dissipated"]
+    assert [row["cycle"] for row in r["table"]] == [str(k) for k in range(r["n_cycles"])]
+
+
+def test_thinned_keeps_the_ends_and_the_marks():
+    from pwl.analysis.limits import thinned
+    assert thinned(10) == list(range(10))
+    rows = thinned(1000, (613, None))
+    assert len(rows) < 70 and {0, 4, 612, 613, 614, 995, 999} <= set(rows)

@@ -68,6 +68,18 @@ Measures
     ``(Lx0 Ly0 / 2) A`` only if the volume is constant (``dLx/Lx0 = -dLy/Ly0``)
     and the path closes.  The report gives ``A``, ``W/(Lx0 Ly0/2)``, their
     ratio, and the decomposition terms (checked against the logged work).
+``cycles``
+    Cycle by cycle (cycles.csv, :mod:`pwl.analysis.limits`): the verdict of
+    :mod:`pwl.path.limit` (``limit``, as summary.json's), a table of the
+    cycles (``table``, thinned to about 40 rows for long runs by
+    :func:`pwl.analysis.limits.thinned`), and ``compare``: the loop claims
+    (``asymmetry``, ``parabola``, ``stiffness``) and the energy of the first
+    loop of the run (between its first and third reversal) and of the loop
+    of the limit (between the first reversal at or after the limit's first
+    cycle and the second one after it; the last full loop when the run has
+    not settled), side by side; with ``to_strain`` (``pwl report
+    --to-strain``), the cycles a ratchet needs to reach that strain at its
+    increment per cycle, which holds while the increment stays constant.
 ``dem_ms``
     The paper's DEM criterion: a closed frictional contact counts as sliding
     when ``Fs = mu Fn - |Ft| < eps * force_scale``.  **Limitation:** a run
@@ -405,8 +417,60 @@ def _measure_dem(data, eps) -> dict:
             "rows": rows}
 
 
-def measure(rundir: str | Path, eps: float | None = None) -> dict[str, Any]:
-    """All measured claims of a run directory as a JSON-ready dict (module docstring)."""
+def _loop_from(data, t: float) -> np.ndarray:
+    """The pieces of the loop between the first reversal at or after cycle time ``t`` and the second one after it
+    (empty when the run has no such loop)."""
+    from pwl.analysis.plots import _reversal_times
+    p = data.pieces
+    t_rev = _reversal_times(data.events)
+    eps = TIME_TIE * max(1.0, abs(t))
+    later = t_rev[t_rev >= t - eps]
+    if later.size < 3:
+        return np.zeros(0, dtype=int)
+    ta, tb = later[0], later[2]
+    e = TIME_TIE * max(1.0, abs(tb))
+    return np.nonzero((p["t0"] >= ta - e) & (p["t1"] <= tb + e))[0]
+
+
+#: The columns of a report's table of cycles.
+_CYCLE_TABLE = ("cycle", "n_events", "same_events", "dload", "dgamma", "dissipated", "released", "loop_area",
+                "du_trans", "du_rot", "dinc", "rot_disks")
+
+
+def _measure_cycles(data, rundir, to_strain: float | None) -> dict:
+    from pwl.analysis.limits import run_cycles, thinned
+    from pwl.path.limit import cycles_to_strain, row_label
+    from pwl.path.runner import verdict_dict
+    cy = run_cycles(rundir)
+    if cy.verdict is None:
+        return {"available": False}
+    v = cy.verdict
+    rows = [dict({c: r[c] for c in _CYCLE_TABLE}, repeats=row_label(r)) for r in cy.rows]
+    show = thinned(len(rows), (v.since, v.events_from))
+    kn = float(data.packing.material.kn)
+    loops = {"first": _loop_from(data, 0.0)}
+    loops["limit" if v.settled else "last"] = _loop_from(data, float(v.since)) if v.settled else last_cycle(data)
+    compare = {}
+    for name, idx in loops.items():
+        if idx.size:
+            m = _measure_loop(data.pieces, idx, data.pressure, kn)
+            m["energy"] = _measure_energy(data, idx)
+            m["t0"], m["t1"] = float(data.pieces["t0"][idx[0]]), float(data.pieces["t1"][idx[-1]])
+            compare[name] = m
+    out = {"available": True, "limit": verdict_dict(v), "n_cycles": len(rows), "table": [rows[i] for i in show],
+           "thinned": len(show) < len(rows), "compare": compare}
+    if to_strain is not None:
+        n = cycles_to_strain(v, float(v.gamma), float(to_strain)) if v.gamma is not None else None
+        out["to_strain"] = {"target": float(to_strain), "cycles": n, "gamma": v.gamma,
+                            "dgamma": v.increment.get("dgamma")}
+    return out
+
+
+def measure(rundir: str | Path, eps: float | None = None, to_strain: float | None = None) -> dict[str, Any]:
+    """All measured claims of a run directory as a JSON-ready dict (module docstring).
+
+    ``to_strain``: a strain to extrapolate a ratchet to (``cycles``).
+    """
     from pwl.system.model import build_model
     data = load_run(rundir)
     p = data.pieces
@@ -425,6 +489,7 @@ def measure(rundir: str | Path, eps: float | None = None) -> dict[str, Any]:
     out["slip_events"] = _measure_slip(data.events)
     out["energy"] = _measure_energy(data, idx)
     out["dem_ms"] = _measure_dem(data, eps)
+    out["cycles"] = _measure_cycles(data, rundir, to_strain)
     return _jsonable(out)
 
 
@@ -552,10 +617,71 @@ def _markdown(r: dict) -> str:
     for row in d.get("rows", []):
         L.append(f"| {_g(row['eps'], 'g')}{' (user)' if row['user'] else ''} | {row['n_sliding']} | "
                  f"{_g(row['ms'])} | {row['extra_weak']} | {row['missed_exact']} |")
+    L += _markdown_cycles(r.get("cycles") or {})
     return "\n".join(L) + "\n"
 
 
-def write_report(rundir: str | Path, eps: float | None = None) -> Path:
+def _num_or_none(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return None
+
+
+def _markdown_cycles(c: dict) -> list[str]:
+    L = ["", "## 9. Cycles", ""]
+    if not c.get("available"):
+        return L + ["The run has no cycles.csv (it was written before per-cycle rows existed)."]
+    v = c["limit"]
+    L += [f"Verdict over {c['n_cycles']} complete cycles: **{v['verdict']}**. " + v["evidence"]
+          + ". A cycle repeats the one before when its event sequence (contacts, kinds, order) is the "
+          "same, the loads of its events agree within the tolerance and its start state equals the previous start, "
+          "or advances by the same increment (docs/cycles.md).", ""]
+    ts = c.get("to_strain")
+    if ts:
+        L += [f"To strain {ts['target']:g}: " + (f"**{ts['cycles']} more cycles** at dgamma = {_g(ts['dgamma'])} per "
+              f"cycle from gamma = {_g(ts['gamma'])} — an extrapolation, which holds while the increment stays "
+              "constant." if ts["cycles"] is not None else "no extrapolation (not a ratchet of the strain toward "
+              "it)."), ""]
+    names = list(c["compare"])
+    if names:
+        L += ["The paper's claims on the first loop and on the " + ("limit's" if "limit" in names else "last")
+              + " loop:", "", "| claim | " + " | ".join(f"{n} (t = {_g(c['compare'][n]['t0'])} to "
+                                                        f"{_g(c['compare'][n]['t1'])})" for n in names) + " |",
+              "| --- |" + " --- |" * len(names)]
+
+        def cell(n, get):
+            try:
+                return _g(get(c["compare"][n]))
+            except (KeyError, TypeError):
+                return "—"
+        claims = (("loop asymmetry", lambda m: m["asymmetry"]["asymmetry"]),
+                  ("parabola R², loading", lambda m: m["parabola"]["loading"]["r2"]),
+                  ("parabola R², unloading", lambda m: m["parabola"]["unloading"]["r2"]),
+                  ("k/Kn first / median, loading", lambda m: m["stiffness"]["loading"]["first_over_median"]),
+                  ("k fall rate per |Δγ|, loading", lambda m: m["stiffness"]["loading"]["fall_rate"]),
+                  ("dissipated D (F·L)", lambda m: m["energy"]["dissipated"]),
+                  ("work W (F·L)", lambda m: m["energy"]["work"]),
+                  ("loop area in (γ, dsig)", lambda m: m["energy"]["loop_area"]),
+                  ("[D / (Lx0 Ly0/2)] / area", lambda m: m["energy"]["ratio_dissipated_to_area"]),
+                  ("γ drift", lambda m: m["energy"]["gamma_drift"]))
+        for label, get in claims:
+            L.append(f"| {label} | " + " | ".join(cell(n, get) for n in names) + " |")
+        L.append("")
+    L += [("Cycles (thinned: the first and last five, every few, and those around the limit):" if c["thinned"]
+           else "Cycles:"), "",
+          "| cycle | events | same events | dload | dgamma | dissipated | released | loop area | du_trans | du_rot "
+          "| dinc | rotating disks | repeats |", "| --- |" + " --- |" * 12]
+    for r in c["table"]:
+        cells = [r["cycle"], r["n_events"], r["same_events"] or "—"]
+        cells += [_g(_num_or_none(r[k]), ".3g") for k in ("dload", "dgamma", "dissipated", "released", "loop_area",
+                                                          "du_trans", "du_rot", "dinc")]
+        cells += [r["rot_disks"].replace(";", " ") or "—", r["repeats"] or "—"]
+        L.append("| " + " | ".join(str(x) for x in cells) + " |")
+    return L
+
+
+def write_report(rundir: str | Path, eps: float | None = None, to_strain: float | None = None) -> Path:
     """Write ``RUNDIR/report.json`` and ``RUNDIR/report.md``, and the same
     numbers as the ``report`` field of ``summary.json``; return the path of
     ``report.md``.
@@ -566,6 +692,8 @@ def write_report(rundir: str | Path, eps: float | None = None) -> Path:
         A finished run directory.
     eps : float, optional
         The user's DEM threshold (``dem_ms``).
+    to_strain : float, optional
+        A strain to extrapolate a ratchet to (``cycles``).
 
     Returns
     -------
@@ -585,7 +713,7 @@ def write_report(rundir: str | Path, eps: float | None = None) -> Path:
     if not run.has("summary.json"):  # a killed run: the rest of its protocol is still to come
         raise PwlInputError(str(rundir), "the run is not finished (no summary.json), so a report would measure "
                             "only part of its protocol", f"finish it first with: pwl run --resume {rundir}")
-    r = measure(rundir, eps)
+    r = measure(rundir, eps, to_strain)
     rundir = Path(rundir)
     (rundir / "report.json").write_text(json.dumps(r, indent=1) + "\n", encoding="utf-8")
     summary = read_json(rundir / "summary.json")

@@ -584,7 +584,7 @@ def _add_plot(sub) -> None:
 
 def _cmd_report(args) -> int:
     from pwl.analysis.report import write_report
-    path = write_report(args.rundir, args.eps)
+    path = write_report(args.rundir, args.eps, args.to_strain)
     print(path)
     print(path.with_name("report.json"))
     _note_cycle(args.rundir)
@@ -594,11 +594,16 @@ def _cmd_report(args) -> int:
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="measure the paper's quantitative claims on a run (report.md, report.json)",
                        description="Measure the loop symmetry, parabola fits, stiffness, Ms at reversals, "
-                                   "softening/hardening fractions, energy per cycle and a DEM-style Ms "
-                                   "on a run directory; write RUNDIR/report.md and RUNDIR/report.json.")
+                                   "softening/hardening fractions, energy per cycle, a DEM-style Ms and the "
+                                   "cycles (the verdict: shakedown, alternating plasticity, ratcheting, and "
+                                   "the first and limit loops side by side) on a run directory; write "
+                                   "RUNDIR/report.md and RUNDIR/report.json.")
     p.add_argument("rundir", metavar="RUNDIR", help="run directory written by pwl run")
     p.add_argument("--eps", type=_finite_float, default=None,
                    help="DEM threshold: count a contact as sliding if Fs < eps x mean contact force")
+    p.add_argument("--to-strain", type=_finite_float, default=None, metavar="GAMMA",
+                   help="for a ratcheting run, how many more cycles its increment per cycle takes to reach the "
+                        "strain GAMMA (section Cycles)")
     p.set_defaults(func=_cmd_report)
 
 
