@@ -449,7 +449,10 @@ def _measure_cycles(data, rundir, to_strain: float | None) -> dict:
     show = thinned(len(rows), (v.since, v.events_from))
     kn = float(data.packing.material.kn)
     loops = {"first": _loop_from(data, 0.0)}
-    loops["limit" if v.settled else "last"] = _loop_from(data, float(v.since)) if v.settled else last_cycle(data)
+    if v.settled and v.since is not None:
+        loops["limit"] = _loop_from(data, float(v.since))
+    else:
+        loops["last"] = last_cycle(data)
     compare = {}
     for name, idx in loops.items():
         if idx.size:
