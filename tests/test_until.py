@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -148,3 +149,31 @@ def test_thinned_keeps_the_ends_and_the_marks():
     assert thinned(10) == list(range(10))
     rows = thinned(1000, (613, None))
     assert len(rows) < 70 and {0, 4, 612, 613, 614, 995, 999} <= set(rows)
+
+
+def test_cycles_figure_marks_the_limit(settled, tmp_path):
+    """pwl plot's cycles figure: PNG and SVG; each panel function returns the figure of the axes it is given."""
+    import matplotlib.pyplot as plt
+
+    from pwl.analysis.limits import run_cycles
+    from pwl.analysis.plots import figure_cycles, plot_cycle_distance, plot_cycles
+    outdir, _ = settled
+    files = figure_cycles(outdir, tmp_path / "cycles")
+    assert [f.suffix for f in files] == [".png", ".svg"] and all(f.stat().st_size > 0 for f in files)
+    cycles = run_cycles(outdir)
+    fig, axes = plt.subplots(3, 1)
+    assert plot_cycles(cycles, ax=axes) is fig
+    fig2, ax = plt.subplots()
+    assert plot_cycle_distance(cycles, ax=ax) is fig2
+    labels = [t.get_text() for t in axes[0].get_legend().get_texts()]
+    assert any(t.startswith("elastic shakedown from cycle") for t in labels)
+    plt.close("all")
+
+
+def test_near_periodic_cycles_of_the_measured_run_are_its_plateau():
+    """The stored 400-disk cycles.csv: the cycles with close states but no repeat lie in the plateau (5-50)."""
+    from pwl.path.limit import near_periodic
+    with open(Path(__file__).parent / "data" / "cycles_400_seed1_a0.2.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    plateau = near_periodic(rows)
+    assert plateau and 5 <= min(plateau) and max(plateau) <= 50 and 16 in plateau

@@ -446,3 +446,156 @@ def _packing_at_event(rundir: str | Path, data: RunData, n: int, outdir: Path) -
     state = {"u": st.u, "dt": st.dt, "status": st.status, "sgn": st.sgn}
     return figure_packing(replace(data, state=state), outdir / f"packing-event{n}",
                           title=f"After event {n} (dsig/P0 = {st.dsig / data.packing.pressure:+.4f})")
+
+
+# ---------------------------------------------------------------- cycles
+
+
+def _spans(cycles: list[int]) -> list[tuple[int, int]]:
+    """Runs of consecutive cycle numbers as ``(first, last)``."""
+    out: list[tuple[int, int]] = []
+    for c in cycles:
+        if out and c == out[-1][1] + 1:
+            out[-1] = (out[-1][0], c)
+        else:
+            out.append((c, c))
+    return out
+
+
+def _mark_cycles(ax, cycles) -> None:
+    """Shade the near-periodic cycles and mark the limit (from its first cycle on) on an axes of cycle index."""
+    from pwl.path.limit import near_periodic
+    plateau = near_periodic(cycles.rows)
+    for k, (a, b) in enumerate(_spans(plateau)):
+        ax.axvspan(a - 0.5, b + 0.5, color="0.85", lw=0, label="near-periodic (states close, events differ)"
+                   if k == 0 else None)
+    v = cycles.verdict
+    if v is not None and v.settled and v.since is not None:
+        ax.axvspan(v.since - 0.5, len(cycles.rows) - 0.5, color="tab:green", alpha=0.15, lw=0,
+                   label=f"{v.verdict} from cycle {v.since}")
+        if v.events_from is not None and v.events_from < v.since:
+            ax.axvline(v.events_from, color="tab:green", ls=":", lw=1, label=f"events repeat from {v.events_from}")
+
+
+def _positive(y: np.ndarray) -> np.ndarray:
+    """``|y|`` with zeros (and NaN) masked, for a log axis."""
+    y = np.abs(np.asarray(y, dtype=float))
+    return np.where(y > 0, y, np.nan)
+
+
+def plot_cycle_drift(cycles, ax=None):
+    """The drift per cycle against the cycle index, log scale: ``|dgamma|``, ``dwall`` and ``du_rot``.
+
+    Parameters
+    ----------
+    cycles : pwl.analysis.limits.RunCycles
+    ax : matplotlib Axes, optional
+        Draw there; a new figure otherwise.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = (plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax))
+    c = cycles.columns
+    k = c.get("cycle", np.zeros(0))
+    if k.size:
+        ax.semilogy(k, _positive(c["dgamma"]), ".-", label="|dgamma| per cycle")
+        ax.semilogy(k, _positive(c["dwall"]), ".-", label="walls' drift / r (start to start)")
+        ax.semilogy(k, _positive(c["du_rot"]), ".-", label="largest disk rotation r dθ / r")
+        _mark_cycles(ax, cycles)
+    ax.set_xlabel("cycle")
+    ax.set_ylabel("drift per cycle")
+    _legend(ax, fontsize=7)
+    return fig
+
+
+def plot_cycle_dissipation(cycles, ax=None):
+    """The dissipation per cycle (slip plus released, F·L) against the cycle index.
+
+    Parameters
+    ----------
+    cycles : pwl.analysis.limits.RunCycles
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = (plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax))
+    c = cycles.columns
+    k = c.get("cycle", np.zeros(0))
+    if k.size:
+        ax.plot(k, c["dissipated"] + c["released"], ".-", color="tab:red", label="dissipated per cycle")
+        _mark_cycles(ax, cycles)
+    ax.set_xlabel("cycle")
+    ax.set_ylabel("dissipation (F·L)")
+    _legend(ax, fontsize=7)
+    return fig
+
+
+def plot_cycle_distance(cycles, ax=None):
+    """The distance of each cycle's start state to the previous start, log scale, and the tolerance.
+
+    Parameters
+    ----------
+    cycles : pwl.analysis.limits.RunCycles
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from pwl.tolerances import LIMIT_STATE
+    fig, ax = (plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax))
+    c = cycles.columns
+    k = c.get("cycle", np.zeros(0))
+    if k.size:
+        ax.semilogy(k, _positive(c["du_trans"]), ".-", label="translations")
+        ax.semilogy(k, _positive(c["du_rot"]), ".-", label="rotations")
+        ax.semilogy(k, _positive(c["ddt"]), ".-", label="springs Dt")
+        ax.semilogy(k, _positive(c["dinc"]), ".-", label="change of the increment (dinc)")
+        ax.axhline(LIMIT_STATE, color="k", ls="--", lw=0.8, label=f"LIMIT_STATE = {LIMIT_STATE:g}")
+        _mark_cycles(ax, cycles)
+    ax.set_xlabel("cycle")
+    ax.set_ylabel("state distance / r")
+    _legend(ax, fontsize=7)
+    return fig
+
+
+def plot_cycles(cycles, ax=None):
+    """Drift, dissipation and state distance per cycle, stacked, with the near-periodic cycles and the limit marked.
+
+    Parameters
+    ----------
+    cycles : pwl.analysis.limits.RunCycles
+    ax : sequence of three matplotlib Axes, optional
+        Draw there (drift, dissipation, distance); a new figure otherwise.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if ax is None:
+        fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
+    else:
+        axes = list(ax)
+        fig = axes[0].figure
+    plot_cycle_drift(cycles, axes[0])
+    plot_cycle_dissipation(cycles, axes[1])
+    plot_cycle_distance(cycles, axes[2])
+    v = cycles.verdict
+    fig.suptitle("Cycles: " + ("no cycles.csv" if v is None else
+                               f"{v.verdict}" + (f" from cycle {v.since}" if v.settled else "")
+                               + f" ({v.cycles} complete cycles)"), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def figure_cycles(rundir: str | Path, stem: str | os.PathLike) -> list[Path]:
+    """Write :func:`plot_cycles` of a run as ``stem.png`` and ``stem.svg``; nothing without cycles.csv."""
+    from pwl.analysis.limits import run_cycles
+    cycles = run_cycles(rundir)
+    if cycles.verdict is None:
+        return []
+    return _save(plot_cycles(cycles), stem)

@@ -561,18 +561,23 @@ def _note_cycle(rundir) -> None:
 
 
 def _cmd_plot(args) -> int:
-    from pwl.analysis.plots import plot_run
-    for path in plot_run(args.rundir, args.output, events=args.event, extrema=args.extrema):
+    from pathlib import Path
+
+    from pwl.analysis.plots import figure_cycles, plot_run
+    files = plot_run(args.rundir, args.output, events=args.event, extrema=args.extrema)
+    outdir = Path(args.output) if args.output is not None else Path(args.rundir) / "figures"
+    for path in files + figure_cycles(args.rundir, outdir / "cycles"):
         print(path)
     _note_cycle(args.rundir)
     return 0
 
 
 def _add_plot(sub) -> None:
-    p = sub.add_parser("plot", help="draw a run's figures (Figures 1-3, stiffness, packing) as PNG and SVG",
+    p = sub.add_parser("plot", help="draw a run's figures (Figures 1-3, stiffness, packing, cycles) as PNG and SVG",
                        description="Read a run directory and write the paper's Figures 1-3, the "
-                                   "stiffness plots and a picture of the packing's force network "
-                                   "(PNG and SVG) into RUNDIR/figures, or the directory of -o.")
+                                   "stiffness plots, a picture of the packing's force network and the "
+                                   "cycles (drift, dissipation and state distance per cycle, the limit "
+                                   "marked) (PNG and SVG) into RUNDIR/figures, or the directory of -o.")
     p.add_argument("rundir", metavar="RUNDIR", help="run directory written by pwl run")
     p.add_argument("-o", "--output", metavar="DIR", help="output directory (default RUNDIR/figures)")
     p.add_argument("--event", type=int, action="append", default=[], metavar="N",

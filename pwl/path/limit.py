@@ -55,7 +55,7 @@ from typing import Any
 from pwl.tolerances import LIMIT_LOAD, LIMIT_STATE
 
 __all__ = ["VERDICTS", "HOLD", "event_key", "signature", "compare_loads", "row_label", "Verdict", "LimitWatch",
-           "classify", "cycles_to_strain"]
+           "classify", "cycles_to_strain", "near_periodic", "ratchet_text"]
 
 #: The verdicts, in the order a sweep's legend lists them.
 VERDICTS = ("elastic shakedown", "alternating plasticity", "ratcheting", "not settled", "failed")
@@ -362,6 +362,28 @@ def classify(rows: Iterable[dict[str, Any]], hold: int = HOLD, failure: str = ""
     for r in rows:
         watch.feed(r)
     return watch.verdict(failure)
+
+
+def near_periodic(rows: Iterable[dict[str, Any]]) -> list[int]:
+    """The cycles whose start state is within :data:`LIMIT_STATE` of the previous start but that do not repeat
+    the cycle before (:func:`row_label` is empty): a near-periodic plateau, which is no limit.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        cycles.csv rows.
+
+    Returns
+    -------
+    list of int
+        Their cycle numbers, in order.
+    """
+    out = []
+    for r in rows:
+        state = _state(r)
+        if state is not None and state <= LIMIT_STATE and not row_label(r):
+            out.append(int(float(r["cycle"])))
+    return out
 
 
 def cycles_to_strain(verdict: Verdict, gamma: float, target: float) -> int | None:
