@@ -107,3 +107,39 @@ def test_a_row_says_how_its_run_ended(kind, outcome):
     from pwl.analysis.sweep import flatten
     row = flatten({"failure_kind": kind, "finished": True}, {}, 1.0)
     assert row["outcome"] == outcome
+
+
+def test_rows_carry_the_verdict_and_the_ratchet():
+    """The verdict columns come from summary.json's ``limit`` (here a hand-written one)."""
+    from pwl.analysis.sweep import flatten
+    limit = {"verdict": "ratcheting", "since": 12, "events_from": 10, "cycles": 17, "dissipated": 2.5e-6,
+             "increment": {"dgamma": 3e-4, "dwall": 0.01, "du_rot": 2e-5, "rot_disks": "4;9"}}
+    row = flatten({"limit": limit, "stopped": "settled"}, {}, 17.0)
+    assert (row["verdict"], row["limit_cycle"], row["limit_events_from"], row["cycles_run"]) == \
+        ("ratcheting", 12, 10, 17)
+    assert (row["limit_dissipated"], row["ratchet_dgamma"], row["ratchet_rot_disks"]) == (2.5e-6, 3e-4, "4;9")
+    assert row["stopped"] == "settled"
+    failed = flatten({"limit": {"verdict": "failed", "since": 3}}, {}, 1.0)
+    assert failed["verdict"] == "failed" and failed["limit_cycle"] is None
+
+
+def test_shakedown_map_has_one_marker_per_run(tmp_path):
+    """The map of a hand-written table: one marker per row, coloured by the verdict, the legend in order."""
+    import matplotlib.pyplot as plt
+
+    from pwl.analysis.sweep import VERDICT_COLOURS, shakedown_map
+    verdicts = ["elastic shakedown", "alternating plasticity", "ratcheting", "not settled", "failed"]
+    lines = ["seed,mu,amplitude,status,verdict"]
+    for k, v in enumerate(verdicts):
+        for seed in (1, 2):
+            lines.append(f"{seed},{0.3 if k % 2 else 0.5},{0.1 * (k + 1)},ok,{v}")
+    lines.append("3,0.5,0.9,error,")
+    (tmp_path / "table.csv").write_text("\n".join(lines) + "\n")
+    fig = shakedown_map(tmp_path / "table.csv")
+    ax = fig.axes[0]
+    assert len(ax.collections) == 11
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == verdicts + ["error"]
+    colours = {tuple(c.get_facecolor()[0][:3]) for c in ax.collections[:2]}
+    from matplotlib.colors import to_rgb
+    assert colours == {to_rgb(VERDICT_COLOURS["elastic shakedown"])}
+    plt.close(fig)

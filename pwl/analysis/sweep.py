@@ -9,7 +9,9 @@ Contract
   :data:`DEFAULTS`) and returns the path of ``OUTDIR/table.csv``.
 * Each point runs in ``OUTDIR/runs/<key>/`` (:func:`run_key`, deterministic
   from the parameters) by :func:`run_point`: prepare the packing
-  (``pwl.prepare(n_disks, seed, mu=mu, kt=kt_ratio * kn)``), run
+  (``pwl.prepare(n_disks, seed, mu=mu, kt=kt_ratio * kn)``, once per
+  ``(seed, n_disks, mu, kt_ratio)``: kept in ``OUTDIR/runs/packings/`` for
+  the points that share it), run
   ``sine(amplitude * P0, cycles)`` into ``runs/<key>/run/``, measure it
   (:func:`pwl.analysis.report.measure`) and return one flat row (:func:`flatten`):
   the parameters, ``key``, ``status`` ``"ok"``, ``error`` ``""``,
@@ -34,8 +36,22 @@ Contract
   the table but no ``row.json`` (so a rerun retries it).
 * ``progress`` prints ``sweep: DONE/TOTAL done (E errors)`` lines on stderr
   (:class:`pwl.progress.Progress`).
+* ``until_settled=HOLD`` runs each point with ``run(until_settled=HOLD)``:
+  ``cycles`` is then the most cycles a run may take, and the run stops once
+  its verdict (:mod:`pwl.path.limit`) has held for ``HOLD`` cycles; such a
+  point's directory is ``<key>_until<HOLD>``.
+* Every row has the verdict of its run's cycles (summary.json's ``limit``):
+  ``verdict``, ``limit_cycle`` (the first cycle of the limit, empty if not
+  settled), ``limit_events_from``, ``cycles_run`` (complete cycles),
+  ``stopped``, ``limit_dissipated`` (slip plus released energy of the last
+  cycle, F·L: the dissipation per cycle at the limit), ``ratchet_dgamma``,
+  ``ratchet_dwall``, ``ratchet_du_rot`` and ``ratchet_rot_disks`` (the
+  increment per cycle, for a ratcheting run).
 * :func:`plot_columns(table_csv, x, y, path)` scatter plot of two numeric
-  columns of the table (rows with status ok), one colour per ``mu``.
+  columns of the table (rows with status ok), one colour per ``mu``;
+  :func:`shakedown_map` draws the verdicts over amplitude against ``mu``
+  (one marker per run, the seeds of a cell side by side), and
+  :func:`plot_shakedown_map` writes it.
 * Without dask installed :func:`sweep` raises :class:`PwlInputError`
   ("pip install pwl[sweep]").
 """
@@ -54,7 +70,7 @@ from pathlib import Path
 from pwl.errors import PwlInputError
 
 __all__ = ["sweep", "run_point", "run_key", "grid_points", "flatten", "read_table", "plot_columns",
-           "PARAMS", "DEFAULTS"]
+           "shakedown_map", "plot_shakedown_map", "PARAMS", "DEFAULTS"]
 
 PARAMS = ("seed", "n_disks", "mu", "kt_ratio", "amplitude", "cycles")
 DEFAULTS = {"seed": 1, "n_disks": 100, "mu": 0.5, "kt_ratio": 0.5, "amplitude": 0.2, "cycles": 1.0}
@@ -156,6 +172,17 @@ def flatten(summary: dict, measures: dict, cycles: float) -> dict:
         row[f"soften_frac_{which}"] = _num(d.get("frac_soften"))
         row[f"harden_frac_{which}"] = _num(d.get("frac_harden"))
     row["soften_sign_agree_frac"] = _num(slip.get("frac_agree"))
+    limit = summary.get("limit") or {}
+    inc = limit.get("increment") or {}
+    row["verdict"] = limit.get("verdict")
+    row["limit_cycle"] = limit.get("since") if limit.get("verdict") != "failed" else None
+    row["limit_events_from"] = limit.get("events_from")
+    row["cycles_run"] = limit.get("cycles")
+    row["stopped"] = summary.get("stopped", "")
+    row["limit_dissipated"] = _num(limit.get("dissipated"))
+    for k in ("dgamma", "dwall", "du_rot"):
+        row[f"ratchet_{k}"] = _num(inc.get(k))
+    row["ratchet_rot_disks"] = inc.get("rot_disks")
     en = m.get("energy") or {}
     for k in ("work", "dissipated", "loop_area_over_p0", "ratio_dissipated_to_area", "balance_rel"):
         row[f"cycle_{k}"] = _num(en.get(k))
@@ -174,10 +201,31 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
-def run_point(params: dict, rundir: str | os.PathLike) -> dict:
+def _prepared(runs: Path, p: dict, make):
+    """The packing of a grid point: prepared once per ``(seed, n_disks, mu, kt_ratio)`` and kept in
+    ``runs/packings/`` (written atomically; the points of other amplitudes and cycles read it back)."""
+    from pwl.io import load_packing, save_packing
+    key = (f"seed{_fmt(int(p['seed']))}_n{_fmt(int(p['n_disks']))}_mu{_fmt(float(p['mu']))}"
+           f"_kt{_fmt(float(p['kt_ratio']))}")
+    path = runs / "packings" / f"{key}.json"
+    if path.exists():
+        try:
+            return load_packing(path)
+        except PwlInputError:
+            pass  # a damaged copy: prepare it again
+    packing = make()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    save_packing(packing, tmp)
+    os.replace(tmp, path)
+    return packing
+
+
+def run_point(params: dict, rundir: str | os.PathLike, until_settled: int | None = None) -> dict:
     """Prepare, run and measure one grid point in ``rundir``; always returns a row (never raises).
 
-    The row is also written to ``rundir/row.json``.
+    The row is also written to ``rundir/row.json``.  ``until_settled``: stop the run once its verdict has
+    held for that many cycles (``cycles`` is then the most it may run).
     """
     from pwl.analysis.report import measure
     from pwl.build.prepare import prepare
@@ -195,12 +243,14 @@ def run_point(params: dict, rundir: str | os.PathLike) -> dict:
         if run_dir.exists():  # an interrupted earlier attempt
             shutil.rmtree(run_dir)
         kn = 1.0
-        packing = prepare(int(p["n_disks"]), int(p["seed"]), mu=float(p["mu"]),
-                          kt=float(p["kt_ratio"]) * kn, kn=kn)
+        packing = _prepared(rundir.parent, p, lambda: prepare(int(p["n_disks"]), int(p["seed"]), mu=float(p["mu"]),
+                                                              kt=float(p["kt_ratio"]) * kn, kn=kn))
         result = run(packing, sine(float(p["amplitude"]) * packing.pressure, float(p["cycles"])),
-                     outdir=run_dir)
+                     outdir=run_dir, until_settled=until_settled)
         measures = measure(run_dir)
-        row.update(flatten(result.summary, measures, float(p["cycles"])))
+        cycles = float((result.summary.get("limit") or {}).get("cycles") or p["cycles"]) \
+            if result.summary.get("stopped") else float(p["cycles"])
+        row.update(flatten(result.summary, measures, cycles))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a crash
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}".strip()
@@ -269,7 +319,7 @@ def _import_distributed():
 
 
 def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None, n_workers: int = 2,
-          progress: bool = True) -> Path:
+          progress: bool = True, until_settled: int | None = None) -> Path:
     """Run every grid point (module docstring) and return the path of ``OUTDIR/table.csv``."""
     from pwl.progress import Progress
 
@@ -285,7 +335,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
         raise PwlInputError(str(outdir), f"cannot create the sweep directory: {exc}",
                             "choose a writable -o") from None
     table = outdir / "table.csv"
-    keys = [run_key(p) for p in points]
+    keys = [run_key(p) + (f"_until{int(until_settled)}" if until_settled else "") for p in points]
     rows: dict[str, dict] = {}
     todo = []
     for p, key in zip(points, keys):
@@ -327,7 +377,7 @@ def sweep(grid: dict, outdir: str | os.PathLike, *, scheduler: str | None = None
         try:
             futures = {}
             for p, key in todo:
-                fut = client.submit(run_point, p, str((outdir / "runs" / key).resolve()),
+                fut = client.submit(run_point, p, str((outdir / "runs" / key).resolve()), until_settled,
                                     key=f"pwl-sweep-{key}-{time.time_ns()}", pure=False)
                 futures[fut] = (p, key)
             for fut in as_completed(futures):
@@ -387,6 +437,79 @@ def plot_columns(table_csv: str | os.PathLike, x: str, y: str, path: str | os.Pa
     if len(groups) > 1:
         ax.legend(fontsize=8, frameon=False)
     fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------- shakedown map
+
+#: The colour of each verdict on a shakedown map.
+VERDICT_COLOURS = {"elastic shakedown": "tab:green", "alternating plasticity": "tab:blue",
+                   "ratcheting": "tab:orange", "not settled": "0.6", "failed": "tab:red"}
+
+
+def shakedown_map(table_csv: str | os.PathLike, ax=None):
+    """The verdicts of a sweep over amplitude (y) against ``mu`` (x): one marker per run (status ok), coloured
+    by its verdict, the seeds of one ``(mu, amplitude)`` cell side by side; a run with an ``error`` row is a
+    black cross.
+
+    Parameters
+    ----------
+    table_csv : path
+        A sweep's table.csv.
+    ax : matplotlib Axes, optional
+        Draw there; a new figure otherwise.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    from pwl.analysis import plots  # noqa: F401 - selects the Agg backend and the package's style
+    from pwl.path.limit import VERDICTS
+
+    rows = read_table(table_csv)
+    if rows and "verdict" not in rows[0]:
+        raise PwlInputError(str(table_csv), "has no verdict column (a sweep written before verdicts existed)",
+                            "run the sweep again into a new directory")
+    fig, ax = (plt.subplots(figsize=(5.5, 4.2)) if ax is None else (ax.figure, ax))
+    mus = sorted({float(r["mu"]) for r in rows})
+    seeds = sorted({int(float(r["seed"])) for r in rows})
+    width = 0.6 * (min(b - a for a, b in zip(mus, mus[1:])) if len(mus) > 1 else 0.2)
+    offset = {s: (k - (len(seeds) - 1) / 2) * width / max(len(seeds), 1) for k, s in enumerate(seeds)}
+    seen = set()
+    for r in rows:
+        x = float(r["mu"]) + offset[int(float(r["seed"]))]
+        y = float(r["amplitude"])
+        verdict = r.get("verdict") or ""
+        if r.get("status") != "ok" or verdict not in VERDICT_COLOURS:
+            ax.scatter([x], [y], marker="x", color="k", s=25, label=None if "error" in seen else "error")
+            seen.add("error")
+            continue
+        ax.scatter([x], [y], s=40, color=VERDICT_COLOURS[verdict], edgecolors="k", linewidths=0.3,
+                   label=None if verdict in seen else verdict)
+        seen.add(verdict)
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(labels)), key=lambda i: (list(VERDICTS) + ["error"]).index(labels[i]))
+    if handles:
+        ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=7, loc="upper left",
+                  bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.set_xticks(mus)
+    ax.set_xlabel("mu (seeds side by side)")
+    ax.set_ylabel("amplitude dsig_max / P0")
+    ax.set_title(f"Shakedown map ({len(rows)} runs)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_shakedown_map(table_csv: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """Write :func:`shakedown_map` of a sweep table to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+    fig = shakedown_map(table_csv)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)

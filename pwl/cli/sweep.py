@@ -47,7 +47,7 @@ def parse_list(text: str, option: str, kind: Callable[[str], float] = float) -> 
 
 
 def _cmd_sweep(args) -> int:
-    from pwl.analysis.sweep import plot_columns, read_table, sweep
+    from pwl.analysis.sweep import plot_columns, plot_shakedown_map, read_table, sweep
 
     grid = {"seed": parse_list(args.seeds, "--seeds", int),
             "n_disks": parse_list(args.disks, "--disks", int),
@@ -56,7 +56,16 @@ def _cmd_sweep(args) -> int:
             "amplitude": parse_list(args.amplitude, "--amplitude"),
             "cycles": parse_list(args.cycles, "--cycles")}
     plot = None
-    if args.plot:
+    if args.until is None and args.hold is not None:
+        raise PwlInputError("--hold", f"{args.hold} is only used with --until settled",
+                            "add --until settled, or drop --hold")
+    until = None
+    if args.until is not None:
+        from pwl.path.limit import HOLD
+        until = args.hold if args.hold is not None else HOLD
+        if until < 1:
+            raise PwlInputError("--hold", f"must be at least 1, got {until}", "e.g. --hold 5")
+    if args.plot and args.plot != MAP:
         plot = [c.strip() for c in args.plot.split(",")]
         if len(plot) != 2 or not all(plot):
             raise PwlInputError("--plot", f"expected two column names x,y, got {args.plot!r}",
@@ -64,7 +73,7 @@ def _cmd_sweep(args) -> int:
     if args.workers < 1:
         raise PwlInputError("--workers", f"must be at least 1, got {args.workers}", "e.g. --workers 2")
     table = sweep(grid, args.output, scheduler=args.scheduler, n_workers=args.workers,
-                  progress=not args.quiet)
+                  progress=not args.quiet, until_settled=until)
     rows = read_table(table)
     errors = [r for r in rows if r.get("status") != "ok"]
     print(f"wrote {table}: {len(rows)} runs, {len(rows) - len(errors)} ok, {len(errors)} failed")
@@ -74,7 +83,13 @@ def _cmd_sweep(args) -> int:
         stem = f"{plot[1]}_vs_{plot[0]}".replace("/", "_")
         path = plot_columns(table, plot[0], plot[1], table.parent / f"{stem}.png")
         print(f"plot: {path}")
+    elif args.plot == MAP:
+        print(f"plot: {plot_shakedown_map(table, table.parent / 'shakedown_map.png')}")
     return 1 if errors else 0
+
+
+#: ``--plot`` without columns: the shakedown map.
+MAP = "map"
 
 
 def add_sweep(sub: argparse._SubParsersAction) -> None:
@@ -94,12 +109,20 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mu", default="0.5", help="disk-disk friction values (default 0.5)")
     p.add_argument("--kt-ratio", default="0.5", help="Kt/Kn values (default 0.5)")
     p.add_argument("--amplitude", default="0.2", help="amplitudes dsig_max/P0 (default 0.2)")
-    p.add_argument("--cycles", default="1", help="cycles per run (default 1)")
+    p.add_argument("--cycles", default="1", help="cycles per run (default 1); with --until settled the most "
+                                                 "cycles a run may take")
+    p.add_argument("--until", choices=("settled",), default=None,
+                   help="settled: stop each run once its cycles repeat themselves for --hold cycles "
+                        "(pwl run --until settled)")
+    p.add_argument("--hold", type=int, default=None,
+                   help="with --until settled: cycles the verdict must hold (default 5)")
     p.add_argument("--workers", type=int, default=2,
                    help="LocalCluster worker processes (default 2; ignored with --scheduler)")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="address of an existing dask scheduler (e.g. tcp://host:8786)")
-    p.add_argument("--plot", default=None, metavar="X,Y",
-                   help="also write DIR/Y_vs_X.png, a scatter plot of two table columns")
+    p.add_argument("--plot", default=None, metavar="X,Y", nargs="?", const=MAP,
+                   help="also write DIR/Y_vs_X.png, a scatter plot of two table columns; without X,Y, "
+                        "DIR/shakedown_map.png: each run's verdict (elastic shakedown, alternating plasticity, "
+                        "ratcheting, not settled, failed) over amplitude against mu")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_sweep)
