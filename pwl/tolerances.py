@@ -273,10 +273,10 @@ REPLAY_CONSISTENCY = 1e-9
 #: contacts, kinds and order) agree within this, relative to the protocol's
 #: load amplitude (largest ``|load|`` of its turning points).  On the
 #: 400-disk packing of docs/cycles.md, the cycles of its limit agree within
-#: 4e-12 of the amplitude; the near-periodic plateau before it has runs of
-#: two or three cycles with the same event sequence whose loads differ by
-#: 3.9e-10 to 1.1e-9 (contacts at zero force open near a turning point, where
-#: a state difference of 1e-13 of a radius moves the load of the event by that).
+#: 5e-12 of the amplitude; the near-periodic plateau before it has runs of
+#: up to four cycles with one event sequence whose loads differ by 3.9e-10
+#: or more (contacts at zero force open near a turning point, where a state
+#: difference of 1e-13 of a radius moves the load of the event by that).
 LIMIT_LOAD = 1e-10
 #: Two start-of-cycle states are one (no drift), and two increments of the
 #: state per cycle are one (a constant drift), when no translation, rotation

@@ -61,7 +61,7 @@ __all__ = ["VERDICTS", "HOLD", "event_key", "signature", "compare_loads", "row_l
 VERDICTS = ("elastic shakedown", "alternating plasticity", "ratcheting", "not settled", "failed")
 
 #: Repeating rows a verdict needs (``pwl run --until settled`` stops once it has them): more than the
-#: longest run of cycles with one event sequence on the near-periodic plateau of docs/cycles.md (three).
+#: longest run of rows with ``same_events`` on the near-periodic plateau of docs/cycles.md (three).
 HOLD = 5
 
 #: One event row, reduced to what a repeat must share: ``(contact, kind, status, first row of its event)``.
