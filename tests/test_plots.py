@@ -82,14 +82,15 @@ def test_classify_agrees_with_eq30():
 
 
 def test_cli_plot_writes_every_figure(rundir, capsys):
-    """``pwl plot RUNDIR`` = plot_run(RUNDIR): every figure as PNG and SVG in RUNDIR/figures.
+    """``pwl plot RUNDIR`` = plot_run(RUNDIR) and the cycles figure: every figure as PNG and SVG in RUNDIR/figures.
 
     (One full rendering only, to keep the file fast; ``-o DIR`` is passed
     straight to plot_run's ``outdir``.)"""
     assert main(["plot", str(rundir)]) == 0
-    printed = capsys.readouterr().out.split()
-    assert len(printed) == 2 * len(FIGURES)
-    _check_files([type(rundir)(p) for p in printed], rundir / "figures")
+    printed = [type(rundir)(p) for p in capsys.readouterr().out.split()]
+    cycles = [rundir / "figures" / "cycles.png", rundir / "figures" / "cycles.svg"]  # the cycles figure
+    assert printed[-2:] == cycles and cycles[0].read_bytes()[:8] == PNG_MAGIC
+    _check_files(printed[:-2], rundir / "figures")
 
 
 def test_cli_plot_not_a_run(tmp_path, capsys):

@@ -177,3 +177,25 @@ def test_near_periodic_cycles_of_the_measured_run_are_its_plateau():
         rows = list(csv.DictReader(fh))
     plateau = near_periodic(rows)
     assert plateau and 5 <= min(plateau) and max(plateau) <= 50 and 16 in plateau
+
+
+@pytest.mark.parametrize("col", ["dinc", "rot_disks"])
+def test_verify_rerun_catches_a_changed_comparison_column(settled, tmp_path, col):
+    """A column no other check recomputes, changed and resealed: the rerun's cycles.csv differs.  Real pwl run."""
+    import shutil
+
+    from _rundirs import reseal
+    outdir, _ = settled
+    bad = tmp_path / "bad"
+    shutil.copytree(outdir, bad)
+    lines = (bad / "cycles.csv").read_text().splitlines(keepends=True)
+    header = lines[0].rstrip("\n").split(",")
+    fields = lines[4].rstrip("\n").split(",")
+    k = header.index(col)
+    fields[k] = repr(float(fields[k]) * 1.01) if col == "dinc" else "7"
+    lines[4] = ",".join(fields) + "\n"
+    (bad / "cycles.csv").write_text("".join(lines))
+    reseal(bad)
+    checks = {n: (ok, d) for n, ok, d in verify_run(bad).checks}
+    assert checks["digests"][0]
+    assert not checks["recomputed"][0] and f"cycles.csv row 3 {col}" in checks["recomputed"][1]

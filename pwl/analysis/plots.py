@@ -450,6 +450,16 @@ def _packing_at_event(rundir: str | Path, data: RunData, n: int, outdir: Path) -
 
 # ---------------------------------------------------------------- cycles
 
+from typing import TYPE_CHECKING, cast  # noqa: E402 - the cycle figures' own imports
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from pwl.analysis.limits import RunCycles
+
 
 def _spans(cycles: list[int]) -> list[tuple[int, int]]:
     """Runs of consecutive cycle numbers as ``(first, last)``."""
@@ -477,13 +487,21 @@ def _mark_cycles(ax, cycles) -> None:
             ax.axvline(v.events_from, color="tab:green", ls=":", lw=1, label=f"events repeat from {v.events_from}")
 
 
+def _fig_ax(ax, figsize) -> tuple["Figure", "Axes"]:
+    """A new figure and axes, or the given axes and the figure it is on."""
+    if ax is None:
+        fig, ax = plt.subplots(figsize=figsize)
+        return fig, ax
+    return cast("Figure", ax.figure), ax
+
+
 def _positive(y: np.ndarray) -> np.ndarray:
     """``|y|`` with zeros (and NaN) masked, for a log axis."""
     y = np.abs(np.asarray(y, dtype=float))
     return np.where(y > 0, y, np.nan)
 
 
-def plot_cycle_drift(cycles, ax=None):
+def plot_cycle_drift(cycles: "RunCycles", ax: "Axes | None" = None) -> "Figure":
     """The drift per cycle against the cycle index, log scale: ``|dgamma|``, ``dwall`` and ``du_rot``.
 
     Parameters
@@ -496,7 +514,7 @@ def plot_cycle_drift(cycles, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = (plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax))
+    fig, ax = _fig_ax(ax, (7, 3))
     c = cycles.columns
     k = c.get("cycle", np.zeros(0))
     if k.size:
@@ -510,7 +528,7 @@ def plot_cycle_drift(cycles, ax=None):
     return fig
 
 
-def plot_cycle_dissipation(cycles, ax=None):
+def plot_cycle_dissipation(cycles: "RunCycles", ax: "Axes | None" = None) -> "Figure":
     """The dissipation per cycle (slip plus released, F·L) against the cycle index.
 
     Parameters
@@ -522,7 +540,7 @@ def plot_cycle_dissipation(cycles, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    fig, ax = (plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax))
+    fig, ax = _fig_ax(ax, (7, 3))
     c = cycles.columns
     k = c.get("cycle", np.zeros(0))
     if k.size:
@@ -534,7 +552,7 @@ def plot_cycle_dissipation(cycles, ax=None):
     return fig
 
 
-def plot_cycle_distance(cycles, ax=None):
+def plot_cycle_distance(cycles: "RunCycles", ax: "Axes | None" = None) -> "Figure":
     """The distance of each cycle's start state to the previous start, log scale, and the tolerance.
 
     Parameters
@@ -547,7 +565,7 @@ def plot_cycle_distance(cycles, ax=None):
     matplotlib.figure.Figure
     """
     from pwl.tolerances import LIMIT_STATE
-    fig, ax = (plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax))
+    fig, ax = _fig_ax(ax, (7, 3))
     c = cycles.columns
     k = c.get("cycle", np.zeros(0))
     if k.size:
@@ -563,7 +581,7 @@ def plot_cycle_distance(cycles, ax=None):
     return fig
 
 
-def plot_cycles(cycles, ax=None):
+def plot_cycles(cycles: "RunCycles", ax: "Sequence[Axes] | None" = None) -> "Figure":
     """Drift, dissipation and state distance per cycle, stacked, with the near-periodic cycles and the limit marked.
 
     Parameters
@@ -580,7 +598,7 @@ def plot_cycles(cycles, ax=None):
         fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
     else:
         axes = list(ax)
-        fig = axes[0].figure
+        fig = cast("Figure", axes[0].figure)
     plot_cycle_drift(cycles, axes[0])
     plot_cycle_dissipation(cycles, axes[1])
     plot_cycle_distance(cycles, axes[2])

@@ -66,8 +66,13 @@ import shutil
 import time
 import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pwl.errors import PwlInputError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["sweep", "run_point", "run_key", "grid_points", "flatten", "read_table", "plot_columns",
            "shakedown_map", "plot_shakedown_map", "PARAMS", "DEFAULTS"]
@@ -451,7 +456,7 @@ VERDICT_COLOURS = {"elastic shakedown": "tab:green", "alternating plasticity": "
                    "ratcheting": "tab:orange", "not settled": "0.6", "failed": "tab:red"}
 
 
-def shakedown_map(table_csv: str | os.PathLike, ax=None):
+def shakedown_map(table_csv: str | os.PathLike, ax: "Axes | None" = None) -> "Figure":
     """The verdicts of a sweep over amplitude (y) against ``mu`` (x): one marker per run (status ok), coloured
     by its verdict, the seeds of one ``(mu, amplitude)`` cell side by side; a run with an ``error`` row is a
     black cross.
@@ -467,7 +472,6 @@ def shakedown_map(table_csv: str | os.PathLike, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
 
     from pwl.analysis import plots  # noqa: F401 - selects the Agg backend and the package's style
     from pwl.path.limit import VERDICTS
@@ -476,7 +480,8 @@ def shakedown_map(table_csv: str | os.PathLike, ax=None):
     if rows and "verdict" not in rows[0]:
         raise PwlInputError(str(table_csv), "has no verdict column (a sweep written before verdicts existed)",
                             "run the sweep again into a new directory")
-    fig, ax = (plt.subplots(figsize=(5.5, 4.2)) if ax is None else (ax.figure, ax))
+    from pwl.analysis.plots import _fig_ax
+    fig, ax = _fig_ax(ax, (5.5, 4.2))
     mus = sorted({float(r["mu"]) for r in rows})
     seeds = sorted({int(float(r["seed"])) for r in rows})
     width = 0.6 * (min(b - a for a, b in zip(mus, mus[1:])) if len(mus) > 1 else 0.2)

@@ -766,7 +766,11 @@ def _check_recomputed(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     except SolverError as exc:
         return True, f"not compared: the rerun stops with a solver error ({exc})"
     covered = {"events.csv": int(run.scalars["n_events_rows"]), "pieces.csv": int(run.scalars["n_piece_rows"])}
-    for log, rows in ((run.events, events), (run.pieces, pieces)):
+    logs = [(run.events, events), (run.pieces, pieces)]
+    if run.cycles is not None and "n_cycle_rows" in run.scalars:
+        covered["cycles.csv"] = int(run.scalars["n_cycle_rows"])
+        logs.append((run.cycles, again.cycles))
+    for log, rows in logs:
         n = min(covered[log.name], len(log), len(rows))
         if n < covered[log.name]:
             return False, f"{log.name}: the rerun has {len(rows)} rows, the checkpoint covers {covered[log.name]}"
@@ -777,7 +781,8 @@ def _check_recomputed(run: _Run, tol: Tolerances) -> tuple[bool, str]:
         if part < n:
             return False, (f"{log.name} row {part}: the rerun's status change differs from the log's (the log was "
                            "changed, or this BLAS rounds otherwise than the run's: another thread count or kernel)")
-    return True, (f"every field of {covered['events.csv']} event rows and {covered['pieces.csv']} piece rows "
+    cycles = f", {covered['cycles.csv']} cycle rows" if "cycles.csv" in covered else ""
+    return True, (f"every field of {covered['events.csv']} event rows, {covered['pieces.csv']} piece rows{cycles} "
                   f"equals the rerun's (limit {RERUN_MATCH:g} of the column's scale)")
 
 
@@ -792,8 +797,9 @@ def _parting_row(log: Log, rows: list[dict], n: int) -> int:
 
 def _first_mismatch(log: Log, rows: list[dict], n: int) -> str:
     """The first row and field (below n) where the log and the rerun's rows differ, as a message; "" if none."""
+    text_cols = _CYCLE_TEXT if log.name == "cycles.csv" else _EVENT_TEXT
     for col in log.header:
-        if col in _EVENT_TEXT or col == "index":
+        if col in text_cols or col == "index":
             continue
         logged = log.num(col)[:n]
         again = np.array([to_float(str(r.get(col, ""))) for r in rows[:n]], dtype=float)
@@ -804,7 +810,7 @@ def _first_mismatch(log: Log, rows: list[dict], n: int) -> str:
             r = int(np.flatnonzero(bad)[0])
             return (f"{log.name} row {r} {col}: logged {log.text(col)[r]!r}, recomputed {float(again[r])!r} "
                     f"(limit {RERUN_MATCH:g} x {scale:.3e})")
-    for col in _EVENT_TEXT:
+    for col in text_cols:
         if col not in log.header:
             continue
         text = log.text(col)
