@@ -283,13 +283,13 @@ def test_verify_checks_cycles(runs, tmp_path):
         fields[list(CYCLE_COLUMNS).index(col)] = value
         text[2] = ",".join(fields) + "\n"
         (bad / "cycles.csv").write_text("".join(text))
-        checks = {n: ok for n, ok, _ in verify_run(bad).checks}
+        checks = {n: ok for n, ok, _ in verify_run(bad, recompute=False).checks}  # the rerun is not needed here
         assert not checks["cycles"] and not checks["digests"], col
         # the cycles check fails on its own, whatever the digests say
         ck = json.loads((bad / "checkpoint.json").read_text())
         del ck["logs"]["cycles.csv"], ck["cycles"]
         (bad / "checkpoint.json").write_text(json.dumps(ck))
-        checks = {n: ok for n, ok, _ in verify_run(bad).checks}
+        checks = {n: ok for n, ok, _ in verify_run(bad, recompute=False).checks}
         assert not checks["cycles"] and checks["digests"], col
     old = _copy(outdir, tmp_path / "old")
     (old / "cycles.csv").unlink()

@@ -152,14 +152,13 @@ def test_thinned_keeps_the_ends_and_the_marks():
 
 
 def test_cycles_figure_marks_the_limit(settled, tmp_path):
-    """pwl plot's cycles figure: PNG and SVG; each panel function returns the figure of the axes it is given."""
+    """pwl plot's cycles figure: each panel function returns the figure of the axes it is given, and the limit
+    is in the legend (tests/test_plots.py checks the files pwl plot writes)."""
     import matplotlib.pyplot as plt
 
     from pwl.analysis.limits import run_cycles
-    from pwl.analysis.plots import figure_cycles, plot_cycle_distance, plot_cycles
+    from pwl.analysis.plots import plot_cycle_distance, plot_cycles
     outdir, _ = settled
-    files = figure_cycles(outdir, tmp_path / "cycles")
-    assert [f.suffix for f in files] == [".png", ".svg"] and all(f.stat().st_size > 0 for f in files)
     cycles = run_cycles(outdir)
     fig, axes = plt.subplots(3, 1)
     assert plot_cycles(cycles, ax=axes) is fig
@@ -179,6 +178,7 @@ def test_near_periodic_cycles_of_the_measured_run_are_its_plateau():
     assert plateau and 5 <= min(plateau) and max(plateau) <= 50 and 16 in plateau
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("col", ["dinc", "rot_disks"])
 def test_verify_rerun_catches_a_changed_comparison_column(settled, tmp_path, col):
     """A column no other check recomputes, changed and resealed: the rerun's cycles.csv differs.  Real pwl run."""
