@@ -76,11 +76,15 @@ statuses; the logs are read back as text.  The checks, in this order:
     the initial elastic energy; the rows chain (``gamma1``, ``dlx1``,
     ``dly1`` of row k are ``gamma0``, ``dlx0``, ``dly0`` of row k+1) and
     ``dgamma = gamma1 - gamma0``; at each boundary the cumulative sums of
-    the rows agree with the piece it lies in (:func:`_cycle_boundaries`).
+    the rows agree with the piece it lies in (:func:`_cycle_boundaries`);
+    each row's ``signature``, ``same_events`` and ``dload`` are those of
+    its event sequence in events.csv against the previous cycle's
+    (:func:`_cycle_sequences`).
     A run directory without ``cycles.csv`` (an older run) passes with a note.
 ``recomputed``
-    The path rerun in memory from ``run.json`` (the same packing, protocol
-    and options) gives, for every row the checkpoint covers, each numeric
+    The path rerun in memory from ``run.json`` (the same packing, protocol,
+    options and ``until`` stop rule) gives, for every row of events.csv,
+    pieces.csv and cycles.csv the checkpoint covers, each numeric
     field within :data:`RERUN_MATCH` of its column's largest ``|value|``,
     each text field exactly, and the same status changes
     (:func:`_check_recomputed`).  ``verify_run(recompute=False)`` and
