@@ -12,6 +12,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pwl.analysis.verify import verify_run
@@ -199,3 +200,46 @@ def test_verify_rerun_catches_a_changed_comparison_column(settled, tmp_path, col
     checks = {n: (ok, d) for n, ok, d in verify_run(bad).checks}
     assert checks["digests"][0]
     assert not checks["recomputed"][0] and f"cycles.csv row 3 {col}" in checks["recomputed"][1]
+
+
+def test_cli_run_until_settled_prints_the_verdict(packing, tmp_path, capsys):
+    """``pwl run --until settled --max-cycles N``: exit 0, the verdict and the stop on the summary lines, and the
+    same logs as the API's run (the fixture).  Real pwl run."""
+    from pwl.io import save_packing
+    save_packing(packing, tmp_path / "p.json")
+    code = main(["run", str(tmp_path / "p.json"), "--amplitude", str(AMPLITUDE), "--until", "settled",
+                 "--max-cycles", str(MAX_CYCLES), "--to-strain", "0.01", "-o", str(tmp_path / "r"), "-q"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "verdict: elastic shakedown from cycle" in out and f"the verdict has held for {HOLD} cycles" in out
+    assert "--to-strain 0.01: no extrapolation (the verdict is elastic shakedown)" in out
+    run_json = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert run_json["until"] == {"rule": "settled", "hold": HOLD}
+
+
+@pytest.mark.slow
+def test_rotational_ratchet_of_a_50_disk_run_against_its_prefix_runs(packing):
+    """The 50-disk packing at A = 0.2 P0 ratchets by rotations of single disks; the prefix runs ``sine(A, k)``,
+    whose protocols end exactly at ``t = k``, give the states at three consecutive cycle starts of the limit:
+    the rotations of the named disks advance by the same increment, which is the rows' ``du_rot``, and every
+    other dof and spring returns within LIMIT_STATE of a radius.  Real pwl runs (about a minute)."""
+    from pwl.system.model import build_model
+    from pwl.tolerances import LIMIT_STATE
+    a = 0.2 * packing.pressure
+    result = run(packing, sine(a, 60), until_settled=HOLD)
+    v = result.verdict
+    assert v is not None and v.verdict == "ratcheting", v.evidence()
+    disks = [int(d) for d in v.increment["rot_disks"].split(";")]
+    m = build_model(packing, "stress")
+    r = m.length_scale
+    k0 = v.since
+    states = [run(packing, sine(a, k)).state for k in (k0, k0 + 1, k0 + 2)]
+    inc = [states[1].u - states[0].u, states[2].u - states[1].u]
+    rot = m.dofs.disk_dof[disks] + 2
+    assert np.all(np.abs(inc[0][rot]) > LIMIT_STATE * r)
+    assert np.abs(inc[1] - inc[0]).max() <= LIMIT_STATE * r
+    assert abs(np.abs(inc[0][rot]).max() / r - float(result.cycles[k0 + 1]["du_rot"])) <= LIMIT_STATE
+    others = np.ones(inc[0].size, dtype=bool)
+    others[rot] = False
+    assert np.abs(inc[0][others]).max() <= LIMIT_STATE * r
+    assert np.abs(states[1].dt - states[0].dt).max() <= LIMIT_STATE * r
