@@ -398,6 +398,7 @@ def _protocol(args, pressure):
 
 
 def _add_run(sub) -> None:
+    from pwl.path.limit import HOLD  # no numerical library: pwl --help stays light
     d = RUN_DEFAULTS
     p = sub.add_parser("run", help="follow the exact quasi-static path under a stress- or strain-controlled protocol",
                        description="Run the paper's protocol dsig = A sin(2 pi t) on a packing and "
@@ -421,7 +422,7 @@ def _add_run(sub) -> None:
                    help=f"with --until settled: the most cycles to run (default {MAX_CYCLES})")
     p.add_argument("--hold", type=_positive_int, default=None,
                    help="with --until settled: how many cycles in a row must repeat the one before them "
-                        "(default 3)")
+                        f"(default {HOLD})")
     p.add_argument("--to-strain", type=_finite_float, default=None, metavar="GAMMA",
                    help="for a ratcheting run, print how many more cycles its increment per cycle takes to "
                         "reach the strain GAMMA")

@@ -94,6 +94,7 @@ MAP = "map"
 
 def add_sweep(sub: argparse._SubParsersAction) -> None:
     """Register ``sweep`` on an argparse subparsers object."""
+    from pwl.path.limit import HOLD
     p = sub.add_parser("sweep", help="run a grid of small studies (seeds, N, mu, Kt/Kn, amplitude) "
                                      "with dask and write one table",
                        description="Run one packing per point of the grid (cartesian product of the "
@@ -115,7 +116,7 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
                    help="settled: stop each run once its cycles repeat themselves for --hold cycles "
                         "(pwl run --until settled)")
     p.add_argument("--hold", type=int, default=None,
-                   help="with --until settled: cycles the verdict must hold (default 5)")
+                   help=f"with --until settled: cycles the verdict must hold (default {HOLD})")
     p.add_argument("--workers", type=int, default=2,
                    help="LocalCluster worker processes (default 2; ignored with --scheduler)")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
