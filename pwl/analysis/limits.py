@@ -36,7 +36,8 @@ class RunCycles:
     columns : dict of str to ndarray
         The same as float columns, shape ``(len(rows),)`` (NaN where empty).
     verdict : Verdict or None
-        None without cycles.csv.
+        None without cycles.csv, or with one written before its comparison
+        columns (``same_events`` ...) existed.
     """
 
     rows: list[dict[str, str]]
@@ -63,6 +64,8 @@ def run_cycles(rundir: str | Path) -> RunCycles:
     raw = log.raw()
     rows = [{c: raw[c][r] for c in log.header} for r in range(len(log))]
     cols = {c: log.num(c) for c in log.header if c not in ("rot_disks", "signature")}
+    if "same_events" not in log.header:  # written before the comparison columns existed: no verdict
+        return RunCycles(rows, cols, None)
     until = run.meta.get("until") or {}
     summary = run.summary() or {}
     hold = int(until.get("hold", HOLD))

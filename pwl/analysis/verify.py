@@ -532,7 +532,9 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     if cy is None:
         return True, "no cycles.csv (a run written before per-cycle rows existed): not checked"
     m, ev, pc = run.model, run.events, run.pieces
-    p = _header(cy, CYCLE_COLUMNS) + _rows(cy, _cycle_required(cy), _CYCLE_TEXT, "cycle")
+    # a run written before the comparison columns existed: the other columns are checked
+    legacy = cy.header == CYCLE_COLUMNS[:-len(_COMPARISON)]
+    p = _header(cy, cy.header if legacy else CYCLE_COLUMNS) + _rows(cy, _cycle_required(cy), _CYCLE_TEXT, "cycle")
     if p:
         return _result(p, "")
     # the rows the checkpoint covers (a killed run may have written more, ahead of the other logs)
@@ -561,6 +563,10 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
                 lambda r: f"cycles.csv row {r}: dgamma = {cy.text('dgamma')[r]} is not gamma1 - gamma0")
     checked, more = _cycle_boundaries(run, col, e_init, tol)
     p += more
+    if legacy:
+        return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
+                          f"cycle, chained boundaries; {checked} boundaries against pieces.csv (written before the "
+                          f"columns {', '.join(_COMPARISON)} existed: not checked)")
     p += _cycle_sequences(cy, ev, n, run.protocol)
     return _result(p, f"{len(cy)} cycles: event counts, released energy and event sequences of events.csv, "
                       f"energy balance per cycle, chained boundaries; {checked} boundaries against pieces.csv")
@@ -568,6 +574,8 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
 
 _DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus", "dwall", "same_events")  # empty on cycle 0
 _CYCLE_TEXT = ("rot_disks", "signature")
+#: The last columns of cycles.csv, which compare a cycle with the one before (pwl.path.limit).
+_COMPARISON = ("dwall", "dinc", "rot_disks", "same_events", "dload", "signature")
 
 
 def _cycle_required(cy: Log):
