@@ -323,7 +323,7 @@ def _measured() -> list[dict]:
 def test_measured_400_disk_run_ratchets_by_two_rotating_disks_from_cycle_61():
     """The 100-cycle run of docs/cycles.md (``pwl prepare --disks 400 --seed 1``, ``--amplitude 0.2``).
 
-    Its cycles.csv is stored; what the test expects is what was measured on that run by hand: from cycle 61
+    Its cycles.csv is stored; what the test expects are the measurements made by hand on that run: from cycle 61
     every cycle repeats the previous one's events, with loads converging to within 4e-12 of the amplitude, and two
     disks rotate by about 2e-5 of a radius per cycle (a rotational ratchet in an otherwise closed loop); the
     near-periodic plateau of cycles 5-50 (states within 8e-14 of a radius, differing event sequences) is no limit.

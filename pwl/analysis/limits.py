@@ -2,8 +2,8 @@
 
 Contract
 --------
-:func:`run_cycles` reads ``cycles.csv`` (empty for a run written before it
-existed) and classifies it with :func:`pwl.path.limit.classify`, with the
+:func:`run_cycles` reads ``cycles.csv`` (no rows for a run directory without
+one) and classifies it with :func:`pwl.path.limit.classify`, with the
 run's own ``hold`` (``run.json``'s ``until``, else
 :data:`pwl.path.limit.HOLD`) and its failure (``summary.json``), so the
 verdict is the one the run's summary states.  :func:`thinned` picks the rows
@@ -36,8 +36,8 @@ class RunCycles:
     columns : dict of str to ndarray
         The same as float columns, shape ``(len(rows),)`` (NaN where empty).
     verdict : Verdict or None
-        None without cycles.csv, or with one written before its comparison
-        columns (``same_events`` ...) existed.
+        None without cycles.csv, or with one without the columns that compare
+        a cycle with the one before (``same_events`` ...).
     """
 
     rows: list[dict[str, str]]
@@ -64,7 +64,7 @@ def run_cycles(rundir: str | Path) -> RunCycles:
     raw = log.raw()
     rows = [{c: raw[c][r] for c in log.header} for r in range(len(log))]
     cols = {c: log.num(c) for c in log.header if c not in ("rot_disks", "signature")}
-    if "same_events" not in log.header:  # written before the comparison columns existed: no verdict
+    if "same_events" not in log.header:  # a cycles.csv without the comparison columns: no verdict
         return RunCycles(rows, cols, None)
     until = run.meta.get("until") or {}
     summary = run.summary() or {}

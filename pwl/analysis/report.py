@@ -634,8 +634,8 @@ def _num_or_none(x):
 def _markdown_cycles(c: dict) -> list[str]:
     L = ["", "## 9. Cycles", ""]
     if not c.get("available"):
-        return L + ["No verdict: the run has no cycles.csv, or one without the columns that compare a cycle with "
-                    "the one before (it was written before they existed)."]
+        return L + ["No verdict: the run has no cycles.csv, or its cycles.csv has no columns that compare a cycle "
+                    "with the one before."]
     v = c["limit"]
     L += [f"Verdict over {c['n_cycles']} complete cycles: **{v['verdict']}**. " + v["evidence"]
           + ". A cycle repeats the one before when its event sequence (contacts, kinds, order) is the "

@@ -478,7 +478,7 @@ def shakedown_map(table_csv: str | os.PathLike, ax: "Axes | None" = None) -> "Fi
 
     rows = read_table(table_csv)
     if rows and "verdict" not in rows[0]:
-        raise PwlInputError(str(table_csv), "has no verdict column (a sweep written before verdicts existed)",
+        raise PwlInputError(str(table_csv), "has no verdict column",
                             "run the sweep again into a new directory")
     from pwl.analysis.plots import _fig_ax
     fig, ax = _fig_ax(ax, (5.5, 4.2))

@@ -532,7 +532,7 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     if cy is None:
         return True, "no cycles.csv (a run written before per-cycle rows existed): not checked"
     m, ev, pc = run.model, run.events, run.pieces
-    # a run written before the comparison columns existed: the other columns are checked
+    # a cycles.csv without the comparison columns: the other columns are checked
     legacy = cy.header == CYCLE_COLUMNS[:-len(_COMPARISON)]
     p = _header(cy, cy.header if legacy else CYCLE_COLUMNS) + _rows(cy, _cycle_required(cy), _CYCLE_TEXT, "cycle")
     if p:
@@ -565,8 +565,8 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     p += more
     if legacy:
         return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
-                          f"cycle, chained boundaries; {checked} boundaries against pieces.csv (written before the "
-                          f"columns {', '.join(_COMPARISON)} existed: not checked)")
+                          f"cycle, chained boundaries; {checked} boundaries against pieces.csv (no columns "
+                          f"{', '.join(_COMPARISON)}: not checked)")
     p += _cycle_sequences(cy, ev, n, run.protocol)
     return _result(p, f"{len(cy)} cycles: event counts, released energy and event sequences of events.csv, "
                       f"energy balance per cycle, chained boundaries; {checked} boundaries against pieces.csv")

@@ -409,7 +409,7 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
     model = build_model(packing, options.control)
     until = run_until(outdir)
     records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
-    # a checkpoint written before cycles.csv (or its comparison with the previous cycle) existed goes on without it
+    # a checkpoint without cycles.csv, or without the previous cycle's events, goes on without extending it
     cycles = "cycles" in sc and isinstance(sc["cycles"], dict) and "previous" in sc["cycles"]
     if records is not None:
         _check_logs(outdir, sc)
