@@ -32,7 +32,7 @@ from pwl.io.runlog import (
     write_json,
 )
 from pwl.path.cycles import CycleTracker
-from pwl.path.limit import LimitWatch, Verdict
+from pwl.path.limit import HOLD, LimitWatch, Verdict
 from pwl.path.observables import elastic_energy
 from pwl.path.rates import Rates
 from pwl.path.solver import Context, Row, RunOptions, State, initial_state, solve
@@ -289,7 +289,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     if until_settled is not None and (isinstance(until_settled, bool) or not isinstance(until_settled, int)
                                       or until_settled < 1):
         raise PwlInputError("until_settled", f"must be a whole number of cycles >= 1, got {until_settled!r}",
-                            "e.g. 3 (the default hold of pwl.path.limit)")
+                            f"e.g. {HOLD} (pwl.path.limit.HOLD)")
     if outdir is not None:
         check_outdir(outdir)
     model = build_model(packing, options.control)
@@ -307,7 +307,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
         sink = _DirSink(outdir, keep=keep_rows)
     state = initial_state(model, protocol)
     sink.tracker = CycleTracker(model, protocol, sink.cycle, state)
-    sink.watch = LimitWatch(until_settled or LimitWatch().hold)
+    sink.watch = LimitWatch(until_settled or HOLD)
     sink.checkpoint(state, {"max_residual": 0.0, "seconds": 0.0, "failure": "", "failure_kind": ""})
     return _finish(model, protocol, options, sink, state, progress, outdir, {}, note, until_settled)
 
@@ -425,7 +425,7 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
         tracker.write = sink.cycle
         sink.tracker = tracker
         from pwl.io.runlog import read_csv
-        watch = LimitWatch(until or LimitWatch().hold)
+        watch = LimitWatch(until or HOLD)
         columns = read_csv(outdir / "cycles.csv")
         for r in range(n_cycle_rows):  # the rows the checkpoint covers (checked above)
             watch.feed({c: v[r] for c, v in columns.items()})
