@@ -338,3 +338,40 @@ def test_turning_point_protocol_cycles_end_at_piece_ends(packing, tmp_path):
     assert float(rows[-1]["gamma1"]) == pieces[-1]["gamma1"]
     report = verify_run(tmp_path)
     assert report.ok, report.first_failure
+
+
+def test_ms_reversals_are_the_ms_of_the_pieces_after_the_reversals(runs):
+    """``ms_reversals``: per cycle, the ``ms`` of the pieces.csv row that starts where each reversal row of
+    events.csv is (pieces and events read as text); a sine's cycle has two."""
+    outdir, _, _ = runs
+    rows = _rows(outdir / "cycles.csv")
+    pieces = _rows(outdir / "pieces.csv")
+    want: dict[int, list[str]] = {}
+    for e in _rows(outdir / "events.csv"):
+        if e["kind"] == "reversal":
+            after = [p["ms"] for p in pieces if p["t0"] == e["t"]]
+            want.setdefault(math.floor(float(e["t"])), []).append(after[0])
+    for k, r in enumerate(rows):
+        assert r["ms_reversals"].split(";") == want[k], k
+        assert len(want[k]) == 2
+
+
+def test_resume_from_the_checkpoint_at_a_reversal_keeps_its_ms(packing, runs, tmp_path):
+    """The checkpoint at a turning point is taken before the piece after the reversal: killed just after it, the
+    resumed run still gives that piece's ms to ms_reversals, and the logs are byte for byte as uninterrupted."""
+    outdir, _, _ = runs
+    first = next(int(e["event"]) for e in _rows(outdir / "events.csv") if e["kind"] == "reversal")
+
+    def killer(state):
+        if state.n_events == first + 2:  # the event after the reversal
+            raise _Kill()
+
+    # checkpoints at turning points only (a checkpoint refreshes the factor: the reference takes the same ones)
+    options = RunOptions(checkpoint_every=1000)
+    run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path / "ref", options=options)
+    with pytest.raises(_Kill):
+        run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path / "b", options=options, progress=killer)
+    assert json.loads((tmp_path / "b" / "checkpoint.json").read_text())["cycles"]["after_reversal"] == 0
+    resume(tmp_path / "b")
+    for name in ("events.csv", "pieces.csv", "cycles.csv"):
+        assert (tmp_path / "ref" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name

@@ -79,7 +79,8 @@ statuses; the logs are read back as text.  The checks, in this order:
     the rows agree with the piece it lies in (:func:`_cycle_boundaries`);
     each row's ``signature``, ``same_events`` and ``dload`` are those of
     its event sequence in events.csv against the previous cycle's
-    (:func:`_cycle_sequences`).
+    (:func:`_cycle_sequences`), and its ``ms_reversals`` the ``ms`` of the
+    pieces that start at its reversals (:func:`_cycle_reversals`).
     A run directory without ``cycles.csv`` (an older run) passes with a note.
 ``recomputed``
     The path rerun in memory from ``run.json`` (the same packing, protocol,
@@ -533,7 +534,7 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
         return True, "no cycles.csv (a run written before per-cycle rows existed): not checked"
     m, ev, pc = run.model, run.events, run.pieces
     # a cycles.csv without the comparison columns: the other columns are checked
-    legacy = cy.header == CYCLE_COLUMNS[:-len(_COMPARISON)]
+    legacy = cy.header == _LEGACY
     p = _header(cy, cy.header if legacy else CYCLE_COLUMNS) + _rows(cy, _cycle_required(cy), _CYCLE_TEXT, "cycle")
     if p:
         return _result(p, "")
@@ -566,16 +567,20 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     if legacy:
         return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
                           f"cycle, chained boundaries; {checked} boundaries against pieces.csv (no columns "
-                          f"{', '.join(_COMPARISON)}: not checked)")
+                          f"{', '.join(c for c in CYCLE_COLUMNS if c not in _LEGACY)}: not checked)")
     p += _cycle_sequences(cy, ev, n, run.protocol)
-    return _result(p, f"{len(cy)} cycles: event counts, released energy and event sequences of events.csv, "
+    p += _cycle_reversals(cy, ev, pc, n)
+    return _result(p, f"{len(cy)} cycles: event counts, released energy, event sequences and Ms after the "
+                      f"reversals of events.csv, "
                       f"energy balance per cycle, chained boundaries; {checked} boundaries against pieces.csv")
 
 
 _DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus", "dwall", "same_events")  # empty on cycle 0
-_CYCLE_TEXT = ("rot_disks", "signature")
+_CYCLE_TEXT = ("ms_reversals", "rot_disks", "signature")
 #: The last columns of cycles.csv, which compare a cycle with the one before (pwl.path.limit).
 _COMPARISON = ("dwall", "dinc", "rot_disks", "same_events", "dload", "signature")
+#: The columns of cycles.csv that a run on the cycles.csv format without the comparison had.
+_LEGACY = tuple(c for c in CYCLE_COLUMNS if c not in _COMPARISON and c != "ms_reversals")
 
 
 def _cycle_required(cy: Log):
@@ -584,7 +589,7 @@ def _cycle_required(cy: Log):
     same = cy.text("same_events") if "same_events" in cy.header else []
 
     def required(r: int, c: str) -> bool:
-        if c == "rot_disks":
+        if c in ("rot_disks", "ms_reversals"):
             return False
         if c == "dinc":
             return r > 1
@@ -592,6 +597,36 @@ def _cycle_required(cy: Log):
             return r > 0 and r < len(same) and same[r] == "1"
         return c not in _DISTANCE or r > 0
     return required
+
+
+def _cycle_reversals(cy: Log, ev: Log, pc: Log, n: int) -> list[str]:
+    """``ms_reversals`` of the first ``n`` cycles: the ``ms`` of the piece of pieces.csv that starts at each
+    ``reversal`` row of events.csv with ``t`` in ``[k, k + 1)``, in order (a reversal with no piece after it,
+    at the end of a run, has none).
+
+    Parameters
+    ----------
+    cy, ev, pc : Log
+        cycles.csv, events.csv and pieces.csv.
+    n : int
+        The rows of cycles.csv to check.
+
+    Returns
+    -------
+    list of str
+        The first problem (and how many more), or nothing.
+    """
+    t, kind = ev.num("t"), ev.text("kind")
+    t0, ms = pc.num("t0"), pc.text("ms")
+    want: dict[int, list[str]] = {}
+    for i in np.flatnonzero(np.array([k == "reversal" for k in kind], dtype=bool)):
+        after = np.flatnonzero(np.abs(t0 - t[i]) <= TIME_TIE * max(1.0, abs(t[i])))
+        if after.size:
+            want.setdefault(int(np.floor(t[i])), []).append(repr(float(ms[int(after[0])])))
+    p = [f"cycles.csv row {r}: ms_reversals = {cy.text('ms_reversals')[r]!r}, the pieces after its reversals "
+         f"have ms {';'.join(want.get(r, []))!r}" for r in range(n)
+         if cy.text("ms_reversals")[r] != ";".join(want.get(r, []))]
+    return p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
 
 
 def _cycle_sequences(cy: Log, ev: Log, n: int, protocol) -> list[str]:

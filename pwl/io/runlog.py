@@ -52,8 +52,8 @@ PIECE_COLUMNS = ("index", "segment", "dsig0", "dsig1", "load0", "load1", "gamma0
 CYCLE_KINDS = ("stick_to_slip", "slip_to_stick", "slip_reversal", "open", "close", "instability", "rebalance")
 CYCLE_COLUMNS = ("cycle", "t0", "t1", "n_events", *(f"n_{k}" for k in CYCLE_KINDS), "gamma0", "gamma1", "dgamma",
                  "dlx0", "dly0", "dlx1", "dly1", "work", "dissipated", "released", "delastic", "loop_area", "ms_max",
-                 "du_trans", "du_rot", "ddt", "dstatus", "dwall", "dinc", "rot_disks", "same_events", "dload",
-                 "signature")
+                 "ms_reversals", "du_trans", "du_rot", "ddt", "dstatus", "dwall", "dinc", "rot_disks", "same_events",
+                 "dload", "signature")
 
 
 def _fmt(x: object) -> str:

@@ -195,6 +195,8 @@ class CycleTracker:
         self.amplitude = max(abs(float(p)) for p in protocol.points) or 1.0
         #: event counts per cycle index (a jump can log rows past a boundary before its cycle starts)
         self.counts: dict[int, dict[str, Any]] = {}
+        #: the cycle of a reversal whose next piece (its ms goes to ms_reversals) is still to come
+        self.after_reversal: int | None = None
 
     # ------------------------------------------------------------------
     # the state at a point of a piece
@@ -251,6 +253,11 @@ class CycleTracker:
             The piece's rates.
         """
         self._to((row["gamma0"], row["dsig0"]))
+        if self.after_reversal is not None:  # the piece right after a reversal
+            c = self.counts.setdefault(self.after_reversal, {"n_events": 0, "last_event": -1, "released": 0.0,
+                                                             "keys": [], "loads": []})
+            c.setdefault("ms_reversals", []).append(float(row["ms"]))
+            self.after_reversal = None
         if row["t0"] < self.cycle + 1:
             self.ms_max = max(self.ms_max, row["ms"])
         while row["t1"] >= self.cycle + 1:
@@ -278,6 +285,8 @@ class CycleTracker:
                 c["last_event"] = r["event"]
             c["keys"].append(list(event_key(r, first)))
             c["loads"].append(float(r["load"]))
+            if r["kind"] == "reversal":
+                self.after_reversal = max(math.floor(r["t"]), self.cycle)
             if r["kind"] in CYCLE_KINDS:
                 c[r["kind"]] = c.get(r["kind"], 0) + 1
             if r["kind"] in ("instability", "rebalance"):
@@ -295,7 +304,7 @@ class CycleTracker:
                     "dlx0": a.dlx, "dly0": a.dly, "dlx1": b.dlx, "dly1": b.dly,
                     "work": b.work - a.work, "dissipated": (b.dissipated - a.dissipated) - released,
                     "released": released, "delastic": b.elastic - a.elastic, "loop_area": self.area,
-                    "ms_max": self.ms_max}
+                    "ms_max": self.ms_max, "ms_reversals": ";".join(repr(x) for x in c.get("ms_reversals", []))}
         if self.distance is not None:
             row.update(zip(("du_trans", "du_rot", "ddt", "dstatus", "dwall", "dinc", "rot_disks"), self.distance))
         row.setdefault("rot_disks", "")
@@ -329,7 +338,8 @@ class CycleTracker:
         scalars = {"cycle": self.cycle, "start": [getattr(s, k) for k in _VALUES], "area": self.area,
                    "last": list(self.last), "ms_max": self.ms_max, "distance": self.distance,
                    "counts": {str(k): v for k, v in self.counts.items()},
-                   "previous": None if self.previous is None else list(self.previous)}
+                   "previous": None if self.previous is None else list(self.previous),
+                   "after_reversal": self.after_reversal}
         return arrays, scalars
 
     @classmethod
@@ -365,4 +375,6 @@ class CycleTracker:
         t.distance = None if d is None else [float(d[0]), float(d[1]), float(d[2]), int(d[3]), float(d[4]),
                                              "" if d[5] == "" else float(d[5]), str(d[6])]
         t.counts = {int(k): dict(v) for k, v in scalars["counts"].items()}
+        a = scalars.get("after_reversal")
+        t.after_reversal = None if a is None else int(a)
         return t
