@@ -143,6 +143,11 @@ def test_report_has_a_cycles_section_with_the_runs_verdict(settled):
     # no slip in the limit's loop: the pieces there dissipate nothing
     assert r["compare"]["limit"]["energy"]["dissipated"] == 0.0 < r["compare"]["first"]["energy"]["dissipated"]
     assert [row["cycle"] for row in r["table"]] == [str(k) for k in range(r["n_cycles"])]
+    # Ms just after the reversals of cycle 0 and of the limit's first cycle: those of their cycles.csv rows
+    rows = _rows(outdir / "cycles.csv")
+    for name, k in (("first", 0), ("limit", r["limit"]["since"])):
+        got = r["compare"][name]["ms_reversals"]
+        assert [repr(x) for x in got] == rows[k]["ms_reversals"].split(";") and len(got) == 2
 
 
 def test_thinned_keeps_the_ends_and_the_marks():

@@ -434,7 +434,7 @@ def _loop_from(data, t: float) -> np.ndarray:
 
 #: The columns of a report's table of cycles.
 _CYCLE_TABLE = ("cycle", "n_events", "same_events", "dload", "dgamma", "dissipated", "released", "loop_area",
-                "du_trans", "du_rot", "dinc", "rot_disks")
+                "ms_reversals", "du_trans", "du_rot", "dinc", "rot_disks")
 
 
 def _measure_cycles(data, rundir, to_strain: float | None) -> dict:
@@ -445,7 +445,7 @@ def _measure_cycles(data, rundir, to_strain: float | None) -> dict:
     if cy.verdict is None:
         return {"available": False}
     v = cy.verdict
-    rows = [dict({c: r[c] for c in _CYCLE_TABLE}, repeats=row_label(r)) for r in cy.rows]
+    rows = [dict({c: r.get(c, "") for c in _CYCLE_TABLE}, repeats=row_label(r)) for r in cy.rows]
     show = thinned(len(rows), (v.since, v.events_from))
     kn = float(data.packing.material.kn)
     loops = {"first": _loop_from(data, 0.0)}
@@ -460,6 +460,13 @@ def _measure_cycles(data, rundir, to_strain: float | None) -> dict:
             m["energy"] = _measure_energy(data, idx)
             m["t0"], m["t1"] = float(data.pieces["t0"][idx[0]]), float(data.pieces["t1"][idx[-1]])
             compare[name] = m
+    # Ms right after the reversals, from cycles.csv: of cycle 0 and of the limit's first (or the last) cycle
+    at = {"first": 0, "limit": v.since, "last": len(rows) - 1}
+    for name, m in compare.items():
+        k = at[name]
+        m["ms_reversals"] = ([float(x) for x in cy.rows[k].get("ms_reversals", "").split(";") if x]
+                             if k is not None and 0 <= k < len(rows) else [])
+        m["ms_reversals_cycle"] = k
     out = {"available": True, "limit": verdict_dict(v), "n_cycles": len(rows), "table": [rows[i] for i in show],
            "thinned": len(show) < len(rows), "compare": compare}
     if to_strain is not None:
@@ -671,15 +678,19 @@ def _markdown_cycles(c: dict) -> list[str]:
                   ("γ drift", lambda m: m["energy"]["gamma_drift"]))
         for label, get in claims:
             L.append(f"| {label} | " + " | ".join(cell(n, get) for n in names) + " |")
+        L.append("| Ms just after the reversals (of cycle k) | " + " | ".join(
+            ", ".join(_g(x, ".3g") for x in c["compare"][n].get("ms_reversals", [])) + " (k = "
+            + str(c["compare"][n].get("ms_reversals_cycle")) + ")" for n in names) + " |")
         L.append("")
     L += [("Cycles (thinned: the first and last five, every few, and those around the limit):" if c["thinned"]
            else "Cycles:"), "",
-          "| cycle | events | same events | dload | dgamma | dissipated | released | loop area | du_trans | du_rot "
-          "| dinc | rotating disks | repeats |", "| --- |" + " --- |" * 12]
+          "| cycle | events | same events | dload | dgamma | dissipated | released | loop area | Ms after reversals "
+          "| du_trans | du_rot | dinc | rotating disks | repeats |", "| --- |" + " --- |" * 13]
     for r in c["table"]:
         cells = [r["cycle"], r["n_events"], r["same_events"] or "—"]
-        cells += [_g(_num_or_none(r[k]), ".3g") for k in ("dload", "dgamma", "dissipated", "released", "loop_area",
-                                                          "du_trans", "du_rot", "dinc")]
+        cells += [_g(_num_or_none(r[k]), ".3g") for k in ("dload", "dgamma", "dissipated", "released", "loop_area")]
+        cells += [", ".join(_g(float(x), ".3g") for x in r["ms_reversals"].split(";") if x) or "—"]
+        cells += [_g(_num_or_none(r[k]), ".3g") for k in ("du_trans", "du_rot", "dinc")]
         cells += [r["rot_disks"].replace(";", " ") or "—", r["repeats"] or "—"]
         L.append("| " + " | ".join(str(x) for x in cells) + " |")
     return L
