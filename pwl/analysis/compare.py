@@ -47,13 +47,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from pwl.analysis.rundir import open_run  # noqa: E402
+from pwl.analysis.rundir import open_run
 from pwl.errors import PwlInputError  # noqa: E402
 from pwl.tolerances import COMPARE_TIME_SLACK, COMPARE_WINDOW  # noqa: E402
 
@@ -454,7 +451,8 @@ def figure_compare(path: ExactPath, result: Mapping[str, Any], stem: str | os.Pa
         The two files written.
     """
     s, p = result["series"], path.p
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
+    fig = Figure(figsize=(15, 4.4))  # (no pyplot: the caller's backend stays as it is)
+    ax = fig.subplots(1, 3)
     live = (p["t1"] >= s["t"][0]) & (p["t0"] <= s["t"][-1])
     gx = np.column_stack([p["gamma0"][live], p["gamma1"][live]]).ravel()
     dx = np.column_stack([p["dsig0"][live], p["dsig1"][live]]).ravel() / pressure
@@ -485,7 +483,6 @@ def figure_compare(path: ExactPath, result: Mapping[str, Any], stem: str | os.Pa
     out = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
     fig.savefig(out[0], dpi=130)
     fig.savefig(out[1])
-    plt.close(fig)
     return out
 
 

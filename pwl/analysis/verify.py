@@ -76,11 +76,16 @@ statuses; the logs are read back as text.  The checks, in this order:
     the initial elastic energy; the rows chain (``gamma1``, ``dlx1``,
     ``dly1`` of row k are ``gamma0``, ``dlx0``, ``dly0`` of row k+1) and
     ``dgamma = gamma1 - gamma0``; at each boundary the cumulative sums of
-    the rows agree with the piece it lies in (:func:`_cycle_boundaries`).
+    the rows agree with the piece it lies in (:func:`_cycle_boundaries`);
+    each row's ``signature``, ``same_events`` and ``dload`` are those of
+    its event sequence in events.csv against the previous cycle's
+    (:func:`_cycle_sequences`), and its ``ms_reversals`` the ``ms`` of the
+    pieces that start at its reversals (:func:`_cycle_reversals`).
     A run directory without ``cycles.csv`` (an older run) passes with a note.
 ``recomputed``
-    The path rerun in memory from ``run.json`` (the same packing, protocol
-    and options) gives, for every row the checkpoint covers, each numeric
+    The path rerun in memory from ``run.json`` (the same packing, protocol,
+    options and ``until`` stop rule) gives, for every row of events.csv,
+    pieces.csv and cycles.csv the checkpoint covers, each numeric
     field within :data:`RERUN_MATCH` of its column's largest ``|value|``,
     each text field exactly, and the same status changes
     (:func:`_check_recomputed`).  ``verify_run(recompute=False)`` and
@@ -528,7 +533,9 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     if cy is None:
         return True, "no cycles.csv (a run written before per-cycle rows existed): not checked"
     m, ev, pc = run.model, run.events, run.pieces
-    p = _header(cy, CYCLE_COLUMNS) + _rows(cy, lambda r, c: c not in _DISTANCE or r > 0, (), "cycle")
+    # a cycles.csv without the comparison columns: the other columns are checked
+    legacy = cy.header == _LEGACY
+    p = _header(cy, cy.header if legacy else CYCLE_COLUMNS) + _rows(cy, _cycle_required(cy), _CYCLE_TEXT, "cycle")
     if p:
         return _result(p, "")
     # the rows the checkpoint covers (a killed run may have written more, ahead of the other logs)
@@ -557,11 +564,114 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
                 lambda r: f"cycles.csv row {r}: dgamma = {cy.text('dgamma')[r]} is not gamma1 - gamma0")
     checked, more = _cycle_boundaries(run, col, e_init, tol)
     p += more
-    return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
-                      f"cycle, chained boundaries; {checked} boundaries against pieces.csv")
+    if legacy:
+        return _result(p, f"{len(cy)} cycles: event counts and released energy of events.csv, energy balance per "
+                          f"cycle, chained boundaries; {checked} boundaries against pieces.csv (no columns "
+                          f"{', '.join(c for c in CYCLE_COLUMNS if c not in _LEGACY)}: not checked)")
+    p += _cycle_sequences(cy, ev, n, run.protocol)
+    p += _cycle_reversals(cy, ev, pc, n)
+    return _result(p, f"{len(cy)} cycles: event counts, released energy, event sequences and Ms after the "
+                      f"reversals of events.csv, "
+                      f"energy balance per cycle, chained boundaries; {checked} boundaries against pieces.csv")
 
 
-_DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus")  # empty on cycle 0 (no previous cycle start)
+_DISTANCE = ("du_trans", "du_rot", "ddt", "dstatus", "dwall", "same_events")  # empty on cycle 0
+_CYCLE_TEXT = ("ms_reversals", "rot_disks", "signature")
+#: The last columns of cycles.csv, which compare a cycle with the one before (pwl.path.limit).
+_COMPARISON = ("dwall", "dinc", "rot_disks", "same_events", "dload", "signature")
+#: The columns of cycles.csv that a run on the cycles.csv format without the comparison had.
+_LEGACY = tuple(c for c in CYCLE_COLUMNS if c not in _COMPARISON and c != "ms_reversals")
+
+
+def _cycle_required(cy: Log):
+    """Which cycles.csv fields may be empty: the distances on cycle 0, ``dinc`` on 0 and 1, ``rot_disks``,
+    and ``dload`` where the event sequence differs from the previous cycle's."""
+    same = cy.text("same_events") if "same_events" in cy.header else []
+
+    def required(r: int, c: str) -> bool:
+        if c in ("rot_disks", "ms_reversals"):
+            return False
+        if c == "dinc":
+            return r > 1
+        if c == "dload":
+            return r > 0 and r < len(same) and same[r] == "1"
+        return c not in _DISTANCE or r > 0
+    return required
+
+
+def _cycle_reversals(cy: Log, ev: Log, pc: Log, n: int) -> list[str]:
+    """``ms_reversals`` of the first ``n`` cycles: the ``ms`` of the piece of pieces.csv that starts at each
+    ``reversal`` row of events.csv with ``t`` in ``[k, k + 1)``, in order (a reversal with no piece after it,
+    at the end of a run, has none).
+
+    Parameters
+    ----------
+    cy, ev, pc : Log
+        cycles.csv, events.csv and pieces.csv.
+    n : int
+        The rows of cycles.csv to check.
+
+    Returns
+    -------
+    list of str
+        The first problem (and how many more), or nothing.
+    """
+    t, kind = ev.num("t"), ev.text("kind")
+    t0, ms = pc.num("t0"), pc.text("ms")
+    want: dict[int, list[str]] = {}
+    for i in np.flatnonzero(np.array([k == "reversal" for k in kind], dtype=bool)):
+        after = np.flatnonzero(np.abs(t0 - t[i]) <= TIME_TIE * max(1.0, abs(t[i])))
+        if after.size:
+            want.setdefault(int(np.floor(t[i])), []).append(repr(float(ms[int(after[0])])))
+    p = [f"cycles.csv row {r}: ms_reversals = {cy.text('ms_reversals')[r]!r}, the pieces after its reversals "
+         f"have ms {';'.join(want.get(r, []))!r}" for r in range(n)
+         if cy.text("ms_reversals")[r] != ";".join(want.get(r, []))]
+    return p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
+
+
+def _cycle_sequences(cy: Log, ev: Log, n: int, protocol) -> list[str]:
+    """``signature``, ``same_events`` and ``dload`` of the first ``n`` cycles against events.csv (rows by ``t``).
+
+    Parameters
+    ----------
+    cy, ev : Log
+        cycles.csv and events.csv.
+    n : int
+        The rows of cycles.csv to check.
+    protocol : Protocol
+        The run's protocol (its load amplitude scales ``dload``).
+
+    Returns
+    -------
+    list of str
+        The first problem (and how many more), or nothing.
+    """
+    from pwl.path.limit import compare_loads, signature
+
+    t, number, load = ev.num("t"), ev.text("event"), ev.num("load")
+    kind, contact, status = ev.text("kind"), ev.text("contact"), ev.text("status")
+    amplitude = max(abs(float(x)) for x in protocol.points) or 1.0
+    cyc = np.floor(t)
+    p: list[str] = []
+    prev: tuple[list, list] | None = None
+    for r in range(n):
+        rows = np.flatnonzero(cyc == r)
+        keys = [(int(contact[i]) if contact[i] != "" else -1, kind[i], status[i],
+                 j == 0 or number[i] != number[rows[j - 1]]) for j, i in enumerate(rows)]
+        loads = [float(load[i]) for i in rows]
+        if cy.text("signature")[r] != signature(keys):
+            p.append(f"cycles.csv row {r}: signature = {cy.text('signature')[r]}, the event rows of events.csv in "
+                     f"t in [{r}, {r + 1}) give {signature(keys)}")
+        elif prev is not None:
+            same, dload = compare_loads(keys, loads, *prev, amplitude)
+            logged = cy.num("dload")[r]
+            if cy.text("same_events")[r] != str(int(same)):
+                p.append(f"cycles.csv row {r}: same_events = {cy.text('same_events')[r]}, events.csv gives "
+                         f"{int(same)}")
+            elif dload is not None and not abs(logged - dload) <= ROW_MATCH * max(abs(dload), SCALE_FLOOR):
+                p.append(f"cycles.csv row {r}: dload = {cy.text('dload')[r]}, events.csv gives {dload!r}")
+        prev = (keys, loads)
+    return p[:1] + ([f"(and {len(p) - 1} more)"] if len(p) > 1 else [])
 
 
 def _cycle_counts(cy: Log, ev: Log, n: int) -> list[str]:
@@ -694,15 +804,20 @@ def _check_recomputed(run: _Run, tol: Tolerances) -> tuple[bool, str]:
     """
     from pwl.errors import SolverError
     from pwl.path.runner import run as rerun
+    from pwl.path.runner import run_until
 
     packing, protocol, options = open_run(run.rundir).setup()
     try:
-        again = rerun(packing, protocol, options=options)
+        again = rerun(packing, protocol, options=options, until_settled=run_until(run.rundir))
         events, pieces = again.events, again.pieces
     except SolverError as exc:
         return True, f"not compared: the rerun stops with a solver error ({exc})"
     covered = {"events.csv": int(run.scalars["n_events_rows"]), "pieces.csv": int(run.scalars["n_piece_rows"])}
-    for log, rows in ((run.events, events), (run.pieces, pieces)):
+    logs = [(run.events, events), (run.pieces, pieces)]
+    if run.cycles is not None and "n_cycle_rows" in run.scalars:
+        covered["cycles.csv"] = int(run.scalars["n_cycle_rows"])
+        logs.append((run.cycles, again.cycles))
+    for log, rows in logs:
         n = min(covered[log.name], len(log), len(rows))
         if n < covered[log.name]:
             return False, f"{log.name}: the rerun has {len(rows)} rows, the checkpoint covers {covered[log.name]}"
@@ -713,7 +828,8 @@ def _check_recomputed(run: _Run, tol: Tolerances) -> tuple[bool, str]:
         if part < n:
             return False, (f"{log.name} row {part}: the rerun's status change differs from the log's (the log was "
                            "changed, or this BLAS rounds otherwise than the run's: another thread count or kernel)")
-    return True, (f"every field of {covered['events.csv']} event rows and {covered['pieces.csv']} piece rows "
+    cycles = f", {covered['cycles.csv']} cycle rows" if "cycles.csv" in covered else ""
+    return True, (f"every field of {covered['events.csv']} event rows, {covered['pieces.csv']} piece rows{cycles} "
                   f"equals the rerun's (limit {RERUN_MATCH:g} of the column's scale)")
 
 
@@ -728,8 +844,9 @@ def _parting_row(log: Log, rows: list[dict], n: int) -> int:
 
 def _first_mismatch(log: Log, rows: list[dict], n: int) -> str:
     """The first row and field (below n) where the log and the rerun's rows differ, as a message; "" if none."""
+    text_cols = _CYCLE_TEXT if log.name == "cycles.csv" else _EVENT_TEXT
     for col in log.header:
-        if col in _EVENT_TEXT or col == "index":
+        if col in text_cols or col == "index":
             continue
         logged = log.num(col)[:n]
         again = np.array([to_float(str(r.get(col, ""))) for r in rows[:n]], dtype=float)
@@ -740,7 +857,7 @@ def _first_mismatch(log: Log, rows: list[dict], n: int) -> str:
             r = int(np.flatnonzero(bad)[0])
             return (f"{log.name} row {r} {col}: logged {log.text(col)[r]!r}, recomputed {float(again[r])!r} "
                     f"(limit {RERUN_MATCH:g} x {scale:.3e})")
-    for col in _EVENT_TEXT:
+    for col in text_cols:
         if col not in log.header:
             continue
         text = log.text(col)
