@@ -505,8 +505,7 @@ def shakedown_map(table_csv: str | os.PathLike, ax: "Axes | None" = None) -> "Fi
     ax.set_xlabel("mu (seeds side by side)")
     ax.set_ylabel("amplitude dsig_max / P0")
     ax.set_title(f"Shakedown map ({len(rows)} runs)", fontsize=10)
-    fig.tight_layout()
-    return fig
+    return fig  # (laid out by the figure's constrained layout)
 
 
 def plot_shakedown_map(table_csv: str | os.PathLike, path: str | os.PathLike) -> Path:
