@@ -18,7 +18,7 @@ These tests run the detector on rows derived by hand, not on a pwl run:
 the packings of pwl are disks between walls whose tangential loads come
 from the load on the top wall only, which cannot express a block and a
 spring in series.  The tests at the end run pwl itself, on a 50-disk
-packing and on the cycles.csv of the 400-disk run of docs/cycles.md.
+packing and on the stored cycles.csv of a 400-disk run (docs/cycles.md).
 """
 from __future__ import annotations
 
@@ -321,7 +321,8 @@ def _measured() -> list[dict]:
 
 
 def test_measured_400_disk_run_ratchets_by_two_rotating_disks_from_cycle_61():
-    """The 100-cycle run of docs/cycles.md (``pwl prepare --disks 400 --seed 1``, ``--amplitude 0.2``).
+    """A stored 100-cycle run of the 400-disk, seed-1 packing at ``--amplitude 0.2`` (docs/cycles.md) whose
+    path passes six instabilities next to the -A turning points.
 
     Its cycles.csv is stored; what the test expects are the measurements made by hand on that run: from cycle 61
     every cycle repeats the previous one's events, with loads converging to within 4e-12 of the amplitude, and two
