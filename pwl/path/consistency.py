@@ -34,8 +34,13 @@ event is then an instability).  Apex contacts of disks that
 stay rattlers whatever the assignment (:func:`_local`) change no rate and no
 ``H_e``: they are not enumerated but set from the rates of each try.
 
-When no consistent set exists, :class:`Resolution` has ``solved = False``:
-the quasi-static path does not continue (a genuine instability).
+When the search finds no consistent set, the event's status problem is
+posed as one mixed LCP of the releases and slips of every critical contact
+(:mod:`pwl.path.mixed`, :func:`_decide_mixed`); its solution's assignment is
+checked as the search's are, and where it has none, the proof of that (an
+enumeration of its bases or a MILP) is the unsolved step's ``certificate``.
+When no consistent set is found, :class:`Resolution` has ``solved = False``:
+the quasi-static path does not continue (an instability, proved or not).
 
 At a reversal the paper predicts that every sliding contact gets ``Vs < 0``
 and sticks: that holds under the *pre-reversal* S.  Once the
