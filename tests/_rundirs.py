@@ -1,9 +1,16 @@
 """Helpers of the tests that damage run directories."""
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 from pathlib import Path
+
+
+def csv_rows(path) -> list[dict[str, str]]:
+    """The rows of a run's CSV log as dicts of strings (csv.DictReader)."""
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def reseal(d: Path) -> None:

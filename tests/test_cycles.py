@@ -15,7 +15,6 @@ pieces (a sine crosses ``dsig = 0`` mid-piece).  The independent routes:
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import shutil
@@ -34,14 +33,10 @@ from pwl.system.protocol import sine, turning_points
 from pwl.tolerances import CYCLE_BALANCE, ENERGY_MATCH, ROW_MATCH
 
 from _packings import prepared
+from _rundirs import csv_rows
 
 CYCLES = 3
 OPTIONS = RunOptions(checkpoint_every=4)
-
-
-def _rows(path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 class _Kill(Exception):
@@ -49,8 +44,8 @@ class _Kill(Exception):
 
 
 @pytest.fixture(scope="module")
-def packing():
-    return prepared(50, seed=1)
+def packing(packing50):
+    return packing50  # (conftest's 50-disk packing, seed 1)
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +60,7 @@ def runs(packing, tmp_path_factory):
 
 def _boundary_totals(outdir, prefix) -> list[tuple[float, float, float]]:
     """(work, dissipated incl. released, elastic energy) at t = 0..CYCLES, from the prefix runs' ends."""
-    pieces = _rows(outdir / "pieces.csv")
+    pieces = csv_rows(outdir / "pieces.csv")
     out = [(0.0, 0.0, float(pieces[0]["elastic_energy0"]))]
     for k in range(1, CYCLES):
         last = prefix[k].pieces[-1]
@@ -78,7 +73,7 @@ def _boundary_totals(outdir, prefix) -> list[tuple[float, float, float]]:
 def _event_sums(outdir) -> list[dict[str, float]]:
     """Per cycle (by the rows' t): count per kind, distinct event numbers, released of instability/rebalance."""
     sums: list[dict[str, float]] = [{"n_events": 0, "released": 0.0, "numbers": set()} for _ in range(CYCLES)]
-    for r in _rows(outdir / "events.csv"):
+    for r in csv_rows(outdir / "events.csv"):
         c = sums[math.floor(float(r["t"]))]
         c["numbers"].add(r["event"])
         c[r["kind"]] = c.get(r["kind"], 0) + 1
@@ -98,7 +93,7 @@ def _split(p: dict[str, str], f: float) -> dict[str, float]:
 def _path_points(outdir) -> list[list[tuple[float, float, float, float]]]:
     """Per cycle, the (t, gamma, dsig, load) points of the path: piece ends, split at whole t."""
     cycles: list[list[tuple[float, float, float, float]]] = [[] for _ in range(CYCLES)]
-    for p in _rows(outdir / "pieces.csv"):
+    for p in csv_rows(outdir / "pieces.csv"):
         t0, t1 = float(p["t0"]), float(p["t1"])
         l0, l1 = float(p["load0"]), float(p["load1"])
         start = (t0, float(p["gamma0"]), float(p["dsig0"]), l0)
@@ -118,7 +113,7 @@ def _path_points(outdir) -> list[list[tuple[float, float, float, float]]]:
 def test_rows_count_events_and_energies_of_the_logs(runs):
     """(a) counts of events.csv, energies of the prefix runs, the walls' work of pieces.csv, the balance."""
     outdir, main, prefix = runs
-    rows = _rows(outdir / "cycles.csv")
+    rows = csv_rows(outdir / "cycles.csv")
     assert list(rows[0].keys()) == list(CYCLE_COLUMNS)
     assert len(rows) == CYCLES and main.cycles and len(main.cycles) == CYCLES
     sums, totals = _event_sums(outdir), _boundary_totals(outdir, prefix)
@@ -138,7 +133,7 @@ def test_rows_count_events_and_energies_of_the_logs(runs):
         size = abs(work) + abs(de) + abs(diss) + abs(released)
         assert abs(work - de - diss - released) <= CYCLE_BALANCE * size
     # the walls' work along pieces.csv: the pieces of this run chain (no jump), so each starts at the last end
-    pieces = _rows(outdir / "pieces.csv")
+    pieces = csv_rows(outdir / "pieces.csv")
     m = build_model(_packing_of(outdir))
     assert all(a["gamma1"] == b["gamma0"] for a, b in zip(pieces, pieces[1:]))  # (no jump: the pieces chain)
     walls = [0.0] * CYCLES
@@ -172,7 +167,7 @@ def test_energy_balance_per_cycle_with_instabilities(tmp_path):
     """(a) a run with instabilities (25 disks, seed 7): work - delastic - dissipated = released, per cycle."""
     p = prepared(25, seed=7)
     result = run(p, sine(0.2 * p.pressure, CYCLES), outdir=tmp_path / "run")
-    rows = _rows(tmp_path / "run" / "cycles.csv")
+    rows = csv_rows(tmp_path / "run" / "cycles.csv")
     sums = _event_sums(tmp_path / "run")
     assert sum(int(r["n_instability"]) for r in rows) == result.summary["instabilities"] > 0
     for k, r in enumerate(rows):
@@ -187,13 +182,13 @@ def test_energy_balance_per_cycle_with_instabilities(tmp_path):
 def test_loop_area_is_the_trapezoid_integral_of_the_pieces(runs):
     """(b) loop_area against the test's own trapezoid sum of dsig d gamma over the cycle's points, closed."""
     outdir, _, _ = runs
-    rows = _rows(outdir / "cycles.csv")
+    rows = csv_rows(outdir / "cycles.csv")
     for k, pts in enumerate(_path_points(outdir)):
         pts = pts + [pts[0]]  # closed
         terms = [0.5 * (a[2] + b[2]) * (b[1] - a[1]) for a, b in zip(pts, pts[1:])]
         area = sum(terms)
         assert float(rows[k]["loop_area"]) == pytest.approx(area, abs=ROW_MATCH * sum(abs(x) for x in terms))
-        assert float(rows[k]["ms_max"]) == max(float(p["ms"]) for p in _rows(outdir / "pieces.csv")
+        assert float(rows[k]["ms_max"]) == max(float(p["ms"]) for p in csv_rows(outdir / "pieces.csv")
                                                if float(p["t0"]) < k + 1 and float(p["t1"]) > k)
     # the strain at the boundaries, by the same interpolation
     for k in range(1, CYCLES):
@@ -210,7 +205,7 @@ def test_state_distance_is_that_of_the_prefix_runs_final_states(runs, packing):
     status0 = np.where(m.dn0 < 0, STICK, OPEN)
     states = [(np.zeros(m.dofs.n_dof), m.dt0, status0)] + [
         (prefix[k].state.u, prefix[k].state.dt, prefix[k].state.status) for k in range(1, CYCLES)]
-    rows = _rows(outdir / "cycles.csv")
+    rows = csv_rows(outdir / "cycles.csv")
     assert all(rows[0][c] == "" for c in ("du_trans", "du_rot", "ddt", "dstatus"))
     disks = m.dofs.disk_dof[m.dofs.disk_dof >= 0]
     r = float(packing.radii.mean())
@@ -272,7 +267,7 @@ def test_verify_checks_cycles(runs, tmp_path):
     names = [c[0] for c in report.checks]
     assert names.index("cycles") == names.index("logs") + 1
     assert "cycles.csv" in dict((n, d) for n, _, d in report.checks)["digests"]
-    rows = _rows(outdir / "cycles.csv")
+    rows = csv_rows(outdir / "cycles.csv")
     for col, value in (("work", repr(float(rows[1]["work"]) * 1.001)), ("n_open", str(int(rows[1]["n_open"]) + 1)),
                        ("dissipated", repr(float(rows[1]["dissipated"]) * 0.999)),
                        ("gamma1", repr(float(rows[1]["gamma1"]) * 1.0001)), ("signature", "0" * 16),
@@ -330,7 +325,7 @@ def test_turning_point_protocol_cycles_end_at_piece_ends(packing, tmp_path):
     """A ``points`` protocol: t = k at turning point k, a piece's end; the reversal there is in cycle k."""
     a = 0.1 * packing.pressure
     result = run(packing, turning_points([0.0, a, -a, 0.0]), outdir=tmp_path)
-    rows = _rows(tmp_path / "cycles.csv")
+    rows = csv_rows(tmp_path / "cycles.csv")
     assert len(rows) == 3
     assert [int(r["n_events"]) > 0 for r in rows] == [True] * 3
     pieces = result.pieces
@@ -344,10 +339,10 @@ def test_ms_reversals_are_the_ms_of_the_pieces_after_the_reversals(runs):
     """``ms_reversals``: per cycle, the ``ms`` of the pieces.csv row that starts where each reversal row of
     events.csv is (pieces and events read as text); a sine's cycle has two."""
     outdir, _, _ = runs
-    rows = _rows(outdir / "cycles.csv")
-    pieces = _rows(outdir / "pieces.csv")
+    rows = csv_rows(outdir / "cycles.csv")
+    pieces = csv_rows(outdir / "pieces.csv")
     want: dict[int, list[str]] = {}
-    for e in _rows(outdir / "events.csv"):
+    for e in csv_rows(outdir / "events.csv"):
         if e["kind"] == "reversal":
             after = [p["ms"] for p in pieces if p["t0"] == e["t"]]
             want.setdefault(math.floor(float(e["t"])), []).append(after[0])
@@ -360,7 +355,7 @@ def test_resume_from_the_checkpoint_at_a_reversal_keeps_its_ms(packing, runs, tm
     """The checkpoint at a turning point is taken before the piece after the reversal: killed just after it, the
     resumed run still gives that piece's ms to ms_reversals, and the logs are byte for byte as uninterrupted."""
     outdir, _, _ = runs
-    first = next(int(e["event"]) for e in _rows(outdir / "events.csv") if e["kind"] == "reversal")
+    first = next(int(e["event"]) for e in csv_rows(outdir / "events.csv") if e["kind"] == "reversal")
 
     def killer(state):
         if state.n_events == first + 2:  # the event after the reversal

@@ -22,7 +22,6 @@ import json
 import shutil
 
 import pytest
-from _rundirs import reseal
 
 from pwl.analysis.verify import verify_run
 from pwl.cli.main import main
@@ -33,6 +32,7 @@ from pwl.path.solver import RunOptions
 from pwl.system.protocol import sine
 
 from _packings import prepared
+from _rundirs import reseal
 
 OPTIONS = RunOptions(checkpoint_every=3)
 TEXT = {"kind", "cause", "status", "j", "method"}

@@ -22,15 +22,10 @@ from pwl.path.runner import resume, run
 from pwl.path.solver import RunOptions
 from pwl.system.protocol import sine
 
-from _packings import prepared
+from _rundirs import csv_rows
 
 AMPLITUDE, MAX_CYCLES = 0.05, 40
 OPTIONS = RunOptions(checkpoint_every=4)
-
-
-def _rows(path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 class _Kill(Exception):
@@ -38,8 +33,8 @@ class _Kill(Exception):
 
 
 @pytest.fixture(scope="module")
-def packing():
-    return prepared(50, seed=1)
+def packing(packing50):
+    return packing50  # (conftest's 50-disk packing, seed 1)
 
 
 @pytest.fixture(scope="module")
@@ -63,13 +58,13 @@ def test_until_settled_stops_at_the_elastic_shakedown(settled):
     assert summary["until"] == {"rule": "settled", "hold": HOLD}
     assert limit["verdict"] == "elastic shakedown"
     since = limit["since"]
-    cycles = _rows(outdir / "cycles.csv")
+    cycles = csv_rows(outdir / "cycles.csv")
     assert len(cycles) == since + HOLD == limit["cycles"] < MAX_CYCLES
-    events = _rows(outdir / "events.csv")
+    events = csv_rows(outdir / "events.csv")
     late = [r["kind"] for r in events if since <= float(r["t"]) < since + HOLD]
     assert late and set(late) <= {"open", "close", "reversal"}
     assert any(r["kind"] == "stick_to_slip" for r in events if float(r["t"]) < since)
-    pieces = _rows(outdir / "pieces.csv")
+    pieces = csv_rows(outdir / "pieces.csv")
     tail = [float(p["dissipated"]) for p in pieces if float(p["t0"]) >= since]
     assert tail and max(tail) == min(tail)
     # the run stops after the event that ends the piece in which cycle since + HOLD - 1 completes
@@ -144,7 +139,7 @@ def test_report_has_a_cycles_section_with_the_runs_verdict(settled):
     assert r["compare"]["limit"]["energy"]["dissipated"] == 0.0 < r["compare"]["first"]["energy"]["dissipated"]
     assert [row["cycle"] for row in r["table"]] == [str(k) for k in range(r["n_cycles"])]
     # Ms just after the reversals of cycle 0 and of the limit's first cycle: those of their cycles.csv rows
-    rows = _rows(outdir / "cycles.csv")
+    rows = csv_rows(outdir / "cycles.csv")
     for name, k in (("first", 0), ("limit", r["limit"]["since"])):
         got = r["compare"][name]["ms_reversals"]
         assert [repr(x) for x in got] == rows[k]["ms_reversals"].split(";") and len(got) == 2

@@ -9,7 +9,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from _rundirs import reseal
 
 import pwl
 import pwl.path.runner
@@ -21,6 +20,7 @@ from pwl.path.solver import RunOptions
 from pwl.tolerances import Tolerances
 
 from _packings import prepared
+from _rundirs import reseal
 
 NAMES = [name for name, _ in CHECKS]
 
