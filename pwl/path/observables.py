@@ -60,7 +60,7 @@ def equilibrium_residual(model: Model, dn: np.ndarray, dt: np.ndarray, status: n
 
 
 def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
-                   tol: Tolerances = DEFAULT) -> np.ndarray:
+                   tol: Tolerances = DEFAULT, dn: np.ndarray | None = None) -> np.ndarray:
     """Disks that are not rattlers of the closed set but carry no load.
 
     A disk is *unloaded* when it has closed contacts, every one of them
@@ -88,6 +88,8 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
         Dof displacement.
     status : ndarray of int8, shape (M,)
     tol : Tolerances
+    dn : ndarray, shape (M,), optional
+        ``dn0 + cn^T u`` when the caller has it.
 
     Returns
     -------
@@ -95,8 +97,10 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
         Sorted disk indices.
     """
     closed = status != OPEN
-    fn = -model.kn * (model.dn0 + model.cnT @ u)
+    fn = -model.kn * (model.dn0 + model.cnT @ u if dn is None else dn)
     loaded_contact = closed & (np.abs(fn) > tol.critical * model.force_scale)
+    if not (closed & ~loaded_contact).any():  # no closed contact at zero force: every touched disk is loaded
+        return np.zeros(0, dtype=np.intp)
     p = model.packing
     rattler = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, model.frictional)
     n = model.packing.n_disks

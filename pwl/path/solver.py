@@ -729,7 +729,7 @@ def _branch_point(ctx: Context, s: State) -> None:
     """
     if ctx.branch is not None or s.finished:
         return
-    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol)
+    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol, dn=ctx.dn(s.u))
     if disks.size:
         seg = min(s.segment, ctx.protocol.n_segments - 1)
         ctx.branch = {"event": s.n_events - 1, "t": ctx.protocol.t_of(seg, s.dsig), "dsig": ctx.stress(s),
