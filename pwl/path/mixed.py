@@ -89,20 +89,18 @@ def _ratio(model: Model, contact: np.ndarray) -> np.ndarray:
     return np.where(model.frictional[contact], model.mu[contact] * model.kn[contact] / np.where(kt > 0, kt, 1.0), 0.0)
 
 
-def _rows(model: Model, contact: np.ndarray, kind: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Coefficients of ``cn`` and ``ct`` in ``P`` (rows), each shape (k,)."""
-    ratio = _ratio(model, contact)
+def _rows(kind: np.ndarray, ratio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients of ``cn`` and ``ct`` in ``P`` (rows), each shape (k,); ``ratio`` of :func:`_ratio`."""
     normal = kind == NORMAL
     p_n = np.where(normal, 1.0, ratio)
     p_t = np.where(normal, 0.0, kind.astype(float))
     return p_n, p_t
 
 
-def _direct(model: Model, contact: np.ndarray, kind: np.ndarray) -> np.ndarray:
-    """The direct part ``D`` of ``M``, shape (k, k) (module doc)."""
+def _direct(contact: np.ndarray, kind: np.ndarray, ratio: np.ndarray) -> np.ndarray:
+    """The direct part ``D`` of ``M``, shape (k, k) (module doc); ``ratio`` of :func:`_ratio`."""
     k = contact.size
     D = np.eye(k)
-    ratio = _ratio(model, contact)
     same = contact[:, None] == contact[None, :]
     slip = kind != NORMAL
     both = same & slip[:, None] & slip[None, :] & (kind[:, None] == -kind[None, :])
@@ -154,10 +152,12 @@ def build(model: Model, rs: RateSolver, fric: np.ndarray, branch: np.ndarray, ap
                            np.ones(fa.size), -np.ones(fa.size)]).astype(int)
     Z = _solves(model, rs, contact, kind)
     ve = rs.v_elastic()
-    p_n, p_t = _rows(model, contact, kind)
-    PZ = p_n[:, None] * (model.cnT @ Z)[contact] + p_t[:, None] * (model.ctT @ Z)[contact]
-    M = _direct(model, contact, kind) - PZ
-    q = -direction * (p_n * (model.cnT @ ve)[contact] + p_t * (model.ctT @ ve)[contact])
+    ratio = _ratio(model, contact)
+    p_n, p_t = _rows(kind, ratio)
+    X = np.column_stack([Z, ve])  # (one product with each of cn^T, ct^T for M and q)
+    PX = p_n[:, None] * (model.cnT @ X)[contact] + p_t[:, None] * (model.ctT @ X)[contact]
+    M = _direct(contact, kind, ratio) - PX[:, :-1]
+    q = -direction * PX[:, -1]
     return MixedLCP(contact, kind, q, M, Z, ve, direction)
 
 
