@@ -389,7 +389,7 @@ def _measure_energy(data, idx: np.ndarray) -> dict:
 def _measure_dem(data, eps) -> dict:
     from pwl.system.model import build_model
     pk = data.packing
-    model = build_model(pk, data.options.get("control", "stress"))
+    model = build_model(pk, data.options.get("control", "stress"), data.options.get("wall_force", "initial"))
     st = data.state
     eps_values = sorted(set(DEFAULT_EPS) | ({float(eps)} if eps is not None else set()))
     if st is None:
@@ -504,8 +504,10 @@ def measure(rundir: str | Path, eps: float | None = None, to_strain: float | Non
     p = data.pieces
     idx = last_cycle(data)
     kn = float(data.packing.material.kn)
-    force_scale = build_model(data.packing, data.options.get("control", "stress")).force_scale
+    wall_force = str(data.options.get("wall_force", "initial"))
+    force_scale = build_model(data.packing, data.options.get("control", "stress"), wall_force).force_scale
     out = {"rundir": str(rundir), "n_disks": int(data.packing.n_disks), "pressure": data.pressure, "kn": kn,
+           "wall_force": wall_force,
            "amplitude_over_p0": float(data.protocol.get("amplitude", float("nan")) / data.pressure)
            if "amplitude" in data.protocol else None,
            "full_cycle": has_full_cycle(data),
@@ -544,7 +546,10 @@ def _g(x, fmt=".4g") -> str:
 def _markdown(r: dict) -> str:
     L = [f"# Report: the paper's claims measured on `{r['rundir']}`", "",
          f"{r['n_disks']} disks, P0 = {_g(r['pressure'])}, Kn = {_g(r['kn'])}, amplitude "
-         f"{_g(r['amplitude_over_p0'])} P0. Loop quantities are measured on the last full cycle "
+         f"{_g(r['amplitude_over_p0'])} P0, wall loads on the {r.get('wall_force', 'initial')} box"
+         + (" (Eq. 1 linearised)" if r.get("wall_force", "initial") == "initial" else
+            " (P0 Ly, P0 Lx to first order: --wall-force current)")
+         + f". Loop quantities are measured on the last full cycle "
          f"(t = {_g(r['cycle']['t0'])} to {_g(r['cycle']['t1'])}, {r['cycle']['pieces']} pieces)"
          + ("" if r["full_cycle"] else " — **the run has no full cycle: all pieces are used**") + ".", ""]
     a = r["asymmetry"]

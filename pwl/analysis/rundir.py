@@ -189,9 +189,15 @@ class RunDir:
         options = self.meta.get("options", {})
         return str(options.get("control", "stress")) if isinstance(options, dict) else "stress"
 
+    @property
+    def wall_force(self) -> str:
+        """``"initial"`` or ``"current"``: the box the run's wall loads act on."""
+        options = self.meta.get("options", {})
+        return str(options.get("wall_force", "initial")) if isinstance(options, dict) else "initial"
+
     def model(self) -> Model:
-        """The linearised model of the run's packing under its control."""
-        return build_model(self.packing, self.control)
+        """The linearised model of the run's packing under its control and wall loads."""
+        return build_model(self.packing, self.control, self.wall_force)
 
     def setup(self) -> tuple[Packing, Protocol, RunOptions]:
         """``(packing, protocol, options)`` as the solver's resume reads them (:func:`pwl.path.runner.run_setup`)."""

@@ -258,7 +258,7 @@ def _protocol(protocol: Protocol | None, amplitude: float | None, cycles: float 
 
 def run(packing: Packing, protocol: Protocol | None = None, *, amplitude: float | None = None,
         cycles: float | None = None, points: Sequence[float] | None = None, control: str | None = None,
-        outdir: PathLike | None = None, options: RunOptions | None = None,
+        wall_force: str | None = None, outdir: PathLike | None = None, options: RunOptions | None = None,
         progress: Callable[[State], object] | None = None) -> Run:
     """Follow the exact quasi-static path of a packing and return the run.
 
@@ -280,6 +280,11 @@ def run(packing: Packing, protocol: Protocol | None = None, *, amplitude: float 
     control : {"stress", "strain"}, optional
         Stress control of the top wall (default), or its axial strain
         ``-dLy/Ly0``; overrides ``options.control``.
+    wall_force : {"initial", "current"}, optional
+        The box the wall loads act on: the prepared one (default, the
+        paper's linearised Eq. 1) or the current one to first order (a load
+        stiffness ``P0`` between the two wall dofs, docs/theory.md; stress
+        control only); overrides ``options.wall_force``.
     outdir : path, optional
         A new or empty run directory to write the logs to (``pwl run -o``);
         without it the logs are kept in memory only.
@@ -309,6 +314,11 @@ def run(packing: Packing, protocol: Protocol | None = None, *, amplitude: float 
         if control not in ("stress", "strain"):
             raise PwlInputError("control", f"must be 'stress' or 'strain', got {control!r}", "e.g. control='strain'")
         options = replace(options, control=control)
+    if wall_force is not None:
+        if wall_force not in ("initial", "current"):
+            raise PwlInputError("wall_force", f"must be 'initial' or 'current', got {wall_force!r}",
+                                "e.g. wall_force='current'")
+        options = replace(options, wall_force=wall_force)
     proto = _protocol(protocol, amplitude, cycles, points)
     if isinstance(packing, Packing) and isinstance(proto, Protocol):
         proto = proto.absolute(packing.pressure, options.control)

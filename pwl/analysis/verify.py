@@ -17,8 +17,10 @@ statuses; the logs are read back as text.  The checks, in this order:
     records for each (``logs``); a finished run has no row after its final
     checkpoint.  A damaged log is named here, before any physics check.
 ``equilibrium``
-    ``max |c K D - f_ext(dsig)|`` of the checkpoint state (closed contacts,
-    ``Fn = -Kn Dn``, ``Ft = -Kt Dt``, ``f_ext`` of the linearised Eq. 1),
+    ``max |c K D + G u - f_ext(dsig)|`` of the checkpoint state (closed contacts,
+    ``Fn = -Kn Dn``, ``Ft = -Kt Dt``, ``f_ext`` of the linearised Eq. 1; ``G u``
+    is ``P0 u_top`` on the right wall and ``P0 u_right`` on the top wall
+    when run.json's ``options.wall_force`` is ``"current"``, else 0),
     relative to ``Model.force_scale``, and every piece's ``residual``, at
     most ``Tolerances.equilibrium``.
 ``contact_law``
@@ -39,6 +41,7 @@ statuses; the logs are read back as text.  The checks, in this order:
     slip rates the consistency step takes as zero) and is never negative;
     ``work`` and the energies are finite.
 ``energy_balance``
+    (the energies with ``P0 u_right u_top`` under ``wall_force="current"``)
     ``work - (E1_last - E0_first) - dissipated`` of pieces.csv, relative to
     ``E0_first``, within :data:`ENERGY_BALANCE`; the initial and the
     checkpoint elastic energies recomputed here equal ``elastic_energy0`` of
@@ -210,9 +213,20 @@ def _forces(run: _Run):
     return dn, -m.kn * dn, -m.kt * run.dt, run.status != Status.OPEN
 
 
-def _energy(m: Model, dn, dt, closed) -> float:
-    """``sum_closed (Kn Dn^2 + Kt Dt^2) / 2``."""
-    return float(0.5 * np.sum(np.where(closed, m.kn * dn ** 2 + m.kt * dt ** 2, 0.0)))
+def _wall_terms(m: Model, u) -> tuple[np.ndarray, float]:
+    """The load stiffness's force ``G u`` (shape (n_dof,)) and energy ``P0 u_right u_top`` of
+    ``wall_force="current"`` (``P0 Ly``, ``P0 Lx`` on the current box to first order), zeros otherwise."""
+    g = np.zeros(m.dofs.n_dof)
+    if m.wall_force != "current":
+        return g, 0.0
+    r, t = m.dofs.right, m.dofs.top
+    g[r], g[t] = m.pressure * u[t], m.pressure * u[r]
+    return g, float(m.pressure * u[r] * u[t])
+
+
+def _energy(m: Model, dn, dt, closed, u) -> float:
+    """``sum_closed (Kn Dn^2 + Kt Dt^2) / 2``, plus ``P0 u_right u_top`` under ``wall_force="current"``."""
+    return float(0.5 * np.sum(np.where(closed, m.kn * dn ** 2 + m.kt * dt ** 2, 0.0))) + _wall_terms(m, u)[1]
 
 
 def _rel(a: float, b: float) -> float:
@@ -236,6 +250,7 @@ def _check_equilibrium(run: _Run, tol: Tolerances):
     m = run.model
     dn, _, _, closed = _forces(run)
     f = m.cn @ np.where(closed, m.kn * dn, 0.0) + m.ct @ np.where(closed, m.kt * run.dt, 0.0)
+    f = f + _wall_terms(m, run.u)[0]
     f_ext = np.zeros(m.dofs.n_dof)
     f_ext[m.dofs.right] = -m.pressure * m.ly0
     f_ext[m.dofs.top] = -m.lx0 * (m.pressure + run.dsig)
@@ -251,7 +266,8 @@ def _check_equilibrium(run: _Run, tol: Tolerances):
                                  f"> {tol.equilibrium:g}")
     worst = float(np.nanmax(pres)) if pres.size and not np.isnan(pres).all() else 0.0
     return _result(problems, f"checkpoint residual {res:.2e}, largest piece residual {worst:.2e} "
-                             f"of the mean contact force (limit {tol.equilibrium:g})")
+                             f"of the mean contact force (limit {tol.equilibrium:g}; wall loads on the "
+                             f"{m.wall_force} box)")
 
 
 def _check_contact_law(run: _Run, tol: Tolerances):
@@ -322,9 +338,9 @@ def _check_dissipation(run: _Run, tol: Tolerances):
 
 def _check_energy_balance(run: _Run, tol: Tolerances):
     m, pc = run.model, run.pieces
-    e_init = _energy(m, m.dn0, m.dt0, m.dn0 < 0)
+    e_init = _energy(m, m.dn0, m.dt0, m.dn0 < 0, np.zeros(m.dofs.n_dof))
     dn, _, _, closed = _forces(run)
-    e_ck = _energy(m, dn, run.dt, closed)
+    e_ck = _energy(m, dn, run.dt, closed, run.u)
     w, d = pc.num("work"), pc.num("dissipated")
     e0, e1 = pc.num("elastic_energy0"), pc.num("elastic_energy1")
     if not len(pc):
@@ -551,7 +567,7 @@ def _check_cycles(run: _Run, tol: Tolerances) -> tuple[bool, str]:
                 lambda r: f"cycles.csv row {r}: cycle, t0, t1 = {cy.text('cycle')[r]}, {cy.text('t0')[r]}, "
                           f"{cy.text('t1')[r]}, expected {r}, {r}.0, {r + 1}.0")
     p += _cycle_counts(cy, ev, n)
-    e_init = _energy(m, m.dn0, m.dt0, m.dn0 < 0)
+    e_init = _energy(m, m.dn0, m.dt0, m.dn0 < 0, np.zeros(m.dofs.n_dof))
     bal = col["work"] - col["delastic"] - col["dissipated"] - col["released"]
     p += _first(~(np.abs(bal) <= ENERGY_BALANCE * e_init),
                 lambda r: f"cycles.csv row {r}: work - delastic - dissipated - released = {float(bal[r]):.3e} "

@@ -260,7 +260,8 @@ def _to_strain_line(limit, target: float) -> str:
 
 #: Defaults of ``pwl run``'s protocol and solver options.  The parser leaves them None, so
 #: that ``--resume``, which takes them from the run directory, can tell a given option.
-RUN_DEFAULTS = {"amplitude": 0.2, "cycles": 2.0, "control": "stress", "linear_algebra": "woodbury"}
+RUN_DEFAULTS = {"amplitude": 0.2, "cycles": 2.0, "control": "stress", "linear_algebra": "woodbury",
+                "wall_force": "initial"}
 
 
 def _run_option(args, name):
@@ -272,7 +273,7 @@ def _check_resume_alone(args) -> None:
     """Refuse the options a resume would ignore: it continues with the run directory's own."""
     given = [("PACKING", args.packing), ("--output", args.output), ("--amplitude", args.amplitude),
              ("--cycles", args.cycles), ("--control", args.control), ("--points", args.points),
-             ("--linear-algebra", args.linear_algebra), ("--until", args.until),
+             ("--linear-algebra", args.linear_algebra), ("--wall-force", args.wall_force), ("--until", args.until),
              ("--max-cycles", args.max_cycles), ("--hold", args.hold)]
     shown = [f"{name} {value:g}" if isinstance(value, float) else f"{name} {value!r}"
              for name, value in given if value is not None]
@@ -308,7 +309,7 @@ def _cmd_run(args) -> int:
         packing = load_packing(args.packing)
         proto = _protocol(args, packing.pressure)
         options = RunOptions(linear_algebra=_run_option(args, "linear_algebra"),
-                             control=_run_option(args, "control"))
+                             control=_run_option(args, "control"), wall_force=_run_option(args, "wall_force"))
         bar = Progress("run", enabled=not args.quiet)
         result = run(packing, proto, outdir=args.output, options=options,
                      progress=_run_progress(bar, proto, packing.pressure), keep_rows=False,
@@ -422,6 +423,10 @@ def _add_run(sub) -> None:
                                     "(units of P0, or strains under --control strain)")
     p.add_argument("--linear-algebra", choices=("woodbury", "refactor"), default=None,
                    help="low-rank updates (default) or refactor at every change (reference)")
+    p.add_argument("--wall-force", choices=("initial", "current"), default=None,
+                   help="initial: the walls' loads P0 Ly0, Lx0 (P0 + dsig) on the prepared box (the paper's "
+                        "linearised Eq. 1, default); current: P0 on the current box to first order, a load "
+                        "stiffness P0 between the wall dofs (docs/theory.md; stress control only)")
     p.add_argument("--until", choices=("settled",), default=None,
                    help="settled: stop once the cycles have repeated themselves (elastic shakedown, alternating "
                         "plasticity or ratcheting, docs/cycles.md) for --hold cycles, or at --max-cycles")

@@ -21,7 +21,11 @@ start by the solver's own linear update (``u + step v``, ``Dt + step ddt``,
 :func:`~pwl.path.observables.piece_dissipation`), so it is the state a run
 whose protocol ended there would have, and the work, dissipation and
 elastic energy there are exact (they are quadratic in the load along a
-piece, not linear).  A boundary at a piece's end is that end, before the
+piece, not linear).  The elastic energy is the stored one of
+:func:`~pwl.path.observables.elastic_energy`: with ``wall_force="current"``
+it holds the load stiffness's ``P0 u_right u_top``, and the work is that of
+the load-only ``f_ext``, so ``work = delta elastic + dissipated`` per cycle
+under both wall loads.  A boundary at a piece's end is that end, before the
 event logged there: the events at ``t = k`` belong to cycle ``k``.  Event
 rows are counted in the cycle of their ``t`` (rows logged after the current
 cycle started, in it at least); a boundary that a jump passed between two
@@ -213,7 +217,7 @@ class CycleTracker:
         m = self.model
         dn = m.dn0 + m.cnT @ s.u
         return Boundary(t=float(t), work=float(s.work), dissipated=float(s.dissipated),
-                        elastic=elastic_energy(m, dn, s.dt, s.status), gamma=gamma(m, s.u),
+                        elastic=elastic_energy(m, dn, s.dt, s.status, s.u), gamma=gamma(m, s.u),
                         dsig=self._stress(s.u, s.dt, s.status, s.dsig), dlx=float(s.u[m.dofs.right]),
                         dly=float(s.u[m.dofs.top]), u=s.u, dt=s.dt, status=s.status)
 

@@ -7,10 +7,12 @@ Pure functions of the model, the state arrays and the piece rates:
 * strain: ``gamma = dLx/Lx0 - dLy/Ly0`` (the paper's Eq. 2 with the sign
   flipped so that compression along y gives ``gamma > 0`` and a positive
   stiffness; docs/theory.md says why);
-* elastic energy ``E = sum_closed (Kn Dn^2 + Kt Dt^2) / 2``;
-* the equilibrium residual ``max |c K D - f_ext|`` relative to the mean
+* elastic energy ``E = sum_closed (Kn Dn^2 + Kt Dt^2) / 2``, plus the
+  load stiffness's ``P0 u_right u_top`` under ``wall_force="current"``
+  (:class:`~pwl.system.model.Model`; the functions that need it take ``u``);
+* the equilibrium residual ``max |c K D + G u - f_ext|`` relative to the mean
   contact force;
-* the microscopic stiffness ``V*^T K S V*`` (Eq. 27) and the macroscopic
+* the microscopic stiffness ``V*^T K S V* (+ v*^T G v*)`` (Eq. 27) and the macroscopic
   ``k = d dsig / d gamma`` of a piece, linked exactly by
   ``V*^T K S V* = (gdot . v*) d dsig / d gamma`` (docs/theory.md, Eq. 27');
 * the *unloaded disks* of a state: disks in the load-bearing structure (not
@@ -42,20 +44,27 @@ def dgamma(model: Model, v: np.ndarray) -> float:
     return float(v[model.dofs.right] / model.lx0 - v[model.dofs.top] / model.ly0)
 
 
-def elastic_energy(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray) -> float:
+def elastic_energy(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray,
+                   u: np.ndarray | None = None) -> float:
+    """The stored energy: the springs' plus :meth:`~pwl.system.model.Model.load_energy` of ``u``.
+
+    ``u`` (shape (n_dof,)) is needed under ``wall_force="current"`` only.
+    """
     per_contact = model.kn * dn * dn + model.kt * dt * dt  # (one masked gather, not four)
-    return float(0.5 * per_contact[status != OPEN].sum())
+    e = float(0.5 * per_contact[status != OPEN].sum())
+    return e + model.load_energy(u) if model.current_box else e
 
 
 def equilibrium_residual(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray,
-                         load: float) -> float:
-    """``max |c K D - f_ext|`` over the dofs, relative to the mean contact force.
+                         load: float, u: np.ndarray | None = None) -> float:
+    """``max |c K D + G u - f_ext|`` over the dofs, relative to the mean contact force.
 
     Under strain control the top wall's force is the reaction, so its row
-    is balanced by definition and only the other dofs count.
+    is balanced by definition and only the other dofs count.  ``u`` (shape
+    (n_dof,)) is needed under ``wall_force="current"`` only.
     """
     closed = status != OPEN
-    f = model.contact_force(dn, dt, closed)
+    f = model.internal_force(dn, dt, closed, u)
     return float(np.abs(f - model.applied_force(dn, dt, closed, load)).max() / model.force_scale)
 
 
@@ -114,9 +123,11 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
 
 
 def vksv(model: Model, rates: Rates, status: np.ndarray) -> float:
-    """``V*^T K S V*`` of a piece (Eq. 27), V* per unit gamma."""
+    """``V*^T K S V*`` of a piece (Eq. 27), V* per unit gamma, plus ``v*^T G v*`` (the load stiffness)."""
     per_contact = model.kn * rates.vn * rates.vn + model.kt * rates.vt * rates.ddt
     per_tau2 = per_contact[status != OPEN].sum()
+    if model.current_box:
+        per_tau2 += 2.0 * model.pressure * rates.v[model.dofs.right] * rates.v[model.dofs.top]
     return float(per_tau2 / dgamma(model, rates.v) ** 2)
 
 

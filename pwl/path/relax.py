@@ -146,6 +146,8 @@ def _linear_system(m: Model, status: np.ndarray, sgn: np.ndarray, dn: np.ndarray
     if du_pin is not None:
         d[_free_rotations(m, stick)] = m.pin_stiffness
     A = sp.csr_matrix(A + sp.diags(d))
+    if m.current_box:
+        A = sp.csr_matrix(A + m.load_stiffness())
     if du_pin is not None:
         f0 = f0 - d * du_pin
     if m.strain_controlled:  # the top wall is prescribed: its row is the constraint
@@ -240,6 +242,8 @@ def relax(m: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, sgn: np.n
     f_ext = m.external_force(m.stress(dn0, dt_base, closed0, load))
     if m.strain_controlled:
         f_ext[m.dofs.top] = direction * step * m.gdot[m.dofs.top]  # prescribed du_top
+    # the load stiffness (wall_force="current"): G (u + du) joins the contact forces, G in the systems
+    f_ext = f_ext - m.load_force(u)
     base = _Start(u=u, dt=dt, status=status, dn0=dn0, dt_base=dt_base, f_ext=f_ext, load=load,
                   applied0=applied0)
     jump = _active_set(m, base, status, sgn)
@@ -361,6 +365,9 @@ def _tresca(m: Model, dn0: np.ndarray, dt_base: np.ndarray,
     point; damped steps, :func:`_damping`).  Dynamic
     rattlers need no pins here: a rattler is pushed out of overlap and its
     position is otherwise left alone.
+    The load stiffness of ``wall_force="current"`` (indefinite, of order
+    ``P0``) is left out of ``Pi``, which stays convex: this route only
+    proposes statuses, and the active-set polish solves the systems with it.
 
     Returns ``(du, status, sgn)`` of the settled iterate, or of the one
     closest to settling when the fixed point repels (the polish then decides),
@@ -551,8 +558,8 @@ def _jump(m: Model, base: _Start, du: np.ndarray, status: np.ndarray, sgn: np.nd
     dt1 = np.where(slip, sgn * m.mu * (-m.kn * dn1) / np.where(m.kt > 0, m.kt, 1.0), dt1)
     effective = m.structure(status != Status.OPEN)[0]
     dt1 = np.where(m.frictional & effective, dt1, 0.0)  # a rattler's contacts carry no force
-    e0 = elastic_energy(m, m.dn0 + m.cnT @ u, dt0, status0)
-    e1 = elastic_energy(m, dn1, dt1, status)
+    e0 = elastic_energy(m, m.dn0 + m.cnT @ u, dt0, status0, u)
+    e1 = elastic_energy(m, dn1, dt1, status, u + du)
     # dead loads do work f . du; a prescribed top wall's reaction varies over the jump
     # (linearly in du_top, which is tiny): trapezoid
     applied1 = m.applied_force(dn1, dt1, status != Status.OPEN, load)

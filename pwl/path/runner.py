@@ -295,7 +295,7 @@ def run(packing: Packing, protocol: Protocol, *, outdir: PathLike | None = None,
     protocol = protocol.absolute(packing.pressure, options.control)
     if outdir is not None:
         check_outdir(outdir)
-    model = build_model(packing, options.control)
+    model = build_model(packing, options.control, options.wall_force)
     _check_equilibrium(model, options.tolerances)
     sink = _MemorySink()
     if outdir is not None:
@@ -350,7 +350,7 @@ def initial_residual(model: Model) -> float:
     from pwl.path.observables import equilibrium_residual
     from pwl.system.contacts import Status
     status = np.where(model.dn0 < 0, Status.STICK, Status.OPEN)
-    return equilibrium_residual(model, model.dn0, model.dt0, status, PACKING_LOAD)
+    return equilibrium_residual(model, model.dn0, model.dt0, status, PACKING_LOAD, np.zeros(model.dofs.n_dof))
 
 
 def _check_equilibrium(model: Model, tol: Tolerances) -> None:
@@ -364,7 +364,7 @@ def _check_equilibrium(model: Model, tol: Tolerances) -> None:
 
 def _options_dict(options: RunOptions) -> dict[str, Any]:
     return {"linear_algebra": options.linear_algebra, "checkpoint_every": options.checkpoint_every,
-            "control": options.control, "tolerances": dict(options.tolerances.__dict__)}
+            "control": options.control, "wall_force": options.wall_force, "tolerances": dict(options.tolerances.__dict__)}
 
 
 def _damaged(outdir: PathLike, exc: BaseException) -> PwlInputError:
@@ -382,7 +382,8 @@ def run_setup(outdir: Path) -> tuple[Packing, Protocol, RunOptions]:
     try:
         o = meta["options"]
         options = RunOptions(linear_algebra=o["linear_algebra"], checkpoint_every=o["checkpoint_every"],
-                             control=o.get("control", "stress"), tolerances=Tolerances(**o["tolerances"]))
+                             control=o.get("control", "stress"), wall_force=o.get("wall_force", "initial"),
+                             tolerances=Tolerances(**o["tolerances"]))
         return packing_from_dict(meta["packing"]), Protocol.from_dict(meta["protocol"]), options
     except PwlInputError:
         raise
@@ -427,7 +428,7 @@ def resume(outdir: PathLike, progress: Callable[[State], object] | None = None, 
         raise
     except (KeyError, TypeError, ValueError, OSError) as exc:
         raise _damaged(outdir, exc) from None
-    model = build_model(packing, options.control)
+    model = build_model(packing, options.control, options.wall_force)
     until = run_until(outdir)
     records = sc.get("logs") if isinstance(sc.get("logs"), dict) else None
     # a checkpoint without cycles.csv, or without the previous cycle's events, goes on without extending it
@@ -556,7 +557,8 @@ def _finish(model: Model, protocol: Protocol, options: RunOptions, sink: _Memory
     ctx.branch = previous.get("first_branch_point")
     ctx.seconds_before = float(previous.get("seconds", 0.0))
     ctx.costs.update({k: v for k, v in previous.get("costs", {}).items() if k in ctx.costs})
-    e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status)
+    e0 = elastic_energy(model, model.dn0, model.dt0, initial_state(model, protocol).status,
+                        np.zeros(model.dofs.n_dof))
     watch = sink.watch
     step = progress
     if until_settled is not None and watch is not None:
@@ -613,7 +615,7 @@ def _summary(ctx: Context, s: State, e0: float, seconds: float, protocol: Protoc
              kinds: dict[str, int]) -> dict[str, Any]:
     m = ctx.model
     dn = m.dn0 + m.cnT @ s.u
-    e1 = elastic_energy(m, dn, s.dt, s.status)
+    e1 = elastic_energy(m, dn, s.dt, s.status, s.u)
     return {
         "format": "pwl.summary", "version": 1, "pwl": __version__,
         "python": platform.python_version(), "numpy": np.__version__,

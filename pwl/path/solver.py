@@ -145,16 +145,27 @@ class RunOptions:
         is in the axial strain ``eps = -dLy/Ly0`` of the top wall, whose
         force becomes a reaction; the right wall keeps ``P0 Ly0``), so a run
         can pass a stress peak.
+    wall_force : str
+        ``"initial"`` (the paper's linearised Eq. 1: the wall loads on the
+        prepared box) or ``"current"`` (``P0`` on the current box to first
+        order, the load stiffness of :class:`pwl.system.model.Model`; stress
+        control only).
     """
 
     linear_algebra: Mode = "woodbury"
     tolerances: Tolerances = field(default=DEFAULT)
     checkpoint_every: int = 500
     control: str = "stress"
+    wall_force: str = "initial"
 
     def validate(self) -> None:
         if self.control not in ("stress", "strain"):
             raise PwlInputError("control", f"unknown control {self.control!r}", "use 'stress' or 'strain'")
+        if self.wall_force not in ("initial", "current"):
+            raise PwlInputError("wall_force", f"unknown wall force {self.wall_force!r}", "use 'initial' or 'current'")
+        if self.wall_force == "current" and self.control != "stress":
+            raise PwlInputError("wall_force", "the wall forces on the current box are a stress-control option",
+                                "use wall_force='initial' (--wall-force initial) under strain control")
         if self.linear_algebra not in ("woodbury", "refactor"):
             raise PwlInputError("linear_algebra", f"unknown mode {self.linear_algebra!r}",
                                 "use 'woodbury' or 'refactor'")
@@ -290,7 +301,7 @@ def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
     slip = st == SLIP
     n_slip = int(np.count_nonzero(slip))
     fn, ft = -m.kn * dn1, -m.kt * s1.dt
-    res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig)
+    res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig, s1.u)
     ctx.max_residual = max(ctx.max_residual, res)
     vs = m.mu * m.kn / np.where(m.kt > 0, m.kt, 1.0) * rates.vn + s0.sgn * rates.vt
     dg = dgamma(m, rates.v)
@@ -303,8 +314,8 @@ def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
         "gv": float(-m.lx0 * rates.v[m.dofs.top] / dg),
         "n_stick": int(np.count_nonzero(st == STICK)), "n_sliding": n_slip,
         "n_open": int(np.count_nonzero(~closed)), "ms": n_slip / max(int(np.count_nonzero(fr)), 1),
-        "elastic_energy0": elastic_energy(m, dn0, s0.dt, st),
-        "elastic_energy1": elastic_energy(m, dn1, s1.dt, st),
+        "elastic_energy0": elastic_energy(m, dn0, s0.dt, st, s0.u),
+        "elastic_energy1": elastic_energy(m, dn1, s1.dt, st, s1.u),
         "dissipated": s1.dissipated, "work": s1.work, "residual": res,
         "min_fn": float(fn[closed].min()) if closed.any() else 0.0,
         "min_fs": float((m.mu * fn - np.abs(ft))[fr].min()) if fr.any() else 0.0,
@@ -426,7 +437,7 @@ def _rebalance(ctx: Context, before: State | None, after: State) -> tuple[State,
     that they carry nothing.
 
     ``before = None`` (after a jump, :func:`_jump`) removes the whole
-    residual ``c K D - f_ext`` instead: the relaxation's end state is an
+    residual ``c K D + G u - f_ext`` instead: the relaxation's end state is an
     equilibrium only up to what the consistency step after it changed (a
     disk that becomes a rattler there stays pressed on its contacts: by
     9.8e-10 of the mean force on the left wall in the 6400-disk run of
@@ -447,8 +458,8 @@ def _rebalance(ctx: Context, before: State | None, after: State) -> tuple[State,
     dt1 = _snap_sliding(m, ctx.dn(u1), seated.dt + fix.ddt, after.status, after.sgn)
     s1 = replace(after, u=u1, dt=dt1)
     work = float(0.5 * (ctx.applied(after) + ctx.applied(s1)) @ (u1 - after.u))
-    e0 = elastic_energy(m, dn, after.dt, after.status)
-    released = work - (elastic_energy(m, ctx.dn(u1), dt1, after.status) - e0)
+    e0 = elastic_energy(m, dn, after.dt, after.status, after.u)
+    released = work - (elastic_energy(m, ctx.dn(u1), dt1, after.status, u1) - e0)
     row = _base_row(ctx, after, "rebalance", "snap", None, float("nan"), float("nan"))
     row.update(released=released)
     return replace(s1, work=after.work + work, dissipated=after.dissipated + released), [row]
@@ -460,7 +471,7 @@ def _force_added(ctx: Context, before: State | None, after: State) -> np.ndarray
     m, limit = ctx.model, ctx.tol.rebalance * ctx.model.force_scale
     dn = ctx.dn(after.u)
     if before is None:
-        df = m.contact_force(dn, after.dt, after.status != OPEN) - ctx.applied(after)
+        df = m.internal_force(dn, after.dt, after.status != OPEN, after.u) - ctx.applied(after)
     else:
         c0, c1 = before.status != OPEN, after.status != OPEN
         dfn = np.where(c1, m.kn * dn, 0.0) - np.where(c0, m.kn * dn, 0.0)
@@ -620,7 +631,7 @@ def _inadmissible(ctx: Context, s: State, jump: Jump) -> str:
     if bad_fs.size:
         problems.append(f"has {bad_fs.size} contacts outside their friction cone (contact {bad_fs[0]}: "
                         f"Fs = {m.mu[bad_fs[0]] * fn[bad_fs[0]] - abs(ft[bad_fs[0]]):.3e})")
-    e_before = elastic_energy(m, ctx.dn(s.u), s.dt, s.status)
+    e_before = elastic_energy(m, ctx.dn(s.u), s.dt, s.status, s.u)
     if not np.isfinite(jump.released) or jump.released < -tol.rate * e_before:
         problems.append(f"releases {jump.released:.3e} of energy (the elastic energy was {e_before:.3e})")
     return "; ".join(problems)

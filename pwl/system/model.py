@@ -27,6 +27,25 @@ contacts with every frictional contact sticking (docs/theory.md), plus a
   (``v = 0``), its contacts are decoupled, and its gaps are still tracked;
   when a gap closes on it, the consistency step re-engages it if the closed
   set holds it again.
+
+The wall loads (:attr:`Model.wall_force`):
+
+* ``"initial"`` (the paper's linearised Eq. 1): the right wall carries
+  ``P0 Ly0`` and the top wall ``Lx0 (P0 + dsig)``, the box lengths of the
+  reference configuration;
+* ``"current"``: the constant pressure ``P0`` acts on the current box, ``P0 Ly``
+  and ``P0 Lx``, to first order in the wall displacements (``Lx = Lx0 +
+  u_right``, ``Ly = Ly0 + u_top``); the second-order ``dsig u_right`` is
+  dropped, so the top wall carries ``Lx0 dsig`` on top of ``P0 Lx``.  The
+  ``P0`` terms are the gradient of the potential ``P0 A(u)`` of the box
+  area ``A = (Lx0 + u_right)(Ly0 + u_top)``: its linear part is the
+  ``P0`` part of :meth:`Model.external_force` (a function of the load
+  alone), its quadratic part ``P0 u_right u_top`` is the *load stiffness*
+  ``G = P0 (e_right e_top^T + e_top e_right^T)``, which joins the contact
+  stiffness everywhere a force, a stiffness or an energy is formed from a
+  displacement: :meth:`Model.internal_force` (``c K D + G u``),
+  :meth:`Model.elastic_stiffness` (``H_e + G``), :meth:`Model.load_energy`
+  (``u^T G u / 2``, part of the stored energy).  Stress control only.
 """
 from __future__ import annotations
 
@@ -41,7 +60,7 @@ from pwl.system.geometry import contact_geometry
 from pwl.system.matrices import DofMap, contact_matrix
 from pwl.system.packing import Packing
 
-__all__ = ["Model", "build_model"]
+__all__ = ["Model", "build_model", "WALL_FORCES"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +98,10 @@ class Model:
     normals : ndarray, shape (M, 2), optional
         Unit contact normals (from j to i) of the reference configuration:
         the structure's two-contact rule needs them (:meth:`structure`).
+    wall_force : {"initial", "current"}
+        The box the wall loads act on (module docstring): the reference box
+        (linearised Eq. 1) or, to first order in the wall displacements, the
+        current one (the load stiffness ``G``).
     """
 
     packing: Packing
@@ -102,6 +125,7 @@ class Model:
     length_scale: float
     control: str = "stress"
     normals: np.ndarray | None = None
+    wall_force: str = "initial"
 
     @property
     def n_contacts(self) -> int:
@@ -112,7 +136,12 @@ class Model:
         return self.control == "strain"
 
     def external_force(self, dsig: float) -> np.ndarray:
-        """f_ext at stress dsig (linearised Eq. 1), shape (n_dof,)."""
+        """f_ext at stress dsig (linearised Eq. 1), shape (n_dof,).
+
+        A function of the load alone under both wall loads: under
+        ``wall_force="current"`` the displacement-dependent part of the
+        walls' force is ``-G u`` (:meth:`internal_force`).
+        """
         f = np.zeros(self.dofs.n_dof)
         f[self.dofs.right] = -self.pressure * self.ly0
         f[self.dofs.top] = -self.lx0 * (self.pressure + dsig)
@@ -121,6 +150,54 @@ class Model:
     def contact_force(self, dn: np.ndarray, dt: np.ndarray, closed: np.ndarray) -> np.ndarray:
         """``c K D`` over the closed contacts, shape (n_dof,)."""
         return self.cn @ np.where(closed, self.kn * dn, 0.0) + self.ct @ np.where(closed, self.kt * dt, 0.0)
+
+    @property
+    def current_box(self) -> bool:
+        """The wall loads act on the current box (``wall_force == "current"``)."""
+        return self.wall_force == "current"
+
+    def _need_u(self, u: np.ndarray | None) -> np.ndarray | None:
+        if u is None and self.current_box:
+            raise ValueError("wall_force='current': the load stiffness needs the displacement u")
+        return u
+
+    def load_stiffness(self) -> sp.csc_matrix:
+        """``G = P0 (e_right e_top^T + e_top e_right^T)`` (zero under ``"initial"``), shape (n_dof, n_dof)."""
+        n, r, t = self.dofs.n_dof, self.dofs.right, self.dofs.top
+        p0 = self.pressure if self.current_box else 0.0
+        return sp.csc_matrix((np.array([p0, p0]), (np.array([r, t]), np.array([t, r]))), shape=(n, n))
+
+    def load_force(self, u: np.ndarray | None) -> np.ndarray:
+        """``G u``, shape (n_dof,): ``P0 u_top`` on the right wall, ``P0 u_right`` on the top wall.
+
+        Zero under ``"initial"`` (``u`` may then be None).
+        """
+        f = np.zeros(self.dofs.n_dof)
+        if self.current_box:
+            u = self._need_u(u)
+            assert u is not None
+            f[self.dofs.right] = self.pressure * u[self.dofs.top]
+            f[self.dofs.top] = self.pressure * u[self.dofs.right]
+        return f
+
+    def load_energy(self, u: np.ndarray | None) -> float:
+        """``u^T G u / 2 = P0 u_right u_top`` (0 under ``"initial"``; ``u`` may then be None)."""
+        if not self.current_box:
+            return 0.0
+        u = self._need_u(u)
+        assert u is not None
+        return float(self.pressure * u[self.dofs.right] * u[self.dofs.top])
+
+    def internal_force(self, dn: np.ndarray, dt: np.ndarray, closed: np.ndarray,
+                       u: np.ndarray | None = None) -> np.ndarray:
+        """``c K D + G u``, shape (n_dof,): what balances :meth:`external_force` in equilibrium.
+
+        ``u`` (shape (n_dof,)) is needed under ``wall_force="current"`` only.
+        """
+        f = self.contact_force(dn, dt, closed)
+        if self.current_box:
+            f += self.load_force(u)
+        return f
 
     def stress(self, dn: np.ndarray, dt: np.ndarray, closed: np.ndarray, load: float) -> float:
         """dsig of a state: the load itself under stress control, else from the top-wall reaction."""
@@ -205,7 +282,7 @@ class Model:
         return rot[~has[rot]]
 
     def elastic_stiffness(self, closed: np.ndarray) -> sp.csc_matrix:
-        """H_e = c K c^T over the effective closed contacts, all sticking, plus pins."""
+        """H_e = c K c^T over the effective closed contacts, all sticking, plus pins (plus ``G``)."""
         effective, pinned, _ = self.structure(closed)
         w = effective.astype(float)
         H = (self.cn @ sp.diags(w * self.kn) @ self.cnT
@@ -213,6 +290,8 @@ class Model:
         d = np.zeros(self.dofs.n_dof)
         d[pinned] = self.pin_stiffness
         H = sp.csr_matrix(H + sp.diags(d))
+        if self.current_box:
+            H = sp.csr_matrix(H + self.load_stiffness())
         if self.strain_controlled:  # the top-wall row becomes the constraint v_top = gdot_top
             keep = np.ones(self.dofs.n_dof)
             keep[self.dofs.top] = 0.0
@@ -234,7 +313,10 @@ def _rotation_dofs(dofs: DofMap, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return np.stack([ri, rj], axis=1)
 
 
-def build_model(packing: Packing, control: str = "stress") -> Model:
+WALL_FORCES = ("initial", "current")
+
+
+def build_model(packing: Packing, control: str = "stress", wall_force: str = "initial") -> Model:
     """Linearise a packing about its reference configuration.
 
     ``control="stress"`` (the paper): the load parameter is dsig, the top
@@ -248,6 +330,9 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
         The packing; its positions are the reference configuration.
     control : {"stress", "strain"}
         What the protocol prescribes.
+    wall_force : {"initial", "current"}
+        The box the wall loads act on (module docstring); ``"current"``
+        under stress control only.
 
     Returns
     -------
@@ -260,7 +345,9 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
     ------
     PwlInputError
         If a closed contact touches a rattler (a rattler must carry no load),
-        or if the packing has no closed contact.
+        or if the packing has no closed contact, or for an unknown
+        ``control`` or ``wall_force``, or ``wall_force="current"`` under
+        strain control.
     """
     p = packing
     i, j = p.contacts_i, p.contacts_j
@@ -285,6 +372,11 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
     kt = np.where(mu > 0, p.material.kt, 0.0)
     if control not in ("stress", "strain"):
         raise PwlInputError("control", f"unknown control {control!r}", "use 'stress' or 'strain'")
+    if wall_force not in WALL_FORCES:
+        raise PwlInputError("wall_force", f"unknown wall force {wall_force!r}", "use 'initial' or 'current'")
+    if wall_force == "current" and control != "stress":
+        raise PwlInputError("wall_force", "the wall forces on the current box are a stress-control option",
+                            "use wall_force='initial' (--wall-force initial) under strain control")
     gdot = np.zeros(dofs.n_dof)
     gdot[dofs.top] = -p.box.lx if control == "stress" else -p.box.ly
     return Model(packing=p, dofs=dofs, cn=cn, ct=ct, cnT=sp.csr_matrix(cn.T), ctT=sp.csr_matrix(ct.T),
@@ -292,4 +384,5 @@ def build_model(packing: Packing, control: str = "stress") -> Model:
                  dt0=np.where(closed, p.dt, 0.0), rotation_dof=_rotation_dofs(dofs, i, j),
                  lx0=p.box.lx, ly0=p.box.ly, pressure=p.pressure, gdot=gdot,
                  force_scale=float((-kn[closed] * p.dn[closed]).mean()),
-                 length_scale=float(p.radii.mean()), control=control, normals=normals)
+                 length_scale=float(p.radii.mean()), control=control, normals=normals,
+                 wall_force=wall_force)
