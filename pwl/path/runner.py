@@ -364,7 +364,8 @@ def _check_equilibrium(model: Model, tol: Tolerances) -> None:
 
 def _options_dict(options: RunOptions) -> dict[str, Any]:
     return {"linear_algebra": options.linear_algebra, "checkpoint_every": options.checkpoint_every,
-            "control": options.control, "wall_force": options.wall_force, "tolerances": dict(options.tolerances.__dict__)}
+            "control": options.control, "wall_force": options.wall_force,
+            "tolerances": dict(options.tolerances.__dict__)}
 
 
 def _damaged(outdir: PathLike, exc: BaseException) -> PwlInputError:
