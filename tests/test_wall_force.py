@@ -296,3 +296,22 @@ def test_the_api_and_the_report_name_the_option(packing50, tmp_path):
     from pwl.analysis.report import write_report
     write_report(tmp_path / "r")
     assert "wall loads on the current box" in (tmp_path / "r" / "report.md").read_text()
+
+
+def test_the_cli_option_is_recorded_verified_and_refused_where_it_does_not_apply(packing50, tmp_path, capsys):
+    from pwl.cli.main import main
+    f = tmp_path / "p.json"
+    pwl.save_packing(packing50, f)
+    d = tmp_path / "run"
+    assert main(["run", str(f), "--amplitude", "0.2", "--cycles", "0.5", "--wall-force", "current", "-q",
+                 "-o", str(d)]) == 0
+    assert json.loads((d / "run.json").read_text())["options"]["wall_force"] == "current"
+    assert main(["verify", str(d), "--quick"]) == 0
+    capsys.readouterr()
+    # under strain control, and beside --resume (which keeps run.json's), a one-line error, exit 2
+    assert main(["run", str(f), "--control", "strain", "--amplitude", "1e-4", "--wall-force", "current", "-q",
+                 "-o", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "wall_force" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert main(["run", "--resume", str(d), "--wall-force", "current"]) == 2
+    assert "--wall-force" in capsys.readouterr().err
