@@ -315,3 +315,10 @@ def test_the_cli_option_is_recorded_verified_and_refused_where_it_does_not_apply
     assert "wall_force" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert main(["run", "--resume", str(d), "--wall-force", "current"]) == 2
     assert "--wall-force" in capsys.readouterr().err
+
+
+def test_check_reference_refuses_a_run_on_the_current_box(current_run):
+    from pwl.validation.branch import check_reference
+    d, _ = current_run
+    with pytest.raises(PwlInputError, match="initial box only"):
+        check_reference(d)

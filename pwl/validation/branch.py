@@ -48,7 +48,8 @@ Without a branch point the whole path is judged.
 
 The command exits 0 when the judged deviation is within the bound *and* no
 judged sliding count differs away from events, 1 otherwise; a user mistake (not a
-run directory, an unfinished or strain-controlled run, more than
+run directory, an unfinished or strain-controlled run, a run with
+``wall_force="current"``, more than
 :data:`MAX_DISKS` disks, ``--steps`` < 1, a reference that cannot follow the
 path at that step) raises :class:`pwl.errors.PwlInputError` (exit 2).
 """
@@ -232,6 +233,9 @@ def _load_run(rundir: Path):
     if control != "stress":
         raise PwlInputError("control", f"the run is {control}-controlled",
                             "check-reference follows stress-controlled runs only")
+    if options.wall_force != "initial":
+        raise PwlInputError("wall_force", f"the run's wall loads act on the {options.wall_force} box",
+                            "check-reference follows runs with the wall loads on the initial box only")
     if not summary.get("finished", False):
         raise PwlInputError(str(rundir), "the run is not finished", "finish it with pwl run --resume")
     kinds = set(events.get("kind", []))
