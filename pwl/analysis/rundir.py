@@ -7,8 +7,9 @@ Contract
 reads each file once, on demand:
 
 * ``run.json`` — :attr:`RunDir.meta`, :attr:`RunDir.packing`,
-  :meth:`RunDir.setup` (packing, protocol and options, parsed as the
-  solver's resume does), :meth:`RunDir.model`;
+  :attr:`RunDir.protocol`, :meth:`RunDir.setup` (packing, protocol and
+  options, parsed as the solver's resume does, which loads the solver),
+  :meth:`RunDir.model`;
 * ``events.csv`` / ``pieces.csv`` / ``cycles.csv`` — :meth:`RunDir.log`, a
   :class:`Log` read back as text with numeric columns parsed on demand
   (a run directory may have no ``cycles.csv``: :meth:`RunDir.has`);
@@ -188,6 +189,16 @@ class RunDir:
         """``"stress"`` or ``"strain"``, as the run was made."""
         options = self.meta.get("options", {})
         return str(options.get("control", "stress")) if isinstance(options, dict) else "stress"
+
+    @property
+    def protocol(self) -> Protocol:
+        """The protocol of ``run.json`` (as :meth:`setup` reads it, without the solver's options)."""
+        from pwl.system.protocol import Protocol
+        try:
+            return Protocol.from_dict(self.meta["protocol"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PwlInputError(str(self.path / "run.json"), f"protocol: damaged ({type(exc).__name__}: {exc})",
+                                DAMAGED) from None
 
     def model(self) -> Model:
         """The linearised model of the run's packing under its control."""

@@ -183,7 +183,7 @@ def _load(rundir) -> _Run:
     ck = run.checkpoint(model)
     return _Run(rundir=run.path, model=model, dsig=float(ck.scalars["dsig"]), u=ck.u, dt=ck.dt, status=ck.status,
                 sgn=ck.sgn, scalars=ck.scalars, events=run.log("events"), pieces=run.log("pieces"),
-                cycles=run.log("cycles") if run.has("cycles.csv") else None, protocol=run.setup()[1])
+                cycles=run.log("cycles") if run.has("cycles.csv") else None, protocol=run.protocol)
 
 
 # ----------------------------------------------------------------------------

@@ -44,10 +44,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-import networkx as nx
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 __all__ = ["Status", "OPEN", "STICK", "SLIP", "Wall", "WALL_NAMES", "wall_code", "find_rattlers", "find_rattlers_fast",
            "touching", "disk_incidence", "rattlers_after"]
@@ -152,6 +150,8 @@ def find_rattlers(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.ndarray
         non-rattlers (or exactly two, not both frictional, or whose chord
         leaves a friction cone) once all rattlers are pruned.
     """
+    import networkx as nx  # the reference rattler rule only: the solver's path does not load networkx
+
     fr = np.ones(len(i), dtype=bool) if frictional is None else np.asarray(frictional, dtype=bool)
     g = nx.Graph()  # a pair of bodies has at most one contact
     g.add_nodes_from(range(n_disks))
@@ -195,6 +195,8 @@ def find_rattlers_fast(n_disks: int, i: np.ndarray, j: np.ndarray, loaded: np.nd
     The solver calls this at every open/close; the networkx version is the
     reference the tests compare it with.
     """
+    from scipy.sparse.csgraph import connected_components  # (csgraph loads scipy.sparse.linalg)
+
     fr = np.ones(len(i), dtype=bool) if frictional is None else np.asarray(frictional, dtype=bool)
     loaded = np.asarray(loaded, dtype=bool)
     i, j, fr = np.asarray(i)[loaded], np.asarray(j)[loaded], fr[loaded]

@@ -18,7 +18,6 @@ bottom ``(0, 1)``, top ``(0, -1)``.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from pwl.system.contacts import Wall
 from pwl.system.packing import Box
@@ -101,6 +100,8 @@ def potential_contacts(positions: np.ndarray, radii: np.ndarray, box: Box,
         Sorted by (i, j) with disks before walls for each i; ``i < j`` for
         disk pairs.
     """
+    from scipy.spatial import cKDTree  # (only where pairs are listed: a model is built without it)
+
     tree = cKDTree(positions)
     reach = 2.0 * float(radii.max()) + cutoff
     pairs = tree.query_pairs(reach, output_type="ndarray")
