@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m benchmarks [--sizes 100 400] [--modes woodbury refactor]
+    python -m benchmarks [--sizes 100 400] [--modes woodbury refactor naive]
                          [--repeat 3] [--timeout 1800] [--cache DIR] [-o bench.json]
 
 What is measured (issue 7)
@@ -38,6 +38,15 @@ memory is its own:
   model, factor and run together);
 * ``refactor_over_woodbury`` is the refactor time over the Woodbury time
   (how many times faster the low-rank updates are);
+* ``naive_seconds_per_event`` (the table's ``naive ms``) is the time per
+  event of the same window by the naive reference (mode ``naive``,
+  benchmarks/naive.py: pwl's loop with a full sparse refactor of ``H_e``
+  and a fresh solve of everything at every event, and every status LCP
+  solved by dense Lemke), and ``naive_over_pwl`` (``naive/pwl``) its ratio
+  to ``seconds_per_event``: how many times faster per event pwl is than a
+  solver without its economies, measured in the same run.  Per event,
+  since the two routes may part where a status LCP has several solutions
+  (the table then says how many events the naive window had);
 * ``relaxations`` and ``relaxation_seconds``: the jumps after
   instabilities inside the Woodbury window (:mod:`pwl.path.relax`; one
   instability can take several) and the seconds they took, and
@@ -45,13 +54,18 @@ memory is its own:
   ``failure`` is the run's failure message (empty if none: a failed run's
   window is not a whole cycle, and the table says so).
 
+``import pwl`` is timed once per call, before the sizes: the fastest of
+:data:`IMPORT_REPEAT` fresh processes of ``python -c "import pwl"``
+(:func:`benchmarks.startup.import_seconds`; ``python -m benchmarks.startup``
+times the short commands too), printed under the table.
+
 The JSON (``-o``, written again after each size) holds ``rows`` (one per
 size, the table's columns by name, and per mode ``<mode>_events`` and
-``<mode>_failure``), ``amplitude``, ``cycles_run``, ``python``, ``pwl`` and
+``<mode>_failure``), ``import_pwl_seconds``, ``amplitude``, ``cycles_run``, ``python``, ``pwl`` and
 ``blas``: each BLAS library of the process (API, kernel architecture,
 thread count, version), since the times and the round-off depend on them
 (set ``OPENBLAS_NUM_THREADS`` for the subprocesses; the README's numbers say
-which they used).  The two modes round differently, so near an instability
+which they used).  The modes round differently, so near an instability
 their paths can part: the table says so when the refactor run failed or
 its window had other events than Woodbury's (R/W then compares unequal
 windows).
@@ -77,6 +91,8 @@ import numpy as np
 
 import pwl
 import pwl.path.solver as solver_mod
+from benchmarks.naive import NAIVE_OPTIONS, naive_status_problem
+from benchmarks.startup import import_seconds
 from pwl.io.packing_json import load_packing, save_packing
 from pwl.linalg.factor import sparse_lu
 from pwl.path.runner import run
@@ -84,9 +100,10 @@ from pwl.path.solver import RunOptions
 from pwl.system.model import build_model
 from pwl.system.protocol import sine
 
-MODES = ("woodbury", "refactor")
+MODES = ("woodbury", "refactor", "naive")
 AMPLITUDE = 0.2
 CYCLES = 1.25  # the first loading quarter, then one timed cycle
+IMPORT_REPEAT = 5  # fresh processes of ``import pwl``; the fastest is reported
 
 
 def cached_packing(n: int, cache: Path):
@@ -138,7 +155,11 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
 
     solver_mod.relax = timed_relax
     try:
-        result = run(packing, proto, options=RunOptions(linear_algebra=mode), progress=clock)
+        if mode == "naive":  # benchmarks/naive.py: a full refactor and dense Lemke at every event
+            with naive_status_problem():
+                result = run(packing, proto, options=NAIVE_OPTIONS, progress=clock)
+        else:
+            result = run(packing, proto, options=RunOptions(linear_algebra=mode), progress=clock)
     finally:
         solver_mod.relax = real_relax
     seconds = time.perf_counter() - mark["t"]
@@ -212,6 +233,10 @@ def combine(rows: list[dict]) -> dict:
         if by.get("refactor", {}).get("seconds"):
             out["refactor_over_woodbury"] = by["refactor"]["seconds"] / w["seconds"]
             out["refactor_over_woodbury_cpu"] = by["refactor"]["cpu_seconds"] / w["cpu_seconds"]
+        naive = by.get("naive", {})
+        if naive.get("seconds"):
+            out["naive_seconds_per_event"] = naive["seconds"] / max(naive["events"], 1)
+            out["naive_over_pwl"] = out["naive_seconds_per_event"] / out["seconds_per_event"]
     return out
 
 
@@ -221,10 +246,10 @@ def _cell(value, fmt: str) -> str:
 
 def table(rows: list[dict]) -> str:
     head = (f"{'N':>6} {'events':>7} {'woodbury s':>11} {'cpu s':>8} {'refactor s':>11} {'ms/event':>9} "
-            f"{'floor ms':>9} {'/floor':>7} {'median':>7} {'R/W':>5} {'MiB':>7}")
+            f"{'floor ms':>9} {'/floor':>7} {'median':>7} {'R/W':>5} {'naive ms':>9} {'naive/pwl':>9} {'MiB':>7}")
     lines = [head]
     for r in rows:
-        spe = r.get("seconds_per_event")
+        spe, naive = r.get("seconds_per_event"), r.get("naive_seconds_per_event")
         lines.append(
             f"{r['n_disks']:>6} {_cell(r.get('events'), 'd'):>7} "
             f"{_cell(r.get('woodbury_seconds'), '.3f'):>11} {_cell(r.get('woodbury_cpu_seconds'), '.3f'):>8} "
@@ -233,6 +258,8 @@ def table(rows: list[dict]) -> str:
             f"{_cell(None if spe is None else 1e3 * r['solve_floor_seconds'], '.3f'):>9} "
             f"{_cell(r.get('per_event_over_floor'), '.0f'):>7} {_cell(r.get('median_event_over_floor'), '.1f'):>7} "
             f"{_cell(r.get('refactor_over_woodbury'), '.2f'):>5} "
+            f"{_cell(None if naive is None else 1e3 * naive, '.2f'):>9} "
+            f"{_cell(r.get('naive_over_pwl'), '.1f'):>9} "
             f"{_cell(r.get('woodbury_peak_rss_mib'), '.0f'):>7}")
         if r.get("relaxations"):
             lines.append(f"{'':>6} {r['relaxations']} relaxations (instabilities) took "
@@ -246,6 +273,11 @@ def table(rows: list[dict]) -> str:
         elif None not in (r.get("refactor_events"), r.get("events")) and r["refactor_events"] != r["events"]:
             lines.append(f"{'':>6} the refactor run's window had {r['refactor_events']} events "
                          f"(its round-off took another path), so R/W compares unequal windows")
+        if r.get("naive_failure"):
+            lines.append(f"{'':>6} the naive run failed, so naive/pwl compares unequal windows: {r['naive_failure']}")
+        elif None not in (r.get("naive_events"), r.get("events")) and r["naive_events"] != r["events"]:
+            lines.append(f"{'':>6} the naive run's window had {r['naive_events']} events (another solution of a "
+                         f"status LCP, or round-off, took another path): naive/pwl compares times per event")
         for mode in MODES:
             if r.get(f"{mode}_timeout"):
                 lines.append(f"{'':>6} {mode} stopped after its {r[f'{mode}_timeout']:.0f} s time limit")
@@ -279,15 +311,17 @@ def main(argv=None) -> int:
     # so that subprocess.run kills the measuring child instead of leaving it running
     before = signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     try:
-        rows = _measure(args)
+        startup = import_seconds(IMPORT_REPEAT)  # before the sizes: the JSON of each size holds it
+        rows = _measure(args, startup)
     finally:
         signal.signal(signal.SIGTERM, before)
     print(table(rows))
+    print(f"import pwl: {startup:.3f} s (the fastest of {IMPORT_REPEAT} fresh processes)")
     print("BLAS: " + ", ".join(f"{b['internal_api']} {b['architecture']} x{b['num_threads']}" for b in blas_info()))
     return 0
 
 
-def _measure(args) -> list[dict]:
+def _measure(args, startup: float) -> list[dict]:
     """The table's rows, each (size, mode) in its own subprocess; with ``-o``
     the JSON is written after each size, so an hour-long size is not lost to
     a later one that fails or is killed."""
@@ -300,14 +334,14 @@ def _measure(args) -> list[dict]:
             per_mode.append(_subprocess_row(n, mode, args.repeat, args.cache, args.timeout))
         rows.append(combine(per_mode))
         if args.output:
-            _write(args.output, rows)
+            _write(args.output, rows, startup)
     return rows
 
 
-def _write(path, rows: list[dict]) -> None:
-    """The JSON of ``-o``: the rows so far and what they were measured with."""
+def _write(path, rows: list[dict], startup: float) -> None:
+    """The JSON of ``-o``: the rows so far, the import time and what they were measured with."""
     with open(path, "w") as fh:
-        json.dump({"rows": rows, "amplitude": AMPLITUDE, "cycles_run": CYCLES,
+        json.dump({"rows": rows, "import_pwl_seconds": startup, "amplitude": AMPLITUDE, "cycles_run": CYCLES,
                    "python": platform.python_version(), "pwl": pwl.__version__,
                    "blas": blas_info()}, fh, indent=1)
 

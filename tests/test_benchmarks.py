@@ -20,6 +20,7 @@ from pwl.system.protocol import sine
 from _forcing import force_no_consistent_set
 
 bench = pytest.importorskip("benchmarks.__main__")
+naive = pytest.importorskip("benchmarks.naive")
 
 
 def _window_events(result):
@@ -53,6 +54,13 @@ def test_one_cycle_row_and_cache(tmp_path):
     # the event times: one per window event, the median and p90 between the fastest and the mean's bound
     assert 0 < row["median_event_seconds"] <= row["p90_event_seconds"] <= row["woodbury_seconds"]
     assert row["median_event_over_floor"] == pytest.approx(row["median_event_seconds"] / row["solve_floor_seconds"])
+    # the naive reference (benchmarks/naive.py): its own window, per event against pwl's
+    slow = naive.naive_run(p, sine(0.2 * p.pressure, 1.25))
+    assert row["naive_events"] == _window_events(slow) > 0 and row["naive_failure"] == ""
+    assert row["naive_seconds_per_event"] == pytest.approx(row["naive_seconds"] / row["naive_events"])
+    assert row["naive_over_pwl"] == pytest.approx(row["naive_seconds_per_event"] / row["seconds_per_event"])
+    # import pwl in fresh processes, the fastest of IMPORT_REPEAT
+    assert doc["import_pwl_seconds"] > 0
 
 
 def test_event_times_are_one_per_window_event(packing50):
@@ -90,6 +98,8 @@ def test_the_table_says_when_the_modes_windows_differ():
     assert "window had 12 events" in bench.table([{**base, "refactor_events": 12, "refactor_failure": ""}])
     failed = bench.table([{**base, "refactor_events": 4, "refactor_failure": "event 4: no equilibrium"}])
     assert "the refactor run failed, so R/W compares unequal windows: event 4: no equilibrium" in failed
+    assert "naive run's window" not in bench.table([{**base, "naive_events": 10, "naive_failure": ""}])
+    assert "naive run's window had 11 events" in bench.table([{**base, "naive_events": 11, "naive_failure": ""}])
 
 
 def test_the_json_holds_each_size_measured_before_a_later_one_fails(tmp_path, monkeypatch):
