@@ -10,6 +10,9 @@ The contract of the start-up (the timings are measured by
   none of the solver (``pwl.path`` but ``pwl.path.limit``), scipy's
   optimisers, dense or sparse linear algebra, k-d trees, networkx,
   matplotlib or sympy;
+* the solver (:mod:`pwl.path.runner`, what ``pwl run`` imports) loads
+  neither scipy's optimisers, k-d trees or graph routines, nor networkx,
+  matplotlib or sympy: each is imported where a rare branch needs it;
 * a public name still works: looking it up imports its module.
 
 Each check runs in a fresh interpreter, so that what this test session has
@@ -95,3 +98,10 @@ def test_verify_quick_loads_the_model_only(tmp_path, packing50):
     assert {"pwl.analysis.verify", "pwl.system.model", "numpy", "scipy.sparse"} <= mods
     assert not [m for p in NOT_FOR_VERIFY for m in under(mods, p)]
     assert under(mods, "pwl.path") <= {"pwl.path", "pwl.path.limit"}
+
+
+def test_the_solver_loads_no_optimiser_graph_or_plotting_module():
+    mods = loaded_after("import pwl.path.runner, pwl.io")
+    assert {"pwl.path.solver", "pwl.path.rates", "scipy.sparse.linalg"} <= mods
+    heavy = ("scipy.optimize", "scipy.spatial", "scipy.sparse.csgraph", "networkx", "matplotlib", "sympy", "mpmath")
+    assert not [m for p in heavy for m in under(mods, p)]

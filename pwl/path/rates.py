@@ -46,7 +46,6 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.linalg import blas, lapack
-from scipy.optimize import nnls
 
 from pwl.errors import DegeneracyWarning
 from pwl.linalg.factor import LowRankLU, Mode
@@ -486,6 +485,7 @@ class RateSolver:
         # the slip rates of a free rotation are not unique; the forces are.  The
         # minimum-norm point can slide a contact backwards (xi < 0, Vs < 0), so a
         # non-negative solution is taken (the LCP that chose these sliders has one)
+        from scipy.optimize import nnls  # (a rare branch: pwl run starts without scipy.optimize)
         xi, residual = nnls(M, b)
         if residual <= self.pivot * max(1.0, float(np.abs(b).max())):
             return xi
