@@ -105,3 +105,19 @@ def test_the_solver_loads_no_optimiser_graph_or_plotting_module():
     assert {"pwl.path.solver", "pwl.path.rates", "scipy.sparse.linalg"} <= mods
     heavy = ("scipy.optimize", "scipy.spatial", "scipy.sparse.csgraph", "networkx", "matplotlib", "sympy", "mpmath")
     assert not [m for p in heavy for m in under(mods, p)]
+
+
+def test_verify_quick_still_reads_and_checks_the_protocol(tmp_path, packing50):
+    """verify --quick reads the protocol without the solver (RunDir.protocol): a damaged one is still a user error."""
+    import pwl
+    from pwl.analysis.verify import verify_run
+    from pwl.errors import PwlInputError
+
+    rundir = tmp_path / "run"
+    pwl.run(packing50, amplitude=0.2, cycles=0.5, outdir=rundir)
+    assert verify_run(rundir, recompute=False).ok
+    meta = json.loads((rundir / "run.json").read_text())
+    del meta["protocol"]["points"]
+    (rundir / "run.json").write_text(json.dumps(meta))
+    with pytest.raises(PwlInputError, match="run.json.*protocol"):
+        verify_run(rundir, recompute=False)
