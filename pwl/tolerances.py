@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 __all__ = ["Tolerances", "DEFAULT", "SCALE_FLOOR", "LU_SINGULAR_RTOL", "CAPACITANCE_CONDITION", "LSTSQ_RCOND",
            "SCREEN_MARGIN", "LCP_TOL", "LCP_MILP_TMIN", "LCP_SINGULAR_RCOND", "LCP_PIVOT_RTOL", "LCP_SCREEN_TOL",
-           "LCP_REROOT_RCOND",
+           "LCP_REROOT_RCOND", "SYMMETRY_RTOL",
            "SETTLE", "BISECTION_RTOL", "NEWTON_REGULARISATION", "POLISHABLE", "DIVERGED", "LBFGS_FTOL",
            "LBFGS_GTOL", "RATTLER_CLEARANCE", "RATTLER_GAP", "QUARTER_TOL", "ENERGY_BALANCE", "ENERGY_MATCH",
            "CYCLE_BALANCE", "ROW_MATCH", "RERUN_MATCH", "TIME_TIE", "TETHER", "SHIFT_TOL", "REFERENCE_TOL",
@@ -159,6 +159,12 @@ SCALE_FLOOR = 1e-300
 #: The sparse LU counts its matrix as singular when a pivot is below this
 #: times the largest pivot (dimensionless, relative).
 LU_SINGULAR_RTOL = 1e-12
+#: A matrix is symmetric for the LDL^T factors (:mod:`pwl.linalg.backends`)
+#: when ``max |A - A^T|`` is at most this times ``max |A|``: the round-off of
+#: the few products summed into an entry of the base plus its low-rank
+#: corrections (about 450 eps; a genuinely nonsymmetric stiffness, the
+#: strain-controlled wall's row, is off by order one).
+SYMMETRY_RTOL = 1e-13
 #: The Woodbury capacitance ``C = I + W^T A^-1 U`` of a rate update is
 #: refactored instead of updated when ``cond(C)`` exceeds this (dimensionless).
 CAPACITANCE_CONDITION = 1e8

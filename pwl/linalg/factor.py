@@ -1,4 +1,4 @@
-"""Sparse LU of a base matrix plus low-rank (Woodbury) corrections.
+"""Sparse factor of a base matrix plus low-rank (Woodbury) corrections.
 
 Contract
 --------
@@ -7,7 +7,10 @@ matrix ``A`` of shape ``(n, n)`` that changes by low-rank updates
 ``A <- A + U W^T`` (``U``, ``W`` of shape ``(n, r)``, typically ``r = 1`` or
 ``2``).  It keeps
 
-* a sparse LU (``scipy.sparse.linalg.splu`` with :data:`SPLU_OPTIONS`) of a
+* a sparse direct factor (:func:`pwl.linalg.backends.factorize`: CHOLMOD's or
+  QDLDL's LDL^T of a symmetric positive definite matrix, else SuperLU's LU;
+  the backend is chosen once, at construction, by the ``backend`` argument,
+  the ``PWL_FACTOR`` environment variable or the fastest installed) of a
   *base* matrix ``A0`` (the matrix at the last refactor), and
 * every correction since then, stacked as dense ``n x R`` arrays ``U``, ``W``
   so that ``A = A0 + U W^T`` (``R`` is :attr:`LowRankLU.rank`), with their
@@ -44,9 +47,9 @@ afresh, dropping all corrections, when
    ``cond`` would miss a near-zero scalar capacitance (``cond`` of a 1 x 1
    matrix is always 1), and ``det A = det A0 * det C``.
 
-Both modes give the same results in exact arithmetic; in floating point they
-agree to roughly ``cond(A) * cond(C) * eps`` (about 1e-12 relative on
-well-conditioned problems).
+Both modes, and all backends, give the same results in exact arithmetic; in
+floating point they agree to roughly ``cond(A) * cond(C) * eps`` (about 1e-12
+relative on well-conditioned problems).
 
 Singularity
 -----------
@@ -57,9 +60,9 @@ Singularity
   ``sigma_min(C) <= rtol * (1 + ||C - I||_F)`` (singular to working
   precision relative to the nonsingular base: ``det A = det A0 * det C``,
   and ``||C - I||`` sets the roundoff scale of ``C``), or when a
-  factorisation fails: ``splu`` finds an exactly zero pivot, or the
-  smallest ``|U_ii|`` of its ``U`` factor is at most ``rtol`` times the
-  largest.  The capacitance test is checked first (it is the reliable one
+  factorisation fails: SuperLU finds an exactly zero pivot, or the
+  smallest pivot (``|U_ii|`` of an LU, ``D_ii`` of an LDL^T) is at most
+  ``rtol`` times the largest.  The capacitance test is checked first (it is the reliable one
   for matrices singular up to roundoff; the pivot test is a safety net) and
   is applied in both modes.
 * An update that makes ``A`` singular does **not** raise: the update is
@@ -83,9 +86,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from pwl.linalg.backends import SPLU_OPTIONS, BaseFactor, choose, factorize
 from pwl.tolerances import DEFAULT, LU_SINGULAR_RTOL
 
-__all__ = ["LowRankLU"]
+__all__ = ["LowRankLU", "SPLU_OPTIONS", "sparse_lu"]
 
 Mode = Literal["woodbury", "refactor"]
 #: A dense or scipy.sparse operand (scipy has no type stubs: its classes are ``Any`` to mypy).
@@ -93,58 +97,9 @@ MatrixLike: TypeAlias = npt.ArrayLike | sp.spmatrix | sp.sparray
 _MODES = ("woodbury", "refactor")
 
 
-#: SuperLU's options for every factorisation of this module: the ordering of
-#: ``A + A^T`` (minimum degree) and diagonal pivots preferred unless smaller
-#: than 0.1 of their column's largest entry (threshold partial pivoting, so
-#: any nonsingular matrix is factorised stably).  The stiffness matrices are
-#: symmetric (or nearly: a prescribed wall's constraint row), and for them this
-#: gives less than half the fill of the column ordering ``COLAMD`` of plain
-#: partial pivoting, so the factorisation and each solve take about half the
-#: time (1600 and 6400 disks, all-stick stiffness: fill 563k -> 266k and
-#: 3.16M -> 1.44M entries).
-SPLU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.1,
-                "options": {"SymmetricMode": True}}
-
-
 def sparse_lu(A: sp.csc_matrix) -> spla.SuperLU:
-    """``scipy.sparse.linalg.splu`` of ``A`` with :data:`SPLU_OPTIONS`."""
+    """``scipy.sparse.linalg.splu`` of ``A`` with :data:`SPLU_OPTIONS` (the SuperLU backend's factor)."""
     return spla.splu(A, **SPLU_OPTIONS)
-
-
-def _factorize(A: sp.csc_matrix, singular_rtol: float) -> spla.SuperLU:
-    """Sparse LU of ``A``, refusing singular matrices.
-
-    Parameters
-    ----------
-    A : scipy.sparse.csc_matrix, shape (n, n)
-        Matrix to factorise (finite entries).
-    singular_rtol : float
-        Relative pivot threshold: the factorisation is rejected when
-        ``min |U_ii| <= singular_rtol * max |U_ii|``.
-
-    Returns
-    -------
-    scipy.sparse.linalg.SuperLU
-        The factorisation.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If ``A`` is exactly or numerically singular.
-    """
-    try:
-        lu = sparse_lu(A)
-    except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
-        raise np.linalg.LinAlgError(
-            f"sparse LU failed, matrix is singular ({exc})") from exc
-    d = np.abs(lu.U.diagonal())
-    dmax = float(d.max()) if d.size else 0.0
-    dmin = float(d.min()) if d.size else 0.0
-    if not np.isfinite(dmax) or dmax == 0.0 or dmin <= singular_rtol * dmax:
-        raise np.linalg.LinAlgError(
-            f"matrix is numerically singular: smallest LU pivot {dmin:.3e}, "
-            f"largest {dmax:.3e} (ratio <= singular_rtol={singular_rtol:g})")
-    return lu
 
 
 def _capacitance_measures(C: np.ndarray) -> tuple[float, float]:
@@ -251,20 +206,27 @@ class LowRankLU:
         ``"refactor"`` refactors at every update (the reference mode).
     singular_rtol : float, default 1e-12
         Relative threshold below which a matrix counts as singular, for the
-        capacitance and the LU pivots (see the module docstring; 0 keeps
-        only exact singularity).
+        capacitance and the factor's pivots (see the module docstring; 0
+        keeps only exact singularity).
+    backend : {"auto", "cholmod", "qdldl", "superlu"} or None, default None
+        The factor of the base matrix (:mod:`pwl.linalg.backends`); None
+        reads the ``PWL_FACTOR`` environment variable, and ``"auto"`` (its
+        default) takes the fastest installed.  The LDL^T backends hand a
+        nonsymmetric or indefinite matrix to SuperLU.
 
     Raises
     ------
     ValueError
         If ``A0`` is not square / finite or an option is invalid.
+    pwl.errors.PwlInputError
+        If ``backend`` (or ``PWL_FACTOR``) is unknown or not installed.
     numpy.linalg.LinAlgError
         If ``A0`` is singular.
     """
 
     def __init__(self, A0: MatrixLike, *, max_rank: int = DEFAULT.refactor_rank,
                  max_condition: float = DEFAULT.refactor_condition, mode: Mode = "woodbury",
-                 singular_rtol: float = LU_SINGULAR_RTOL) -> None:
+                 singular_rtol: float = LU_SINGULAR_RTOL, backend: str | None = None) -> None:
         if mode not in _MODES:
             raise ValueError(f"mode must be one of {_MODES}, got {mode!r}")
         if int(max_rank) < 0 or not max_condition >= 1.0 or singular_rtol < 0:
@@ -279,8 +241,9 @@ class LowRankLU:
         self._mode, self._max_rank = mode, int(max_rank)
         self._max_condition = float(max_condition)
         self._singular_rtol = float(singular_rtol)
+        self._backend = choose(backend)
         try:
-            self._lu = _factorize(A, singular_rtol)
+            self._lu: BaseFactor = factorize(A, singular_rtol, self._backend)
         except np.linalg.LinAlgError as exc:
             raise np.linalg.LinAlgError(
                 f"LowRankLU: initial matrix is singular: {exc}") from exc
@@ -308,6 +271,12 @@ class LowRankLU:
         return self._R
 
     @property
+    def backend(self) -> str:
+        """The backend that factorised the current base matrix (``"cholmod"``,
+        ``"qdldl"`` or ``"superlu"``; :mod:`pwl.linalg.backends`)."""
+        return self._lu.kind
+
+    @property
     def n_refactors(self) -> int:
         """Number of refactorisations since construction (not counting it)."""
         return self._n_refactors
@@ -318,7 +287,7 @@ class LowRankLU:
         return self._error is not None
 
     def __repr__(self) -> str:
-        return (f"LowRankLU(n={self._n}, rank={self._R}, mode={self._mode!r}, "
+        return (f"LowRankLU(n={self._n}, rank={self._R}, mode={self._mode!r}, backend={self.backend!r}, "
                 f"n_refactors={self._n_refactors}, singular={self.singular})")
 
     # ---------------------------------------------------------------- public
@@ -538,7 +507,7 @@ class LowRankLU:
         """
         A = self.matrix()
         try:
-            lu = _factorize(A, self._singular_rtol)
+            lu = factorize(A, self._singular_rtol, self._backend)
         except np.linalg.LinAlgError as exc:
             self._error = (f"LowRankLU: the current matrix (base plus rank-"
                            f"{self._R} correction) is singular: {exc}")
