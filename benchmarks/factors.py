@@ -14,10 +14,12 @@ factorised by every factor that imports here, and for each the table gives
 * ``solve2 ms``: one solve with the two columns of a contact (``cn_a``, ``ct_a``);
 * ``fill``: the nonzeros of the factor (L for a Cholesky or LDL^T, L + U for an LU);
 * ``rel err``: ``||x - x_ref|| / ||x_ref||`` against SuperLU's solve of ``gdot``;
-* ``update ms``: a contact opened, as the solver does it with this factor
-  (:class:`pwl.linalg.factor.LowRankLU`'s Woodbury update: the two base solves
-  and the capacitance) and, for CHOLMOD, its native rank-2 downdate
-  (``update_inplace``) beside it.
+* the update path, per backend of :class:`pwl.linalg.factor.LowRankLU`: a
+  contact opened as the solver does it (``solve_and_update``, a Woodbury
+  update: two base solves and the capacitance; the mean of eight, up to
+  rank 16), a solve at rank 16, and the refactor that folds the corrections
+  in (the matrix assembled and factorised); for CHOLMOD its native rank-2
+  downdate and update (``update_inplace``) beside them.
 
 It also reports whether ``H_e`` is symmetric and positive definite (the
 smallest eigenvalue of ``H_e`` by ``eigsh`` in shift-invert mode relative to the
@@ -138,7 +140,6 @@ def measure(path: Path, repeat: int) -> dict:
     b = model.gdot
     a = int(np.flatnonzero(closed)[len(np.flatnonzero(closed)) // 2])
     U = np.column_stack([model.cn[:, [a]].toarray().ravel(), model.ct[:, [a]].toarray().ravel()])
-    W = -U * np.array([model.kn[a], model.kt[a]])
     ref = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True}).solve(b)
     row: dict = {"packing": str(path), "n_disks": len(packing.radii), "n_dof": n, "nnz": int(A.nnz),
                  **spd_check(A), "factors": {}}
@@ -156,19 +157,32 @@ def measure(path: Path, repeat: int) -> dict:
         err = float(np.linalg.norm(x - ref) / np.linalg.norm(ref))
         row["factors"][name] = {"factor_ms": 1e3 * t_fac, "solve_ms": 1e3 * t_solve, "solve2_ms": 1e3 * t_solve2,
                                 "fill": fill, "rel_err": err}
-    # the update path: LowRankLU's Woodbury update (two base solves, the capacitance) per backend
-    for backend in ("superlu", "cholmod", "cholespy"):
+    # the update path: LowRankLU's Woodbury updates on top of each backend's base factor: eight contacts
+    # opened (solve_and_update, rank 16), a solve at that rank, and the refactor that folds them in
+    picks = np.flatnonzero(closed)[:: max(1, int(closed.sum()) // 8)][:8]
+    cols = []
+    for c in picks:
+        Uc = np.column_stack([model.cn[:, [c]].toarray().ravel(), model.ct[:, [c]].toarray().ravel()])
+        cols.append((Uc, -Uc * np.array([model.kn[c], model.kt[c]])))
+    for backend in ("superlu", "qdldl", "cholmod"):
         try:
-            f = LowRankLU(A, backend=backend)  # type: ignore[call-arg]
+            LowRankLU(A, backend=backend)
         except Exception as exc:  # noqa: BLE001
-            row.setdefault("woodbury_update", {})[backend] = f"{type(exc).__name__}: {exc}"[:120]
+            row.setdefault("lowrank", {})[backend] = {"error": f"{type(exc).__name__}: {exc}"[:120]}
             continue
-
-        def upd() -> None:
-            f.update(U, W)
-            f.update(U, -W)
-        t = _best(upd, repeat, 10) / 2
-        row.setdefault("woodbury_update", {})[backend] = 1e3 * t
+        t_up, t_solve, t_ref = np.inf, np.inf, np.inf
+        for _ in range(repeat):
+            f = LowRankLU(A, backend=backend)
+            t0 = time.perf_counter()
+            for Uc, Wc in cols:
+                f.solve_and_update(Uc, Wc)
+            t_up = min(t_up, (time.perf_counter() - t0) / len(cols))
+            t_solve = min(t_solve, _best(lambda: f.solve(b), 1, 20))
+            t0 = time.perf_counter()
+            f.refactor()
+            t_ref = min(t_ref, time.perf_counter() - t0)
+        row.setdefault("lowrank", {})[backend] = {"update_ms": 1e3 * t_up, "solve_rank16_ms": 1e3 * t_solve,
+                                                  "refactor_ms": 1e3 * t_ref, "kind": f.backend}
     try:
         from sksparse.cholmod import cholesky
         F = cholesky(A, mode="supernodal")
@@ -193,8 +207,10 @@ def print_row(row: dict) -> None:
             continue
         print(f"{name:40s} {r['factor_ms']:10.3f} {r['solve_ms']:9.4f} {r['solve2_ms']:9.4f} {r['fill']:9d} "
               f"{r['rel_err']:8.1e}")
-    for k, v in row.get("woodbury_update", {}).items():
-        print(f"Woodbury update ({k}): " + (f"{v:.4f} ms" if isinstance(v, float) else v))
+    for k, v in row.get("lowrank", {}).items():
+        print(f"LowRankLU({k}): " + (v["error"] if "error" in v else
+              f"a contact opened (solve_and_update) {v['update_ms']:.4f} ms, a solve at rank 16 "
+              f"{v['solve_rank16_ms']:.4f} ms, the refactor at rank 16 {v['refactor_ms']:.3f} ms"))
     if "cholmod_native_update_ms" in row:
         print(f"CHOLMOD native rank-2 update: {row['cholmod_native_update_ms']:.4f} ms")
 

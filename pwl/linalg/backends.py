@@ -239,57 +239,75 @@ def _ldl_cholmod(S: sp.csc_matrix) -> tuple[Callable[[np.ndarray], np.ndarray], 
     except CholmodError as exc:
         raise _NotDefinite(str(exc)) from exc
     d = np.asarray(f.D(), dtype=np.float64)
+    _definite(d)  # (before L_D: CHOLMOD refuses to hand out an indefinite factor)
+    L, _ = f.L_D()
 
     def solve(b: np.ndarray) -> np.ndarray:
         return np.asarray(f.solve_A(b))
-    return solve, d, int(f.L().nnz)
+    return solve, d, int(L.nnz)
 
 
 _LDL = {"qdldl": _ldl_qdldl, "cholmod": _ldl_cholmod}
 
 
-def _constrained_rows(A: sp.csc_matrix) -> np.ndarray:
-    """The rows of ``A`` whose only stored nonzero is their diagonal entry."""
-    R = sp.csr_matrix(A)
-    R.eliminate_zeros()
-    count = np.diff(R.indptr)
-    one = np.flatnonzero(count == 1)
-    return one[R.indices[R.indptr[one]] == one]
+def _constrained_rows(R: sp.csr_matrix) -> np.ndarray:
+    """The rows of ``R`` (canonical CSR) whose only stored nonzero is their diagonal entry."""
+    nonzero = R.data != 0.0
+    count = np.add.reduceat(nonzero, R.indptr[:-1]) if R.nnz else np.zeros(R.shape[0], dtype=np.intp)
+    count[np.diff(R.indptr) == 0] = 0  # (reduceat gives the next row's first entry for an empty row)
+    single = np.flatnonzero(count == 1)
+    if single.size == 0:
+        return single
+    first = np.array([R.indptr[i] + int(np.flatnonzero(nonzero[R.indptr[i]:R.indptr[i + 1]])[0]) for i in single],
+                     dtype=np.intp)
+    return single[R.indices[first] == single]
 
 
 def _symmetric(S: sp.csc_matrix) -> sp.csc_matrix:
-    """``S`` if exactly symmetric, ``(S + S^T) / 2`` if symmetric to round-off; else raise _NotDefinite."""
+    """``S`` if exactly symmetric, ``(S + S^T) / 2`` if symmetric to round-off
+    (:data:`~pwl.tolerances.SYMMETRY_RTOL`); else raise _NotDefinite.
+
+    ``S`` canonical CSC: it is exactly symmetric when its CSR arrays (those of
+    ``S^T`` in CSC) are its own.
+    """
+    T = S.tocsr()
+    if (np.array_equal(S.indptr, T.indptr) and np.array_equal(S.indices, T.indices)
+            and np.array_equal(S.data, T.data)):
+        return S
     D = S - S.T
-    if D.nnz:
-        asym = float(abs(D).max())
-        scale = float(abs(S).max()) if S.nnz else 0.0
-        if not asym <= SYMMETRY_RTOL * scale:
-            raise _NotDefinite(f"not symmetric (max |A - A^T| = {asym:.3e}, max |A| = {scale:.3e})")
-        S = sp.csc_matrix((S + S.T) * 0.5)
-    return S
+    asym = float(abs(D).max()) if D.nnz else 0.0
+    scale = float(abs(S).max()) if S.nnz else 0.0
+    if not asym <= SYMMETRY_RTOL * scale:
+        raise _NotDefinite(f"not symmetric (max |A - A^T| = {asym:.3e}, max |A| = {scale:.3e})")
+    return sp.csc_matrix((S + S.T) * 0.5)
+
+
+def _definite(d: np.ndarray) -> None:
+    """Raise _NotDefinite unless every LDL^T pivot is positive and finite."""
+    if not (np.all(np.isfinite(d)) and np.all(d > 0.0)):
+        raise _NotDefinite("a pivot of LDL^T is not positive")
 
 
 def _ldl(A: sp.csc_matrix, kind: str, singular_rtol: float) -> BaseFactor:
-    """The LDL^T backend ``kind`` of ``A`` with its constrained rows eliminated (module docstring)."""
+    """The LDL^T backend ``kind`` of ``A`` (canonical CSC) with its constrained rows eliminated
+    (module docstring)."""
     n = A.shape[0]
-    c = _constrained_rows(A)
+    R = A.tocsr()
+    c = _constrained_rows(R)
     if c.size == 0:
-        S = _symmetric(A)
-        solve, d, fill = _LDL[kind](S)
-        if not np.all(np.isfinite(d)) or not np.all(d > 0.0):
-            raise _NotDefinite("a pivot of LDL^T is not positive")
+        solve, d, fill = _LDL[kind](_symmetric(A))
+        _definite(d)
         _check_pivots(d, singular_rtol, "LDL^T")
         return BaseFactor(kind, n, fill, d, solve)
     s = np.setdiff1d(np.arange(n), c)
     if s.size == 0:
         raise _NotDefinite("diagonal matrix")  # (SuperLU's, for one code path)
-    Ar = sp.csr_matrix(A)
-    dc = np.asarray(Ar[c][:, c].diagonal(), dtype=np.float64)
-    Asc = sp.csc_matrix(Ar[s][:, c])
-    S = _symmetric(sp.csc_matrix(Ar[s][:, s]))
-    inner, d, fill = _LDL[kind](S)
-    if not np.all(np.isfinite(d)) or not np.all(d > 0.0):
-        raise _NotDefinite("a pivot of LDL^T is not positive")
+    dc = np.asarray(R[c][:, c].diagonal(), dtype=np.float64)
+    Asc = sp.csr_matrix(R[s][:, c])
+    S = sp.csc_matrix(R[s][:, s])
+    S.sum_duplicates()
+    inner, d, fill = _LDL[kind](_symmetric(S))
+    _definite(d)
     pivots = np.concatenate([np.abs(dc), d])
     _check_pivots(pivots, singular_rtol, "LDL^T")
 
@@ -330,6 +348,8 @@ def factorize(A: Any, singular_rtol: float, backend: str | None = None) -> BaseF
     kind = choose(backend)
     A = sp.csc_matrix(A, dtype=np.float64)
     if kind != "superlu":
+        A = A.copy()
+        A.sum_duplicates()  # (canonical: sorted indices, no duplicates; in the copy)
         try:
             return _ldl(A, kind, singular_rtol)
         except _NotDefinite:
