@@ -295,10 +295,10 @@ def _ldl(A: sp.csc_matrix, kind: str, singular_rtol: float) -> BaseFactor:
     R = A.tocsr()
     c = _constrained_rows(R)
     if c.size == 0:
-        solve, d, fill = _LDL[kind](_symmetric(A))
+        plain, d, fill = _LDL[kind](_symmetric(A))
         _definite(d)
         _check_pivots(d, singular_rtol, "LDL^T")
-        return BaseFactor(kind, n, fill, d, solve)
+        return BaseFactor(kind, n, fill, d, plain)
     s = np.setdiff1d(np.arange(n), c)
     if s.size == 0:
         raise _NotDefinite("diagonal matrix")  # (SuperLU's, for one code path)
