@@ -217,7 +217,7 @@ def _ldl_qdldl(S: sp.csc_matrix) -> tuple[Callable[[np.ndarray], np.ndarray], np
     import qdldl
     try:
         solver = qdldl.Solver(sp.triu(S, format="csc"), upper=True)
-    except RuntimeError as exc:  # a zero pivot ("not quasi-definite")
+    except (RuntimeError, ValueError) as exc:  # a zero pivot ("not quasi-definite"), no stored entry ("empty")
         raise _NotDefinite(str(exc)) from exc
     L, d, _ = solver.factors()
 
