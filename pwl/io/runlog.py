@@ -58,6 +58,13 @@ CYCLE_COLUMNS = ("cycle", "t0", "t1", "n_events", *(f"n_{k}" for k in CYCLE_KIND
 
 
 def _fmt(x: object) -> str:
+    kind = type(x)  # (the exact types of nearly every field first: one dispatch, no isinstance chain)
+    if kind is float:
+        return repr(x)
+    if kind is str:
+        return x  # type: ignore[return-value]  # (kind is str)
+    if kind is int:
+        return str(x)
     if isinstance(x, (float, np.floating)):
         return repr(float(x))
     if isinstance(x, (np.integer,)):
@@ -80,7 +87,8 @@ def format_row(row: dict, columns: Iterable[str]) -> list[str]:
     list of str
         One field per column: floats by ``repr`` (they read back bit for bit).
     """
-    return [_fmt(row.get(c, "")) for c in columns]
+    get = row.get
+    return [_fmt(get(c, "")) for c in columns]
 
 
 #: How to recover from a checkpoint that cannot be read.
@@ -93,9 +101,11 @@ RECOVER = ("the run cannot be resumed from it: start it again with pwl run, or r
 
 
 class CsvLog:
-    """Append-only CSV log with a fixed header, flushed every ``batch`` rows.
+    """Append-only CSV log with a fixed header, written and flushed every ``batch`` rows.
 
-    The log keeps the SHA-256 of every byte it has written; :meth:`record`
+    Rows are kept in memory until the next :meth:`flush` (every ``batch``
+    rows, and at each checkpoint): one write and one digest update per
+    batch.  The log keeps the SHA-256 of every byte it has written; :meth:`record`
     gives ``{"rows", "bytes", "sha256"}``, which the checkpoint stores.  A
     log reopened for a resume (``record`` given) is first checked against
     that record (:func:`resume_at`): a file shorter than the record, or whose
@@ -135,7 +145,7 @@ class CsvLog:
             data = self.path.read_bytes()
             self._hash, self.bytes, self.rows = hashlib.sha256(data), len(data), rows
         self._fh = open(self.path, "ab")
-        self._pending = 0
+        self._pending: list[str] = []  # rows formatted since the last flush
 
     def _truncate(self, rows: int) -> None:
         with open(self.path, "rb+") as fh:
@@ -146,25 +156,28 @@ class CsvLog:
             fh.truncate()
 
     def write(self, row: dict) -> None:
-        line = (",".join(format_row(row, self.columns)) + "\n").encode()
-        self._fh.write(line)
-        self._hash.update(line)
-        self.bytes += len(line)
+        self._pending.append(",".join(format_row(row, self.columns)))
         self.rows += 1
-        self._pending += 1
-        if self._pending >= self.batch:
+        if len(self._pending) >= self.batch:
             self.flush()
 
     def record(self) -> dict:
-        """``{"rows", "bytes", "sha256"}`` of everything written so far (flush first to make it durable)."""
+        """``{"rows", "bytes", "sha256"}`` of every row written so far (flushes first, so the file holds them)."""
+        self.flush()
         return {"rows": self.rows, "bytes": self.bytes, "sha256": self._hash.hexdigest()}
 
     def flush(self) -> None:
+        """Write the pending rows to the file and the operating system."""
+        if self._pending:
+            data = ("\n".join(self._pending) + "\n").encode()
+            self._pending = []
+            self._fh.write(data)
+            self._hash.update(data)
+            self.bytes += len(data)
         self._fh.flush()
-        self._pending = 0
 
     def close(self) -> None:
-        self._fh.flush()
+        self.flush()
         self._fh.close()
 
 
@@ -250,10 +263,14 @@ def resume_at(path: Path, record: dict) -> Any:
 
 
 def write_json(path: Path, obj: object) -> None:
-    """Write JSON atomically (tmp file + rename); NaN written as null."""
+    """Write JSON atomically (tmp file + rename); NaN written as null.
+
+    The text is compact (no indentation, ``","`` and ``":"`` separators),
+    which json's C encoder writes; any JSON reader reads it.
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    text = json.dumps(_clean(obj), indent=1, allow_nan=False)
+    text = json.dumps(_clean(obj), separators=(",", ":"), allow_nan=False)
     with open(tmp, "w") as fh:
         fh.write(text + "\n")
         fh.flush()
@@ -261,7 +278,24 @@ def write_json(path: Path, obj: object) -> None:
     os.replace(tmp, path)
 
 
+def _finite_numbers(values: list) -> bool:
+    """Every item is a Python int or a finite Python float (so the list is JSON-ready as it is)."""
+    return all(type(v) is int or (type(v) is float and v - v == 0.0) for v in values)  # (inf - inf, nan: nan)
+
+
 def _clean(obj: object) -> Any:
+    """``obj`` with numpy values as Python ones and non-finite floats as None (JSON-ready)."""
+    kind = type(obj)
+    if kind is float:
+        return obj if obj - obj == 0.0 else None  # type: ignore[operator]  # (kind is float)
+    if kind is str or kind is int or kind is bool or obj is None:
+        return obj
+    if kind is list and _finite_numbers(obj):  # type: ignore[arg-type]  # (kind is list)
+        return obj
+    if isinstance(obj, np.ndarray) and obj.dtype.kind in "iub":
+        return obj.tolist()  # (integers and booleans: always finite)
+    if isinstance(obj, np.ndarray) and obj.dtype.kind == "f" and bool(np.isfinite(obj).all()):
+        return obj.tolist()
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -287,14 +321,18 @@ def read_json(path: Path, fix: str = "start a new run, or restore the file from 
         raise PwlInputError(str(path), f"missing or damaged ({exc})", fix) from None
 
 
-def save_checkpoint(rundir: Path, arrays: dict, scalars: dict) -> None:
-    """Write the arrays to a new ``checkpoint-<n>.npz``, then ``checkpoint.json``.
+def save_checkpoint(rundir: Path, arrays: dict, scalars: dict, previous: str | None = None) -> str:
+    """Write the arrays to a new ``checkpoint-<n>.npz``, then ``checkpoint.json``; return the ``.npz`` name.
 
     The JSON file names its array file and is replaced atomically: it is the
     commit point, so a run killed at any moment leaves a consistent pair.
+    The previous array file (``previous``, the name this function returned
+    last time; read from ``checkpoint.json`` when not given) is removed then.
     """
     rundir = Path(rundir)
-    old = read_json(rundir / "checkpoint.json").get("arrays") if (rundir / "checkpoint.json").exists() else None
+    old = previous
+    if old is None and (rundir / "checkpoint.json").exists():
+        old = read_json(rundir / "checkpoint.json").get("arrays")
     name = f"checkpoint-{int(scalars['n_events_rows'])}-{int(scalars['n_piece_rows'])}.npz"
     tmp = rundir / ("tmp-" + name)
     np.savez(tmp, **arrays)
@@ -302,6 +340,7 @@ def save_checkpoint(rundir: Path, arrays: dict, scalars: dict) -> None:
     write_json(rundir / "checkpoint.json", {**scalars, "arrays": name})
     if old and old != name and (rundir / old).exists():
         os.remove(rundir / old)
+    return name
 
 
 def load_checkpoint(rundir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

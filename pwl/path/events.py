@@ -33,7 +33,7 @@ from pwl.system.contacts import OPEN, STICK
 from pwl.system.model import Model
 from pwl.tolerances import SCALE_FLOOR, Tolerances
 
-__all__ = ["Forces", "forces", "candidate_steps", "next_event", "Event", "KINDS"]
+__all__ = ["Forces", "forces", "CandidateSteps", "candidate_steps", "next_event", "Event", "KINDS"]
 
 KINDS = ("slip_plus", "slip_minus", "open", "close")
 
@@ -73,9 +73,16 @@ def _roots(value: np.ndarray, rate: np.ndarray, floor: np.ndarray, allowed: np.n
     return out
 
 
+class CandidateSteps(dict):
+    """``kind -> (M,) steps`` (:data:`KINDS`), the rows of one array ``table``, shape (4, M)."""
+
+    table: np.ndarray
+
+
 def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
-                    tol: Tolerances) -> dict[str, np.ndarray]:
-    """Steps to each candidate status change, a dict ``kind -> (M,) array``."""
+                    tol: Tolerances) -> CandidateSteps:
+    """Steps to each candidate status change, a dict ``kind -> (M,) array``
+    (:class:`CandidateSteps`: the rows of one (4, M) array)."""
     stick = (status == STICK) & model.frictional
     closed = status != OPEN
     fs_plus, fs_minus = model.mu * f.fn + f.ft, model.mu * f.fn - f.ft
@@ -86,7 +93,9 @@ def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
     # (np.array of a list: np.stack's Python-level checks cost more than the copy)
     steps = _roots(np.array([fs_plus, fs_minus, f.fn, f.dn]), np.array([d_plus, d_minus, f.dfn, rates.vn]),
                    np.array([[fscale], [fscale], [fscale], [gscale]]), np.array([stick, stick, closed, ~closed]))
-    return dict(zip(KINDS, steps))
+    out = CandidateSteps(zip(KINDS, steps))
+    out.table = steps
+    return out
 
 
 @dataclass(frozen=True)
@@ -109,9 +118,20 @@ class Event:
 
 
 def next_event(steps: dict[str, np.ndarray], remaining: float, tol: Tolerances, pressure: float) -> Event:
-    """The smallest candidate step, with ties, capped by the turning point."""
-    best = min([remaining] + [float(v.min()) for v in steps.values() if v.size])
+    """The smallest candidate step, with ties, capped by the turning point.
+
+    The triggers are listed kind by kind (:data:`KINDS`), each kind's contacts
+    in increasing order; a :class:`CandidateSteps` is searched as its one table.
+    """
     tie = tol.event_tie * pressure
+    table = getattr(steps, "table", None)
+    low = float(table.min()) if table is not None and table.size else np.inf
+    if table is not None and low == low:  # (a NaN step takes the kind-by-kind route below)
+        best = min(remaining, low)
+        kind, contact = np.nonzero(table <= best + tie)  # (row-major: kind by kind, contacts ascending)
+        return Event(step=best, turning=remaining <= best + tie,
+                     triggers=tuple(zip(contact.tolist(), [KINDS[k] for k in kind.tolist()])))
+    best = min([remaining] + [float(v.min()) for v in steps.values() if v.size])
     triggers: list[tuple[int, str]] = []
     for kind in KINDS:
         for a in np.flatnonzero(steps[kind] <= best + tie):

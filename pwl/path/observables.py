@@ -21,6 +21,8 @@ Pure functions of the model, the state arrays and the piece rates:
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from pwl.path.rates import Rates
@@ -48,19 +50,24 @@ def elastic_energy(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndar
 
 
 def equilibrium_residual(model: Model, dn: np.ndarray, dt: np.ndarray, status: np.ndarray,
-                         load: float) -> float:
+                         load: float, applied: np.ndarray | None = None) -> float:
     """``max |c K D - f_ext|`` over the dofs, relative to the mean contact force.
 
     Under strain control the top wall's force is the reaction, so its row
-    is balanced by definition and only the other dofs count.
+    is balanced by definition and only the other dofs count.  ``applied``
+    (shape (n_dof,)): the state's :meth:`~pwl.system.model.Model.applied_force`
+    when the caller has it.
     """
     closed = status != OPEN
     f = model.contact_force(dn, dt, closed)
-    return float(np.abs(f - model.applied_force(dn, dt, closed, load)).max() / model.force_scale)
+    if applied is None:
+        applied = model.applied_force(dn, dt, closed, load)
+    return float(np.abs(f - applied).max() / model.force_scale)
 
 
 def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
-                   tol: Tolerances = DEFAULT, dn: np.ndarray | None = None) -> np.ndarray:
+                   tol: Tolerances = DEFAULT, dn: np.ndarray | None = None,
+                   rattlers: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
     """Disks that are not rattlers of the closed set but carry no load.
 
     A disk is *unloaded* when it has closed contacts, every one of them
@@ -90,6 +97,10 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
     tol : Tolerances
     dn : ndarray, shape (M,), optional
         ``dn0 + cn^T u`` when the caller has it.
+    rattlers : callable, optional
+        ``rattlers(closed)``: the plain-rule rattlers (bool, shape (N,)) of a
+        closed set, when the caller keeps them (the solver's cache,
+        :meth:`pwl.path.solver.Context.plain_rattlers`).
 
     Returns
     -------
@@ -102,7 +113,8 @@ def unloaded_disks(model: Model, u: np.ndarray, status: np.ndarray,
     if not (closed & ~loaded_contact).any():  # no closed contact at zero force: every touched disk is loaded
         return np.zeros(0, dtype=np.intp)
     p = model.packing
-    rattler = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, model.frictional)
+    rattler = (find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed, model.frictional)
+               if rattlers is None else rattlers(closed))
     n = model.packing.n_disks
     touched = np.zeros(n, dtype=bool)
     loaded = np.zeros(n, dtype=bool)
@@ -148,11 +160,12 @@ def piece_work(model: Model, rates: Rates, f0: np.ndarray, f1: np.ndarray, step:
 def piece_dissipation(model: Model, rates: Rates, status: np.ndarray, sgn: np.ndarray,
                       dt0: np.ndarray, step: float) -> float:
     """Slip dissipation ``int Kt |Dt| Vs dtau`` over a piece (exact: |Dt| is linear)."""
-    slip = status == SLIP
-    if not slip.any():
+    slip = np.flatnonzero(status == SLIP)  # (one index for the eight gathers)
+    if not slip.size:
         return 0.0
     m = model
     vs = m.mu[slip] * m.kn[slip] / m.kt[slip] * rates.vn[slip] + sgn[slip] * rates.vt[slip]
-    dt1 = dt0[slip] + step * rates.ddt[slip]
-    mean_abs = 0.5 * (np.abs(dt0[slip]) + np.abs(dt1))
+    dt0s = dt0[slip]
+    dt1 = dt0s + step * rates.ddt[slip]
+    mean_abs = 0.5 * (np.abs(dt0s) + np.abs(dt1))
     return float(step * np.sum(m.kt[slip] * mean_abs * vs))

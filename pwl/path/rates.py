@@ -300,6 +300,8 @@ class RateSolver:
         self._z = _SolveBlock(model.dofs.n_dof)
         self._lcp = _LcpCache()
         self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
+        with np.errstate(divide="ignore", invalid="ignore"):  # (``-mu Kn / Kt``, Eq. 8; 1 for Kt = 0)
+            self._slip_coef = -model.mu * model.kn / np.where(model.kt > 0, model.kt, 1.0)
         self._carried: tuple[tuple[bytes, bytes, bytes], np.ndarray] | None = None  # (key, result) of the last carry
         self._carry_ops: dict[tuple[bytes, bytes], Carry] = {}  # the last few carry maps, oldest first
 
@@ -571,11 +573,10 @@ class RateSolver:
         if carried.any():
             v = self.carry(v, carried)
         vn, vt = m.cnT @ v, m.ctT @ v
-        ddt = np.where((status == STICK) & ~carried, vt, 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slip_ddt = -m.mu * m.kn / np.where(m.kt > 0, m.kt, 1.0) * sgn * vn
-        ddt = np.where(status == SLIP, slip_ddt, ddt)
-        ddt = np.where(m.frictional | (status == OPEN), ddt, 0.0)
+        # Eq. 8 on the frictional contacts (0 elsewhere): vt sticking (not carried), -mu Kn/Kt sgn vn sliding
+        fric = m.frictional
+        ddt = np.where((status == STICK) & ~carried & fric, vt, 0.0)
+        ddt = np.where((status == SLIP) & fric, self._slip_coef * sgn * vn, ddt)
         return Rates(v=v, vn=vn, vt=vt, ddt=ddt, direction=direction)
 
 
@@ -622,7 +623,8 @@ class Carry:
     """The carry of one set of rattlers and carried contacts, as a linear map.
 
     ``v -> v - G (cn_c^T v + offset_c)``, ``c`` the carried contacts and
-    ``G`` (n_dof x len(c), sparse) the minimum-norm least-squares solution
+    ``G`` (n_dof x len(c), its nonzeros ``g_dof``, ``g_row``, ``g_val`` in
+    the order of CSR storage) the minimum-norm least-squares solution
     operator of each cluster, placed at its disks' translations
     (:func:`carry` states the problem).  A lone rattler on one carried
     contact (most of them) has the 1 x 2 problem's closed form, the
@@ -661,7 +663,11 @@ class Carry:
         if not lone.all():
             parts.append(_cluster_pinv(m, disks, label, row_cluster, ~lone, self.entries))
         g_dof, g_row, g_val = (np.concatenate(p) for p in zip(*parts))
-        self.G = sp.csr_matrix((g_val, (g_dof, g_row)), shape=(m.dofs.n_dof, cols.size))
+        # G's nonzeros by dof, then row: the order of a CSR matrix's canonical form, so that
+        # np.bincount sums each dof's terms as a sparse product would (from 0, in row order)
+        order = np.lexsort((g_row, g_dof))
+        self.g_dof, self.g_row, self.g_val = g_dof[order], g_row[order], g_val[order]
+        self.n_dof = m.dofs.n_dof
 
     def __call__(self, v: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
         """The carried ``v`` (a new array, shape (n_dof,)); ``offset`` shape (M,)."""
@@ -671,7 +677,7 @@ class Carry:
         vn0 = np.bincount(row, weights=val * v[idx], minlength=self.cols.size)
         if offset is not None:
             vn0 += offset[self.cols]
-        return v - self.G @ vn0
+        return v - np.bincount(self.g_dof, weights=self.g_val * vn0[self.g_row], minlength=self.n_dof)
 
 
 def _cluster_pinv(m: Model, disks: np.ndarray, label: np.ndarray, row_cluster: np.ndarray,

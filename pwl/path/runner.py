@@ -123,6 +123,7 @@ class _DirSink(_MemorySink):
                  records: dict[str, Any] | None = None) -> None:
         super().__init__()
         self.outdir, self.keep = outdir, keep
+        self._arrays: str | None = None  # the checkpoint's array file, once this sink has written one
         ev_rows, pc_rows, cy_rows = rows if rows else (None, None, None)
         records = records or {}
         # every log is checked before any is cut back or written
@@ -174,7 +175,7 @@ class _DirSink(_MemorySink):
                    "n_pieces": state.n_pieces, "finished": state.finished,
                    "n_events_rows": self.ev.rows, "n_piece_rows": self.pc.rows, **cycles,
                    "logs": logs, **(extra or {})}
-        save_checkpoint(self.outdir, arrays, scalars)
+        self._arrays = save_checkpoint(self.outdir, arrays, scalars, self._arrays)
 
     def close(self) -> None:
         self.ev.close()

@@ -58,7 +58,7 @@ from pwl.path.observables import (
 )
 from pwl.path.rates import Rates, RateSolver, carry
 from pwl.path.relax import Jump, relax
-from pwl.system.contacts import OPEN, SLIP, STICK, WALL_NAMES, Status
+from pwl.system.contacts import OPEN, SLIP, STICK, WALL_NAMES, Status, find_rattlers_fast
 from pwl.system.model import Model
 from pwl.system.protocol import Protocol
 from pwl.tolerances import DEFAULT, Tolerances
@@ -190,7 +190,10 @@ class Context:
         self.note: Callable[[str], object] | None = None  # note(text) inside a long event (pwl.path.runner.run)
         self._vksv_memo: list[tuple[Rates, np.ndarray, float]] = []  # [(rates, status, value)], the last two
         self._dn_memo: list[tuple[np.ndarray, np.ndarray]] = []  # [(u, dn)], the last two
+        self._rattler_memo: tuple[bytes, np.ndarray] | None = None  # (closed set, plain rattlers), the last
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
+        #: ``mu Kn / Kt`` per contact (1 where Kt = 0): ``Vs = ratio Vn + sgn Vt`` (Eq. 8)
+        self.slide_ratio = model.mu * model.kn / np.where(model.kt > 0, model.kt, 1.0)
         self.arm = float(max(np.abs(model.cn.data).max(initial=0.0), np.abs(model.ct.data).max(initial=0.0)))
 
     def vksv(self, rates: Rates, status: np.ndarray) -> float:
@@ -216,6 +219,18 @@ class Context:
         value.setflags(write=False)
         self._dn_memo = [(u, value)] + self._dn_memo[:1]
         return value
+
+    def plain_rattlers(self, closed: np.ndarray) -> np.ndarray:
+        """The rattlers of a closed set by the plain rule
+        (:func:`~pwl.system.contacts.find_rattlers_fast` without normals, as
+        :func:`~pwl.path.observables.unloaded_disks` takes them), kept for the
+        last closed set: stick/slip events keep it."""
+        key = closed.tobytes()
+        if self._rattler_memo is None or self._rattler_memo[0] != key:
+            p = self.model.packing
+            self._rattler_memo = (key, find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed,
+                                                          self.model.frictional))
+        return self._rattler_memo[1]
 
     def stress(self, s: State) -> float:
         """dsig of a state (its load under stress control, the top reaction under strain control)."""
@@ -275,24 +290,26 @@ def _advance(ctx: Context, s: State, rates: Rates, step: float, target: float | 
     dt1 = s.dt + step * rates.ddt
     diss = s.dissipated + piece_dissipation(m, rates, s.status, s.sgn, s.dt, step)
     s1 = replace(s, dsig=float(dsig1), u=u1, dt=dt1, dissipated=diss, n_pieces=s.n_pieces + (step > 0))
-    s1 = replace(s1, work=s.work + piece_work(m, rates, ctx.applied(s), ctx.applied(s1), step))
+    f1 = ctx.applied(s1)
+    s1 = replace(s1, work=s.work + piece_work(m, rates, ctx.applied(s), f1, step))
     if step > 0:
         # the end states and rates let the sink split a piece at a cycle boundary (pwl.path.cycles)
-        ctx.sink.piece(_piece_row(ctx, s, s1, rates), s, s1, rates)
+        ctx.sink.piece(_piece_row(ctx, s, s1, rates, f1), s, s1, rates)
     return s1
 
 
-def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
+def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates, applied1: np.ndarray | None = None) -> Row:
+    """The pieces.csv row of the piece from ``s0`` to ``s1`` (``applied1``: ``ctx.applied(s1)``)."""
     m, st = ctx.model, s0.status
     dn0, dn1 = ctx.dn(s0.u), ctx.dn(s1.u)
     closed = st != OPEN
     fr = closed & m.frictional
     slip = st == SLIP
-    n_slip = int(np.count_nonzero(slip))
+    n_open, n_stick, n_slip = np.bincount(st, minlength=3)[[OPEN, STICK, SLIP]].tolist()
     fn, ft = -m.kn * dn1, -m.kt * s1.dt
-    res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig)
+    res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig, applied1)
     ctx.max_residual = max(ctx.max_residual, res)
-    vs = m.mu * m.kn / np.where(m.kt > 0, m.kt, 1.0) * rates.vn + s0.sgn * rates.vt
+    vs = ctx.slide_ratio * rates.vn + s0.sgn * rates.vt
     dg = dgamma(m, rates.v)
     return {
         "index": s0.n_pieces, "segment": s0.segment, "dsig0": ctx.stress(s0), "dsig1": ctx.stress(s1),
@@ -301,8 +318,8 @@ def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
         "t0": ctx.protocol.t_of(s0.segment, s0.dsig), "t1": ctx.protocol.t_of(s0.segment, s1.dsig),
         "k": stiffness(m, rates, st), "vksv": ctx.vksv(rates, st),
         "gv": float(-m.lx0 * rates.v[m.dofs.top] / dg),
-        "n_stick": int(np.count_nonzero(st == STICK)), "n_sliding": n_slip,
-        "n_open": int(np.count_nonzero(~closed)), "ms": n_slip / max(int(np.count_nonzero(fr)), 1),
+        "n_stick": n_stick, "n_sliding": n_slip,
+        "n_open": n_open, "ms": n_slip / max(int(np.count_nonzero(fr)), 1),
         "elastic_energy0": elastic_energy(m, dn0, s0.dt, st),
         "elastic_energy1": elastic_energy(m, dn1, s1.dt, st),
         "dissipated": s1.dissipated, "work": s1.work, "residual": res,
@@ -729,7 +746,7 @@ def _branch_point(ctx: Context, s: State) -> None:
     """
     if ctx.branch is not None or s.finished:
         return
-    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol, dn=ctx.dn(s.u))
+    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol, dn=ctx.dn(s.u), rattlers=ctx.plain_rattlers)
     if disks.size:
         seg = min(s.segment, ctx.protocol.n_segments - 1)
         ctx.branch = {"event": s.n_events - 1, "t": ctx.protocol.t_of(seg, s.dsig), "dsig": ctx.stress(s),
