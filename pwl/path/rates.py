@@ -54,7 +54,7 @@ from pwl.system.contacts import OPEN, SLIP, STICK
 from pwl.system.model import Model
 from pwl.tolerances import CAPACITANCE_CONDITION, DEFAULT, LSTSQ_RCOND, SCREEN_MARGIN
 
-__all__ = ["Carry", "Rates", "RateSolver", "carry", "clusters"]
+__all__ = ["Carry", "Rates", "RateSolver", "carry", "clusters", "csr_rows"]
 
 #: ``block(rows_a, rows_s, cols_a, cols_s) -> (q_rows, B)`` of :meth:`_LcpCache.take`.
 _Block = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -171,6 +171,13 @@ class _CsrRows:
         return (XT[..., cols] * vals).sum(axis=-1)
 
 
+def csr_rows(model: Model) -> tuple[_CsrRows, _CsrRows]:
+    """The padded rows of ``cn^T`` and ``ct^T`` (:class:`_CsrRows`) that a
+    :class:`RateSolver` multiplies with; they depend on the model only, so a
+    caller that builds several solvers builds them once."""
+    return _CsrRows(model.cnT), _CsrRows(model.ctT)
+
+
 class _SolveBlock:
     """Cached solves ``z_a = H_e^{-1} ct[:, a]``, the columns of one block.
 
@@ -282,11 +289,14 @@ class _LcpCache:
 
 
 class RateSolver:
-    """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
+    """Factor of ``H_e`` and the cached solves that the rates and the LCP need.
+
+    ``rows``: :func:`csr_rows` of the model, when the caller keeps them.
+    """
 
     def __init__(self, model: Model, status: np.ndarray, *, mode: Mode = "woodbury",
                  max_rank: int = DEFAULT.refactor_rank, max_condition: float = DEFAULT.refactor_condition,
-                 pivot: float = DEFAULT.pivot) -> None:
+                 pivot: float = DEFAULT.pivot, rows: tuple[_CsrRows, _CsrRows] | None = None) -> None:
         self.model = model
         self.mode = mode
         self.pivot = pivot
@@ -299,7 +309,7 @@ class RateSolver:
         self._ve: np.ndarray | None = None
         self._z = _SolveBlock(model.dofs.n_dof)
         self._lcp = _LcpCache()
-        self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
+        self._rows_n, self._rows_t = rows if rows is not None else csr_rows(model)
         with np.errstate(divide="ignore", invalid="ignore"):  # (``-mu Kn / Kt``, Eq. 8; 1 for Kt = 0)
             self._slip_coef = -model.mu * model.kn / np.where(model.kt > 0, model.kt, 1.0)
         self._carried: tuple[tuple[bytes, bytes, bytes], np.ndarray] | None = None  # (key, result) of the last carry
@@ -428,7 +438,8 @@ class RateSolver:
             return np.zeros(0), np.eye(0)
         self._z.used.update(a.tolist())  # their solves are carried across the next update
         take = self._lcp.take(a, s, self._lcp_block)
-        return direction * self._lcp.q[take], self._lcp.M[np.ix_(take, take)]
+        rows = self._lcp.M.take(take, axis=0)  # (two takes: M[np.ix_(take, take)] without building the grid)
+        return direction * self._lcp.q[take], rows.take(take, axis=1)
 
     def _lcp_block(self, ra: np.ndarray, rs: np.ndarray, ca: np.ndarray,
                    cs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -436,10 +447,15 @@ class RateSolver:
         shape (len(ra), len(ca)), the part of ``M`` off its identity, from
         the rows ``ra`` only."""
         m = self.model
-        dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(ra), self._rows_t.nonzero_cols(ra)]))
+        touched = np.zeros(m.dofs.n_dof, dtype=bool)  # the dofs of the rows' nonzeros, sorted, once each
+        touched[self._rows_n.nonzero_cols(ra)] = True
+        touched[self._rows_t.nonzero_cols(ra)] = True
+        dofs = np.flatnonzero(touched)
         G = np.empty((ca.size + 1, dofs.size))  # row j: z_{ca_j} at dofs; last row: ve
         cols = self.zs(ca)
-        G[:-1] = self._z.block[np.ix_(dofs, cols)].T  # type: ignore[arg-type]  # (numpy's stub: arrays only)
+        # z_c at the dofs, gathered from the block's flat (column-major) storage straight into G's rows
+        flat = self._z.block.T.reshape(-1)  # (a view: the block is Fortran-contiguous)
+        np.take(flat, (np.asarray(cols) * self._z.n)[:, None] + dofs[None, :], out=G[:-1])
         G[-1] = self.v_elastic()[dofs]
         nT = self._rows_n.product_t(ra, G, dofs)
         tT = self._rows_t.product_t(ra, G, dofs)

@@ -56,7 +56,7 @@ from pwl.path.observables import (
     unloaded_disks,
     vksv,
 )
-from pwl.path.rates import Rates, RateSolver, carry
+from pwl.path.rates import Rates, RateSolver, carry, csr_rows
 from pwl.path.relax import Jump, relax
 from pwl.system.contacts import OPEN, SLIP, STICK, WALL_NAMES, Status, find_rattlers_fast
 from pwl.system.model import Model
@@ -190,6 +190,7 @@ class Context:
         self.note: Callable[[str], object] | None = None  # note(text) inside a long event (pwl.path.runner.run)
         self._vksv_memo: list[tuple[Rates, np.ndarray, float]] = []  # [(rates, status, value)], the last two
         self._dn_memo: list[tuple[np.ndarray, np.ndarray]] = []  # [(u, dn)], the last two
+        self._csr_rows: Any = None  # pwl.path.rates.csr_rows of the model, built at the first refresh
         self._rattler_memo: tuple[bytes, np.ndarray] | None = None  # (closed set, plain rattlers), the last
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
         #: ``mu Kn / Kt`` per contact (1 where Kt = 0): ``Vs = ratio Vn + sgn Vt`` (Eq. 8)
@@ -261,9 +262,11 @@ class Context:
     def refresh(self, state: State) -> None:
         """Factor H_e afresh for the state's closed set (start, checkpoints)."""
         t = self.tol
+        if self._csr_rows is None:
+            self._csr_rows = csr_rows(self.model)
         self.rs = RateSolver(self.model, state.status, mode=self.opts.linear_algebra,
                              max_rank=t.refactor_rank, max_condition=t.refactor_condition,
-                             pivot=t.pivot)
+                             pivot=t.pivot, rows=self._csr_rows)
         self.rs.where = (state.n_events, state.dsig)
 
     def direction(self, state: State) -> float:
@@ -334,12 +337,16 @@ _KIND = {(STICK, SLIP): "stick_to_slip", (SLIP, STICK): "slip_to_stick",
          (SLIP, SLIP): "slip_reversal"}
 
 
+#: the status names of the logs, by status value
+_NAME = {int(st): st.name.lower() for st in Status}
+
+
 def _change_kind(old: int, new: int) -> str:
     if new == OPEN:
         return "open"
     if old == OPEN:
         return "close"
-    return _KIND[(Status(old), Status(new))]
+    return _KIND[(old, new)]
 
 
 def _cause(a: int, kind: str, ev: Event, turning: bool) -> str:
@@ -368,7 +375,7 @@ def _change_rows(ctx: Context, s_old: State, s_new: State, pre: Rates, post: Rat
         vn, vt = pre.vn[a] / dg_pre, pre.vt[a] / dg_pre
         row = dict(base, kind=kind, cause=_cause(int(a), kind, ev, ev.turning))
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
-                   status=Status(int(s_new.status[a])).name.lower(),
+                   status=_NAME[int(s_new.status[a])],
                    vn=vn, vt=vt, sgn_dt=float(sgn), fn=float(-m.kn[a] * dn[a]) if kind != "open" else 0.0,
                    ft=float(-m.kt[a] * s_new.dt[a]), dk_exact=dk_exact)
         if m.frictional[a]:
@@ -391,7 +398,7 @@ def _base_row(ctx: Context, s: State, kind: str, cause: str, res: Resolution | N
             "gamma": gamma(m, s.u),
             "t": ctx.protocol.t_of(min(s.segment, ctx.protocol.n_segments - 1), s.dsig),
             "contact": -1, "k_before": k_pre, "k_after": k_post,
-            "n_sliding": int((st == SLIP).sum()), "n_closed": int((st != OPEN).sum()),
+            "n_sliding": int(np.count_nonzero(st == SLIP)), "n_closed": int(np.count_nonzero(st != OPEN)),
             "method": res.method if res is not None else "", "pivots": res.pivots if res is not None else 0,
             "n_critical": int(res.critical.size) if res is not None else 0,
             "assignments": res.assignments if res is not None else 0}
@@ -683,7 +690,7 @@ def _jump_rows(ctx: Context, old: State, new: State, jump: Jump) -> list[Row]:
         row = _base_row(ctx, new, _change_kind(int(old.status[a]), int(new.status[a])), "jump",
                         None, float("nan"), float("nan"))
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
-                   status=Status(int(new.status[a])).name.lower(), sgn_dt=float(new.sgn[a]),
+                   status=_NAME[int(new.status[a])], sgn_dt=float(new.sgn[a]),
                    fn=float(-m.kn[a] * dn[a]) if new.status[a] != OPEN else 0.0,
                    ft=float(-m.kt[a] * new.dt[a]))
         rows.append(row)
