@@ -3,7 +3,7 @@ checked against the forces recomputed at its load."""
 import numpy as np
 import pytest
 
-from pwl.path.events import KINDS, _roots, candidate_steps, forces, next_event
+from pwl.path.events import KINDS, CandidateSteps, _roots, candidate_steps, forces, next_event
 from pwl.path.rates import RateSolver
 from pwl.system.contacts import OPEN, STICK
 from pwl.system.model import build_model
@@ -38,6 +38,38 @@ def test_next_event_takes_ties_and_the_turning_point():
     assert ev.triggers == ((1, "slip_plus"), (2, "slip_minus"))
     capped = next_event(steps, 0.5, DEFAULT, pressure=1.0)
     assert capped.step == 0.5 and capped.turning and capped.triggers == ()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_table_search_gives_the_kind_by_kind_event(seed):
+    """next_event searches a CandidateSteps as one (4, M) table; a plain dict of
+    the same rows takes the kind-by-kind loop.  Both give the same step, the
+    same triggers in the same order (kinds in KINDS order, contacts ascending)
+    and the same turning flag, with ties inside event_tie, exact duplicates,
+    zeros, infinities, and the turning point before, at and after the first root."""
+    rng = np.random.default_rng(seed)
+    m = 60
+    table = rng.choice([0.0, 0.3, 0.3 + 1e-14, 0.5, 1.0, np.inf], size=(4, m), p=[0.02, 0.05, 0.05, 0.1, 0.1, 0.68])
+    table[rng.integers(4), rng.integers(m)] = 0.3  # at least one tie group
+    steps = CandidateSteps(zip(KINDS, table))
+    steps.table = table
+    for remaining in (0.1, 0.3, 0.3 + 5e-15, 2.0):
+        fast = next_event(steps, remaining, DEFAULT, pressure=1.0)
+        slow = next_event(dict(zip(KINDS, table.copy())), remaining, DEFAULT, pressure=1.0)
+        assert fast == slow
+        assert isinstance(fast.triggers[0][0] if fast.triggers else 0, int)
+    assert len(next_event(steps, 2.0, DEFAULT, pressure=1.0).triggers) >= 2
+
+
+def test_candidate_steps_rows_are_the_table(packing50):
+    model = build_model(packing50)
+    status = np.where(model.dn0 < 0, STICK, OPEN).astype(np.int8)
+    rates = RateSolver(model, status).rates(status, np.ones(model.n_contacts), 1.0)
+    f = forces(model, np.zeros(model.dofs.n_dof), model.dt0, status, rates)
+    steps = candidate_steps(model, f, status, rates, DEFAULT)
+    assert list(steps) == list(KINDS) and steps.table.shape == (4, model.n_contacts)
+    for k, kind in enumerate(KINDS):
+        assert np.shares_memory(steps[kind], steps.table) and np.array_equal(steps[kind], steps.table[k])
 
 
 def _first_piece(packing, direction):

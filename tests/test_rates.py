@@ -396,3 +396,33 @@ def test_the_response_changes_the_contact_forces_by_the_force(packing50, control
     assert np.allclose(r.ddt[fr], -ratio * sgn[fr] * r.vn[fr], rtol=0, atol=0)  # on the cone
     vs = ratio * r.vn[fr] + sgn[fr] * r.vt[fr]
     assert np.abs(vs).max() > 0  # the sliders slip in the response (it is not all-stick)
+
+
+def test_the_carry_map_sums_as_a_sparse_product(model, rattler_tree):
+    """Carry applies G by np.bincount over its nonzeros sorted by (dof, row):
+    bit for bit the product of scipy's CSR matrix of the same nonzeros (built
+    here from them shuffled, so scipy's own canonical order decides), with
+    clusters and lone rattlers both present."""
+    import scipy.sparse as sp
+
+    from pwl.path.rates import Carry
+    closed, rattler, _ = rattler_tree
+    p = model.packing
+    closed = closed.copy()
+    lone = np.flatnonzero(~closed & (p.contacts_j >= 0) & rattler[p.contacts_i]
+                          & ~rattler[np.maximum(p.contacts_j, 0)])
+    closed[lone[:3]] = True
+    effective, _, rattler = model.structure(closed)
+    carried = closed & ~effective
+    op = Carry(model, rattler, carried)
+    shuffle = np.random.default_rng(3).permutation(op.g_dof.size)
+    G = sp.csr_matrix((op.g_val[shuffle], (op.g_dof[shuffle], op.g_row[shuffle])),
+                      shape=(model.dofs.n_dof, op.cols.size))
+    assert G.nnz == op.g_dof.size > 2 * 3  # no duplicates; lone rattlers and a cluster
+    rng = np.random.default_rng(12)
+    for _ in range(3):
+        v = rng.standard_normal(model.dofs.n_dof)
+        offset = rng.standard_normal(p.contacts_i.size)
+        for off in (None, offset):
+            gaps = (model.cnT @ v)[op.cols] + (0.0 if off is None else off[op.cols])
+            assert np.array_equal(op(v, off), v - G @ gaps)

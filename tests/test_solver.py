@@ -633,3 +633,30 @@ def test_a_relaxation_ending_in_a_singular_structure_is_a_solver_error(monkeypat
     with pytest.raises(SolverError, match=r"event \d+: the relaxation .* singular \(forced by the test\)"):
         run(packing, sine(0.2 * packing.pressure, 2))
     assert relaxed == [True]
+
+
+def test_the_kept_rattlers_are_those_of_each_closed_set(packing50):
+    """Context.plain_rattlers keeps the last closed set's rattlers for the
+    branch-point watch: going back and forth between closed sets, each answer
+    is the fresh find_rattlers_fast of its set (and unloaded_disks the same)."""
+    from pwl.path.observables import unloaded_disks
+    from pwl.path.solver import Context
+    from pwl.system.contacts import find_rattlers_fast
+    model = build_model(packing50)
+    p = model.packing
+    ctx = Context(model, sine(0.2 * p.pressure, 1.0), RunOptions(), sink=None)
+    closed0 = model.dn0 < 0
+    rng = np.random.default_rng(6)
+    sets = [closed0]
+    for _ in range(4):
+        c = closed0.copy()
+        c[rng.choice(np.flatnonzero(closed0), size=8, replace=False)] = False
+        sets.append(c)
+    for c in sets + sets[::-1] + [sets[2], sets[2]]:
+        fresh = find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, c, model.frictional)
+        assert np.array_equal(ctx.plain_rattlers(c), fresh)
+        status = np.where(c, Status.STICK, Status.OPEN).astype(np.int8)
+        u = np.zeros(model.dofs.n_dof)
+        loose = replace(DEFAULT, critical=1e3)  # every closed contact at "zero" force
+        kept = unloaded_disks(model, u, status, loose, rattlers=ctx.plain_rattlers)
+        assert kept.size and np.array_equal(kept, unloaded_disks(model, u, status, loose))

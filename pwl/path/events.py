@@ -128,9 +128,9 @@ def next_event(steps: dict[str, np.ndarray], remaining: float, tol: Tolerances, 
     low = float(table.min()) if table is not None and table.size else np.inf
     if table is not None and low == low:  # (a NaN step takes the kind-by-kind route below)
         best = min(remaining, low)
-        kind, contact = np.nonzero(table <= best + tie)  # (row-major: kind by kind, contacts ascending)
+        row, contact = np.nonzero(table <= best + tie)  # (row-major: kind by kind, contacts ascending)
         return Event(step=best, turning=remaining <= best + tie,
-                     triggers=tuple(zip(contact.tolist(), [KINDS[k] for k in kind.tolist()])))
+                     triggers=tuple(zip(contact.tolist(), [KINDS[k] for k in row.tolist()])))
     best = min([remaining] + [float(v.min()) for v in steps.values() if v.size])
     triggers: list[tuple[int, str]] = []
     for kind in KINDS:
