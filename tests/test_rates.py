@@ -426,3 +426,20 @@ def test_the_carry_map_sums_as_a_sparse_product(model, rattler_tree):
         for off in (None, offset):
             gaps = (model.cnT @ v)[op.cols] + (0.0 if off is None else off[op.cols])
             assert np.array_equal(op(v, off), v - G @ gaps)
+
+
+def test_dense_rows_equal_the_sparse_columns(model):
+    """_CsrRows.dense_t (the columns of cn, ct for the factor's updates and the
+    z solves) against scipy's own dense columns and the CSC route (_columns),
+    and the marked columns against the sorted nonzero columns of the rows."""
+    from pwl.path.rates import _columns
+    rng = np.random.default_rng(9)
+    for A, AT in ((model.cn, model.cnT), (model.ct, model.ctT)):
+        rows = _CsrRows(AT)
+        for a in (np.arange(model.n_contacts), rng.choice(model.n_contacts, 7, replace=False), np.zeros(0, int)):
+            dense = rows.dense_t(a)
+            assert dense.flags.f_contiguous and dense.shape == (model.dofs.n_dof, a.size)
+            assert np.array_equal(dense, A[:, a].toarray()) and np.array_equal(dense, _columns(A, a))
+            touched = np.zeros(model.dofs.n_dof + 1, dtype=bool)
+            touched[rows.ends[a]] = True
+            assert np.array_equal(touched[:-1].nonzero()[0], np.unique(AT[a].indices))

@@ -135,19 +135,33 @@ class _CsrRows:
     starting from 0, as ``csr_matvec`` and ``csr_matvecs`` do.  Its cost is
     that of the rows asked for (the LCP needs a few rows of ``cn^T Z``, the
     full product has one per contact).  The nonzeros are kept padded to the
-    longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,).
+    longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,);
+    ``valid`` (M, width) marks the nonzeros, and ``ends`` is ``cols`` with
+    the padding at column ``n`` (one past the last), for marking the
+    columns that rows touch without a compress.
     """
 
     def __init__(self, T: sp.csr_matrix) -> None:
         count = np.diff(T.indptr)
         width = int(count.max(initial=0))
         self.count = count
+        self.n = int(T.shape[1])
         self.cols = np.zeros((count.size, width), dtype=T.indices.dtype)
         self.vals = np.zeros((count.size, width))
         for p in range(width):
             has = count > p
             self.cols[has, p] = T.indices[T.indptr[:-1][has] + p]
             self.vals[has, p] = T.data[T.indptr[:-1][has] + p]
+        self.valid = np.arange(width) < count[:, None]
+        self.ends = np.where(self.valid, self.cols, self.n)
+
+    def dense_t(self, rows: np.ndarray) -> np.ndarray:
+        """``T[rows].T`` as a dense Fortran array, shape (n, len(rows)): the
+        columns ``rows`` of ``T^T`` (the same numbers as :func:`_columns` of it)."""
+        valid = self.valid[rows]
+        out = np.zeros((self.n, rows.size), order="F")
+        out[self.cols[rows][valid], valid.nonzero()[0]] = self.vals[rows][valid]
+        return out
 
     def nonzero_cols(self, rows: np.ndarray) -> np.ndarray:
         """Columns of the nonzeros of the given rows (unsorted, repeated)."""
@@ -335,7 +349,7 @@ class RateSolver:
         if change.size:  # columns (cn_a, ct_a) per contact, weighted by +-(kn_a, kt_a)
             sign = np.where(effective[change], 1.0, -1.0)
             U = np.empty((m.dofs.n_dof, 2 * change.size), order="F")
-            U[:, 0::2], U[:, 1::2] = _columns(m.cn, change), _columns(m.ct, change)
+            U[:, 0::2], U[:, 1::2] = self._rows_n.dense_t(change), self._rows_t.dense_t(change)
             W = U * np.column_stack([sign * m.kn[change], sign * m.kt[change]]).ravel()
             if m.strain_controlled:
                 U[m.dofs.top] = 0.0  # keep the constraint row of the prescribed top wall
@@ -412,7 +426,7 @@ class RateSolver:
         return self._z.block[:, cols]
 
     def _solve_ct(self, a: list[int]) -> np.ndarray:
-        return self.lu.solve(_columns(self.model.ct, a))
+        return self.lu.solve(self._rows_t.dense_t(np.asarray(a, dtype=np.intp)))
 
     # -- slip variables --------------------------------------------------------
     def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -447,10 +461,10 @@ class RateSolver:
         shape (len(ra), len(ca)), the part of ``M`` off its identity, from
         the rows ``ra`` only."""
         m = self.model
-        touched = np.zeros(m.dofs.n_dof, dtype=bool)  # the dofs of the rows' nonzeros, sorted, once each
-        touched[self._rows_n.nonzero_cols(ra)] = True
-        touched[self._rows_t.nonzero_cols(ra)] = True
-        dofs = np.flatnonzero(touched)
+        touched = np.zeros(m.dofs.n_dof + 1, dtype=bool)  # the dofs of the rows' nonzeros, sorted, once each
+        touched[self._rows_n.ends[ra]] = True
+        touched[self._rows_t.ends[ra]] = True
+        dofs = touched[:-1].nonzero()[0]  # (the last entry: the padding's)
         G = np.empty((ca.size + 1, dofs.size))  # row j: z_{ca_j} at dofs; last row: ve
         cols = self.zs(ca)
         # z_c at the dofs, gathered from the block's flat (column-major) storage straight into G's rows
