@@ -278,9 +278,13 @@ def write_json(path: Path, obj: object) -> None:
     os.replace(tmp, path)
 
 
-def _finite_numbers(values: list) -> bool:
-    """Every item is a Python int or a finite Python float (so the list is JSON-ready as it is)."""
-    return all(type(v) is int or (type(v) is float and v - v == 0.0) for v in values)  # (inf - inf, nan: nan)
+#: JSON scalars that :func:`_clean` returns as they are (floats too when finite)
+_PLAIN = frozenset((int, str, bool, type(None)))
+
+
+def _plain_items(values: list) -> bool:
+    """Every item is a Python int, str, bool, None or finite float (so the list is JSON-ready as it is)."""
+    return all((t := type(v)) in _PLAIN or (t is float and v - v == 0.0) for v in values)  # (inf - inf, nan: nan)
 
 
 def _clean(obj: object) -> Any:
@@ -288,9 +292,9 @@ def _clean(obj: object) -> Any:
     kind = type(obj)
     if kind is float:
         return obj if obj - obj == 0.0 else None  # type: ignore[operator]  # (kind is float)
-    if kind is str or kind is int or kind is bool or obj is None:
+    if kind in _PLAIN:
         return obj
-    if kind is list and _finite_numbers(obj):  # type: ignore[arg-type]  # (kind is list)
+    if kind is list and _plain_items(obj):  # type: ignore[arg-type]  # (kind is list)
         return obj
     if isinstance(obj, np.ndarray) and obj.dtype.kind in "iub":
         return obj.tolist()  # (integers and booleans: always finite)
