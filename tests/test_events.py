@@ -144,3 +144,18 @@ def test_the_first_event_zeroes_its_trigger_and_nothing_has_crossed(n, seed, dir
     # and the trigger was positive before: the event is a crossing, not a start
     before = _functions(model, f0, status)
     assert all(before[kind][a] > CRIT * scale[kind] for a, kind in ev.triggers)
+
+
+def test_forces_like_another_state_of_the_piece_equal_fresh_forces(packing50):
+    """forces(..., like=f0) takes f0's rates: for a second state of the same
+    piece (same statuses and rates) every field equals the fresh computation."""
+    model = build_model(packing50)
+    status = np.where(model.dn0 < 0, STICK, OPEN).astype(np.int8)
+    rates = RateSolver(model, status).rates(status, np.ones(model.n_contacts), 1.0)
+    u0 = np.zeros(model.dofs.n_dof)
+    f0 = forces(model, u0, model.dt0, status, rates)
+    u1, dt1 = u0 + 1e-3 * rates.v, model.dt0 + 1e-3 * rates.ddt
+    fresh, like = forces(model, u1, dt1, status, rates), forces(model, u1, dt1, status, rates, like=f0)
+    for name in ("dn", "fn", "ft", "dfn", "dft"):
+        assert np.array_equal(getattr(like, name), getattr(fresh, name))
+    assert not np.array_equal(fresh.fn, f0.fn)  # (the state part is the second state's)

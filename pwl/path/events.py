@@ -50,13 +50,17 @@ class Forces:
 
 
 def forces(model: Model, u: np.ndarray, dt: np.ndarray, status: np.ndarray, rates: Rates,
-           dn: np.ndarray | None = None) -> Forces:
+           dn: np.ndarray | None = None, like: Forces | None = None) -> Forces:
     """Forces (Eq. 3) of the state and their rates in the piece (``dn``: the
-    state's ``dn0 + cn^T u`` when the caller has it)."""
+    state's ``dn0 + cn^T u`` when the caller has it; ``like``: the forces of
+    another state with the same statuses in the same piece, whose rates
+    ``dfn``, ``dft`` are then taken as they are)."""
     closed = status != OPEN
     dn = model.dn0 + model.cnT @ u if dn is None else dn
     fn = np.where(closed, -model.kn * dn, 0.0)
     ft = np.where(closed, -model.kt * dt, 0.0)
+    if like is not None:
+        return Forces(dn=dn, fn=fn, ft=ft, dfn=like.dfn, dft=like.dft)
     dfn = np.where(closed, -model.kn * rates.vn, 0.0)
     dft = np.where(closed, -model.kt * rates.ddt, 0.0)
     return Forces(dn=dn, fn=fn, ft=ft, dfn=dfn, dft=dft)

@@ -191,6 +191,7 @@ class Context:
         self._vksv_memo: list[tuple[Rates, np.ndarray, float]] = []  # [(rates, status, value)], the last two
         self._dn_memo: list[tuple[np.ndarray, np.ndarray]] = []  # [(u, dn)], the last two
         self._csr_rows: Any = None  # pwl.path.rates.csr_rows of the model, built at the first refresh
+        self._forces_memo: tuple[Rates, np.ndarray, Forces] | None = None  # (rates, status, forces), the last
         self._rattler_memo: tuple[bytes, np.ndarray] | None = None  # (closed set, plain rattlers), the last
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
         #: ``mu Kn / Kt`` per contact (1 where Kt = 0): ``Vs = ratio Vn + sgn Vt`` (Eq. 8)
@@ -220,6 +221,17 @@ class Context:
         value.setflags(write=False)
         self._dn_memo = [(u, value)] + self._dn_memo[:1]
         return value
+
+    def forces(self, s: State, rates: Rates) -> Forces:
+        """:func:`~pwl.path.events.forces` of a state in the piece of ``rates``.
+        The step and the status update of one event ask for the forces of two
+        states with the same statuses (the same array) in the same piece: the
+        second takes the rates ``dfn``, ``dft`` of the first."""
+        memo = self._forces_memo
+        like = memo[2] if memo is not None and memo[0] is rates and memo[1] is s.status else None
+        f = forces(self.model, s.u, s.dt, s.status, rates, dn=self.dn(s.u), like=like)
+        self._forces_memo = (rates, s.status, f)
+        return f
 
     def plain_rattlers(self, closed: np.ndarray) -> np.ndarray:
         """The rattlers of a closed set by the plain rule
@@ -487,7 +499,8 @@ def _force_added(ctx: Context, before: State | None, after: State) -> np.ndarray
         df = m.contact_force(dn, after.dt, after.status != OPEN) - ctx.applied(after)
     else:
         c0, c1 = before.status != OPEN, after.status != OPEN
-        dfn = np.where(c1, m.kn * dn, 0.0) - np.where(c0, m.kn * dn, 0.0)
+        kdn = m.kn * dn
+        dfn = np.where(c1, kdn, 0.0) - np.where(c0, kdn, 0.0)
         dft = np.where(c1, m.kt * after.dt, 0.0) - np.where(c0, m.kt * before.dt, 0.0)
         if ctx.arm * (np.abs(dfn).sum() + np.abs(dft).sum()) <= limit:
             return None  # no dof can have more (the usual case: round-off)
@@ -511,7 +524,7 @@ def _seated(ctx: Context, s: State) -> State:
 def _next(ctx: Context, s: State, rates: Rates) -> tuple[Event, float]:
     """Step 2: the exact travelled load to the next event."""
     m = ctx.model
-    f = forces(m, s.u, s.dt, s.status, rates, dn=ctx.dn(s.u))
+    f = ctx.forces(s, rates)
     steps = candidate_steps(m, f, s.status, rates, ctx.tol)
     target = ctx.protocol.points[s.segment + 1]
     return next_event(steps, abs(target - s.dsig), ctx.tol, m.pressure), target
@@ -528,7 +541,7 @@ def _event(ctx: Context, s: State, pre: Rates, ev: Event) -> tuple[State, Rates,
     ctx.rs.where = (s.n_events, s.dsig)
     if s.segment >= ctx.protocol.n_segments:
         return replace(s, finished=True), pre, []  # the end of the protocol
-    res = resolve(m, ctx.rs, forces(m, s.u, s.dt, s.status, pre, dn=ctx.dn(s.u)), s.status, s.sgn,
+    res = resolve(m, ctx.rs, ctx.forces(s, pre), s.status, s.sgn,
                   ev.triggers, direction, ctx.tol)
     ctx.costs["assignments"] += res.assignments
     ctx.costs["lcp_pivots"] += res.pivots
