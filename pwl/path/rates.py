@@ -53,7 +53,7 @@ from pwl.system.contacts import OPEN, SLIP, STICK
 from pwl.system.model import Model
 from pwl.tolerances import CAPACITANCE_CONDITION, DEFAULT, LSTSQ_RCOND, SCREEN_MARGIN
 
-__all__ = ["Carry", "Rates", "RateSolver", "carry", "clusters"]
+__all__ = ["Carry", "Rates", "RateSolver", "carry", "clusters", "csr_rows"]
 
 #: ``block(rows_a, rows_s, cols_a, cols_s) -> (q_rows, B)`` of :meth:`_LcpCache.take`.
 _Block = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -134,19 +134,33 @@ class _CsrRows:
     starting from 0, as ``csr_matvec`` and ``csr_matvecs`` do.  Its cost is
     that of the rows asked for (the LCP needs a few rows of ``cn^T Z``, the
     full product has one per contact).  The nonzeros are kept padded to the
-    longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,).
+    longest row: ``cols``, ``vals`` of shape (M, width), ``count`` (M,);
+    ``valid`` (M, width) marks the nonzeros, and ``ends`` is ``cols`` with
+    the padding at column ``n`` (one past the last), for marking the
+    columns that rows touch without a compress.
     """
 
     def __init__(self, T: sp.csr_matrix) -> None:
         count = np.diff(T.indptr)
         width = int(count.max(initial=0))
         self.count = count
+        self.n = int(T.shape[1])
         self.cols = np.zeros((count.size, width), dtype=T.indices.dtype)
         self.vals = np.zeros((count.size, width))
         for p in range(width):
             has = count > p
             self.cols[has, p] = T.indices[T.indptr[:-1][has] + p]
             self.vals[has, p] = T.data[T.indptr[:-1][has] + p]
+        self.valid = np.arange(width) < count[:, None]
+        self.ends = np.where(self.valid, self.cols, self.n)
+
+    def dense_t(self, rows: np.ndarray) -> np.ndarray:
+        """``T[rows].T`` as a dense Fortran array, shape (n, len(rows)): the
+        columns ``rows`` of ``T^T`` (the same numbers as :func:`_columns` of it)."""
+        valid = self.valid[rows]
+        out = np.zeros((self.n, rows.size), order="F")
+        out[self.cols[rows][valid], valid.nonzero()[0]] = self.vals[rows][valid]
+        return out
 
     def nonzero_cols(self, rows: np.ndarray) -> np.ndarray:
         """Columns of the nonzeros of the given rows (unsorted, repeated)."""
@@ -168,6 +182,13 @@ class _CsrRows:
         # nonzeros, and numpy adds fewer than eight terms in order, so each
         # row's products are added in CSR order, then exact zeros
         return (XT[..., cols] * vals).sum(axis=-1)
+
+
+def csr_rows(model: Model) -> tuple[_CsrRows, _CsrRows]:
+    """The padded rows of ``cn^T`` and ``ct^T`` (:class:`_CsrRows`) that a
+    :class:`RateSolver` multiplies with; they depend on the model only, so a
+    caller that builds several solvers builds them once."""
+    return _CsrRows(model.cnT), _CsrRows(model.ctT)
 
 
 class _SolveBlock:
@@ -281,11 +302,14 @@ class _LcpCache:
 
 
 class RateSolver:
-    """Factor of ``H_e`` and the cached solves that the rates and the LCP need."""
+    """Factor of ``H_e`` and the cached solves that the rates and the LCP need.
+
+    ``rows``: :func:`csr_rows` of the model, when the caller keeps them.
+    """
 
     def __init__(self, model: Model, status: np.ndarray, *, mode: Mode = "woodbury",
                  max_rank: int = DEFAULT.refactor_rank, max_condition: float = DEFAULT.refactor_condition,
-                 pivot: float = DEFAULT.pivot) -> None:
+                 pivot: float = DEFAULT.pivot, rows: tuple[_CsrRows, _CsrRows] | None = None) -> None:
         self.model = model
         self.mode = mode
         self.pivot = pivot
@@ -298,7 +322,9 @@ class RateSolver:
         self._ve: np.ndarray | None = None
         self._z = _SolveBlock(model.dofs.n_dof)
         self._lcp = _LcpCache()
-        self._rows_n, self._rows_t = _CsrRows(model.cnT), _CsrRows(model.ctT)
+        self._rows_n, self._rows_t = rows if rows is not None else csr_rows(model)
+        with np.errstate(divide="ignore", invalid="ignore"):  # (``-mu Kn / Kt``, Eq. 8; 1 for Kt = 0)
+            self._slip_coef = -model.mu * model.kn / np.where(model.kt > 0, model.kt, 1.0)
         self._carried: tuple[tuple[bytes, bytes, bytes], np.ndarray] | None = None  # (key, result) of the last carry
         self._carry_ops: dict[tuple[bytes, bytes], Carry] = {}  # the last few carry maps, oldest first
 
@@ -322,7 +348,7 @@ class RateSolver:
         if change.size:  # columns (cn_a, ct_a) per contact, weighted by +-(kn_a, kt_a)
             sign = np.where(effective[change], 1.0, -1.0)
             U = np.empty((m.dofs.n_dof, 2 * change.size), order="F")
-            U[:, 0::2], U[:, 1::2] = _columns(m.cn, change), _columns(m.ct, change)
+            U[:, 0::2], U[:, 1::2] = self._rows_n.dense_t(change), self._rows_t.dense_t(change)
             W = U * np.column_stack([sign * m.kn[change], sign * m.kt[change]]).ravel()
             if m.strain_controlled:
                 U[m.dofs.top] = 0.0  # keep the constraint row of the prescribed top wall
@@ -399,7 +425,7 @@ class RateSolver:
         return self._z.block[:, cols]
 
     def _solve_ct(self, a: list[int]) -> np.ndarray:
-        return self.lu.solve(_columns(self.model.ct, a))
+        return self.lu.solve(self._rows_t.dense_t(np.asarray(a, dtype=np.intp)))
 
     # -- slip variables --------------------------------------------------------
     def p_dot(self, a: np.ndarray, s: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -425,7 +451,8 @@ class RateSolver:
             return np.zeros(0), np.eye(0)
         self._z.used.update(a.tolist())  # their solves are carried across the next update
         take = self._lcp.take(a, s, self._lcp_block)
-        return direction * self._lcp.q[take], self._lcp.M[np.ix_(take, take)]
+        rows = self._lcp.M.take(take, axis=0)  # (two takes: M[np.ix_(take, take)] without building the grid)
+        return direction * self._lcp.q[take], rows.take(take, axis=1)
 
     def _lcp_block(self, ra: np.ndarray, rs: np.ndarray, ca: np.ndarray,
                    cs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -433,10 +460,15 @@ class RateSolver:
         shape (len(ra), len(ca)), the part of ``M`` off its identity, from
         the rows ``ra`` only."""
         m = self.model
-        dofs = np.unique(np.concatenate([self._rows_n.nonzero_cols(ra), self._rows_t.nonzero_cols(ra)]))
+        touched = np.zeros(m.dofs.n_dof + 1, dtype=bool)  # the dofs of the rows' nonzeros, sorted, once each
+        touched[self._rows_n.ends[ra]] = True
+        touched[self._rows_t.ends[ra]] = True
+        dofs = touched[:-1].nonzero()[0]  # (the last entry: the padding's)
         G = np.empty((ca.size + 1, dofs.size))  # row j: z_{ca_j} at dofs; last row: ve
         cols = self.zs(ca)
-        G[:-1] = self._z.block[np.ix_(dofs, cols)].T  # type: ignore[arg-type]  # (numpy's stub: arrays only)
+        # z_c at the dofs, gathered from the block's flat (column-major) storage straight into G's rows
+        flat = self._z.block.T.reshape(-1)  # (a view: the block is Fortran-contiguous)
+        np.take(flat, (np.asarray(cols) * self._z.n)[:, None] + dofs[None, :], out=G[:-1])
         G[-1] = self.v_elastic()[dofs]
         nT = self._rows_n.product_t(ra, G, dofs)
         tT = self._rows_t.product_t(ra, G, dofs)
@@ -571,11 +603,10 @@ class RateSolver:
         if carried.any():
             v = self.carry(v, carried)
         vn, vt = m.cnT @ v, m.ctT @ v
-        ddt = np.where((status == STICK) & ~carried, vt, 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slip_ddt = -m.mu * m.kn / np.where(m.kt > 0, m.kt, 1.0) * sgn * vn
-        ddt = np.where(status == SLIP, slip_ddt, ddt)
-        ddt = np.where(m.frictional | (status == OPEN), ddt, 0.0)
+        # Eq. 8 on the frictional contacts (0 elsewhere): vt sticking (not carried), -mu Kn/Kt sgn vn sliding
+        fric = m.frictional
+        ddt = np.where((status == STICK) & ~carried & fric, vt, 0.0)
+        ddt = np.where((status == SLIP) & fric, self._slip_coef * sgn * vn, ddt)
         return Rates(v=v, vn=vn, vt=vt, ddt=ddt, direction=direction)
 
 
@@ -622,7 +653,8 @@ class Carry:
     """The carry of one set of rattlers and carried contacts, as a linear map.
 
     ``v -> v - G (cn_c^T v + offset_c)``, ``c`` the carried contacts and
-    ``G`` (n_dof x len(c), sparse) the minimum-norm least-squares solution
+    ``G`` (n_dof x len(c), its nonzeros ``g_dof``, ``g_row``, ``g_val`` in
+    the order of CSR storage) the minimum-norm least-squares solution
     operator of each cluster, placed at its disks' translations
     (:func:`carry` states the problem).  A lone rattler on one carried
     contact (most of them) has the 1 x 2 problem's closed form, the
@@ -661,7 +693,11 @@ class Carry:
         if not lone.all():
             parts.append(_cluster_pinv(m, disks, label, row_cluster, ~lone, self.entries))
         g_dof, g_row, g_val = (np.concatenate(p) for p in zip(*parts))
-        self.G = sp.csr_matrix((g_val, (g_dof, g_row)), shape=(m.dofs.n_dof, cols.size))
+        # G's nonzeros by dof, then row: the order of a CSR matrix's canonical form, so that
+        # np.bincount sums each dof's terms as a sparse product would (from 0, in row order)
+        order = np.lexsort((g_row, g_dof))
+        self.g_dof, self.g_row, self.g_val = g_dof[order], g_row[order], g_val[order]
+        self.n_dof = m.dofs.n_dof
 
     def __call__(self, v: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
         """The carried ``v`` (a new array, shape (n_dof,)); ``offset`` shape (M,)."""
@@ -671,7 +707,7 @@ class Carry:
         vn0 = np.bincount(row, weights=val * v[idx], minlength=self.cols.size)
         if offset is not None:
             vn0 += offset[self.cols]
-        return v - self.G @ vn0
+        return v - np.bincount(self.g_dof, weights=self.g_val * vn0[self.g_row], minlength=self.n_dof)
 
 
 def _cluster_pinv(m: Model, disks: np.ndarray, label: np.ndarray, row_cluster: np.ndarray,

@@ -56,9 +56,9 @@ from pwl.path.observables import (
     unloaded_disks,
     vksv,
 )
-from pwl.path.rates import Rates, RateSolver, carry
+from pwl.path.rates import Rates, RateSolver, carry, csr_rows
 from pwl.path.relax import Jump, relax
-from pwl.system.contacts import OPEN, SLIP, STICK, WALL_NAMES, Status
+from pwl.system.contacts import OPEN, SLIP, STICK, WALL_NAMES, Status, find_rattlers_fast
 from pwl.system.model import Model
 from pwl.system.protocol import Protocol
 from pwl.tolerances import DEFAULT, Tolerances
@@ -201,7 +201,12 @@ class Context:
         self.note: Callable[[str], object] | None = None  # note(text) inside a long event (pwl.path.runner.run)
         self._vksv_memo: list[tuple[Rates, np.ndarray, float]] = []  # [(rates, status, value)], the last two
         self._dn_memo: list[tuple[np.ndarray, np.ndarray]] = []  # [(u, dn)], the last two
+        self._csr_rows: Any = None  # pwl.path.rates.csr_rows of the model, built at the first refresh
+        self._forces_memo: tuple[Rates, np.ndarray, Forces] | None = None  # (rates, status, forces), the last
+        self._rattler_memo: tuple[bytes, np.ndarray] | None = None  # (closed set, plain rattlers), the last
         #: the largest |entry| of c: a contact force change moves no dof by more than this times it
+        #: ``mu Kn / Kt`` per contact (1 where Kt = 0): ``Vs = ratio Vn + sgn Vt`` (Eq. 8)
+        self.slide_ratio = model.mu * model.kn / np.where(model.kt > 0, model.kt, 1.0)
         self.arm = float(max(np.abs(model.cn.data).max(initial=0.0), np.abs(model.ct.data).max(initial=0.0)))
 
     def vksv(self, rates: Rates, status: np.ndarray) -> float:
@@ -227,6 +232,29 @@ class Context:
         value.setflags(write=False)
         self._dn_memo = [(u, value)] + self._dn_memo[:1]
         return value
+
+    def forces(self, s: State, rates: Rates) -> Forces:
+        """:func:`~pwl.path.events.forces` of a state in the piece of ``rates``.
+        The step and the status update of one event ask for the forces of two
+        states with the same statuses (the same array) in the same piece: the
+        second takes the rates ``dfn``, ``dft`` of the first."""
+        memo = self._forces_memo
+        like = memo[2] if memo is not None and memo[0] is rates and memo[1] is s.status else None
+        f = forces(self.model, s.u, s.dt, s.status, rates, dn=self.dn(s.u), like=like)
+        self._forces_memo = (rates, s.status, f)
+        return f
+
+    def plain_rattlers(self, closed: np.ndarray) -> np.ndarray:
+        """The rattlers of a closed set by the plain rule
+        (:func:`~pwl.system.contacts.find_rattlers_fast` without normals, as
+        :func:`~pwl.path.observables.unloaded_disks` takes them), kept for the
+        last closed set: stick/slip events keep it."""
+        key = closed.tobytes()
+        if self._rattler_memo is None or self._rattler_memo[0] != key:
+            p = self.model.packing
+            self._rattler_memo = (key, find_rattlers_fast(p.n_disks, p.contacts_i, p.contacts_j, closed,
+                                                          self.model.frictional))
+        return self._rattler_memo[1]
 
     def stress(self, s: State) -> float:
         """dsig of a state (its load under stress control, the top reaction under strain control)."""
@@ -257,9 +285,11 @@ class Context:
     def refresh(self, state: State) -> None:
         """Factor H_e afresh for the state's closed set (start, checkpoints)."""
         t = self.tol
+        if self._csr_rows is None:
+            self._csr_rows = csr_rows(self.model)
         self.rs = RateSolver(self.model, state.status, mode=self.opts.linear_algebra,
                              max_rank=t.refactor_rank, max_condition=t.refactor_condition,
-                             pivot=t.pivot)
+                             pivot=t.pivot, rows=self._csr_rows)
         self.rs.where = (state.n_events, state.dsig)
 
     def direction(self, state: State) -> float:
@@ -286,24 +316,26 @@ def _advance(ctx: Context, s: State, rates: Rates, step: float, target: float | 
     dt1 = s.dt + step * rates.ddt
     diss = s.dissipated + piece_dissipation(m, rates, s.status, s.sgn, s.dt, step)
     s1 = replace(s, dsig=float(dsig1), u=u1, dt=dt1, dissipated=diss, n_pieces=s.n_pieces + (step > 0))
-    s1 = replace(s1, work=s.work + piece_work(m, rates, ctx.applied(s), ctx.applied(s1), step))
+    f1 = ctx.applied(s1)
+    s1 = replace(s1, work=s.work + piece_work(m, rates, ctx.applied(s), f1, step))
     if step > 0:
         # the end states and rates let the sink split a piece at a cycle boundary (pwl.path.cycles)
-        ctx.sink.piece(_piece_row(ctx, s, s1, rates), s, s1, rates)
+        ctx.sink.piece(_piece_row(ctx, s, s1, rates, f1), s, s1, rates)
     return s1
 
 
-def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
+def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates, applied1: np.ndarray | None = None) -> Row:
+    """The pieces.csv row of the piece from ``s0`` to ``s1`` (``applied1``: ``ctx.applied(s1)``)."""
     m, st = ctx.model, s0.status
     dn0, dn1 = ctx.dn(s0.u), ctx.dn(s1.u)
     closed = st != OPEN
     fr = closed & m.frictional
     slip = st == SLIP
-    n_slip = int(np.count_nonzero(slip))
+    n_open, n_stick, n_slip = np.bincount(st, minlength=3)[[OPEN, STICK, SLIP]].tolist()
     fn, ft = -m.kn * dn1, -m.kt * s1.dt
-    res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig, s1.u)
+    res = equilibrium_residual(m, dn1, s1.dt, st, s1.dsig, s1.u, applied1)
     ctx.max_residual = max(ctx.max_residual, res)
-    vs = m.mu * m.kn / np.where(m.kt > 0, m.kt, 1.0) * rates.vn + s0.sgn * rates.vt
+    vs = ctx.slide_ratio * rates.vn + s0.sgn * rates.vt
     dg = dgamma(m, rates.v)
     return {
         "index": s0.n_pieces, "segment": s0.segment, "dsig0": ctx.stress(s0), "dsig1": ctx.stress(s1),
@@ -312,8 +344,8 @@ def _piece_row(ctx: Context, s0: State, s1: State, rates: Rates) -> Row:
         "t0": ctx.protocol.t_of(s0.segment, s0.dsig), "t1": ctx.protocol.t_of(s0.segment, s1.dsig),
         "k": stiffness(m, rates, st), "vksv": ctx.vksv(rates, st),
         "gv": float(-m.lx0 * rates.v[m.dofs.top] / dg),
-        "n_stick": int(np.count_nonzero(st == STICK)), "n_sliding": n_slip,
-        "n_open": int(np.count_nonzero(~closed)), "ms": n_slip / max(int(np.count_nonzero(fr)), 1),
+        "n_stick": n_stick, "n_sliding": n_slip,
+        "n_open": n_open, "ms": n_slip / max(int(np.count_nonzero(fr)), 1),
         "elastic_energy0": elastic_energy(m, dn0, s0.dt, st, s0.u),
         "elastic_energy1": elastic_energy(m, dn1, s1.dt, st, s1.u),
         "dissipated": s1.dissipated, "work": s1.work, "residual": res,
@@ -328,12 +360,16 @@ _KIND = {(STICK, SLIP): "stick_to_slip", (SLIP, STICK): "slip_to_stick",
          (SLIP, SLIP): "slip_reversal"}
 
 
+#: the status names of the logs, by status value
+_NAME = {int(st): st.name.lower() for st in Status}
+
+
 def _change_kind(old: int, new: int) -> str:
     if new == OPEN:
         return "open"
     if old == OPEN:
         return "close"
-    return _KIND[(Status(old), Status(new))]
+    return _KIND[(old, new)]
 
 
 def _cause(a: int, kind: str, ev: Event, turning: bool) -> str:
@@ -362,7 +398,7 @@ def _change_rows(ctx: Context, s_old: State, s_new: State, pre: Rates, post: Rat
         vn, vt = pre.vn[a] / dg_pre, pre.vt[a] / dg_pre
         row = dict(base, kind=kind, cause=_cause(int(a), kind, ev, ev.turning))
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
-                   status=Status(int(s_new.status[a])).name.lower(),
+                   status=_NAME[int(s_new.status[a])],
                    vn=vn, vt=vt, sgn_dt=float(sgn), fn=float(-m.kn[a] * dn[a]) if kind != "open" else 0.0,
                    ft=float(-m.kt[a] * s_new.dt[a]), dk_exact=dk_exact)
         if m.frictional[a]:
@@ -385,7 +421,7 @@ def _base_row(ctx: Context, s: State, kind: str, cause: str, res: Resolution | N
             "gamma": gamma(m, s.u),
             "t": ctx.protocol.t_of(min(s.segment, ctx.protocol.n_segments - 1), s.dsig),
             "contact": -1, "k_before": k_pre, "k_after": k_post,
-            "n_sliding": int((st == SLIP).sum()), "n_closed": int((st != OPEN).sum()),
+            "n_sliding": int(np.count_nonzero(st == SLIP)), "n_closed": int(np.count_nonzero(st != OPEN)),
             "method": res.method if res is not None else "", "pivots": res.pivots if res is not None else 0,
             "n_critical": int(res.critical.size) if res is not None else 0,
             "assignments": res.assignments if res is not None else 0}
@@ -474,7 +510,8 @@ def _force_added(ctx: Context, before: State | None, after: State) -> np.ndarray
         df = m.internal_force(dn, after.dt, after.status != OPEN, after.u) - ctx.applied(after)
     else:
         c0, c1 = before.status != OPEN, after.status != OPEN
-        dfn = np.where(c1, m.kn * dn, 0.0) - np.where(c0, m.kn * dn, 0.0)
+        kdn = m.kn * dn
+        dfn = np.where(c1, kdn, 0.0) - np.where(c0, kdn, 0.0)
         dft = np.where(c1, m.kt * after.dt, 0.0) - np.where(c0, m.kt * before.dt, 0.0)
         if ctx.arm * (np.abs(dfn).sum() + np.abs(dft).sum()) <= limit:
             return None  # no dof can have more (the usual case: round-off)
@@ -498,7 +535,7 @@ def _seated(ctx: Context, s: State) -> State:
 def _next(ctx: Context, s: State, rates: Rates) -> tuple[Event, float]:
     """Step 2: the exact travelled load to the next event."""
     m = ctx.model
-    f = forces(m, s.u, s.dt, s.status, rates, dn=ctx.dn(s.u))
+    f = ctx.forces(s, rates)
     steps = candidate_steps(m, f, s.status, rates, ctx.tol)
     target = ctx.protocol.points[s.segment + 1]
     return next_event(steps, abs(target - s.dsig), ctx.tol, m.pressure), target
@@ -515,7 +552,7 @@ def _event(ctx: Context, s: State, pre: Rates, ev: Event) -> tuple[State, Rates,
     ctx.rs.where = (s.n_events, s.dsig)
     if s.segment >= ctx.protocol.n_segments:
         return replace(s, finished=True), pre, []  # the end of the protocol
-    res = resolve(m, ctx.rs, forces(m, s.u, s.dt, s.status, pre, dn=ctx.dn(s.u)), s.status, s.sgn,
+    res = resolve(m, ctx.rs, ctx.forces(s, pre), s.status, s.sgn,
                   ev.triggers, direction, ctx.tol)
     ctx.costs["assignments"] += res.assignments
     ctx.costs["lcp_pivots"] += res.pivots
@@ -677,7 +714,7 @@ def _jump_rows(ctx: Context, old: State, new: State, jump: Jump) -> list[Row]:
         row = _base_row(ctx, new, _change_kind(int(old.status[a]), int(new.status[a])), "jump",
                         None, float("nan"), float("nan"))
         row.update(contact=int(a), i=int(m.packing.contacts_i[a]), j=_body(m.packing.contacts_j[a]),
-                   status=Status(int(new.status[a])).name.lower(), sgn_dt=float(new.sgn[a]),
+                   status=_NAME[int(new.status[a])], sgn_dt=float(new.sgn[a]),
                    fn=float(-m.kn[a] * dn[a]) if new.status[a] != OPEN else 0.0,
                    ft=float(-m.kt[a] * new.dt[a]))
         rows.append(row)
@@ -740,7 +777,7 @@ def _branch_point(ctx: Context, s: State) -> None:
     """
     if ctx.branch is not None or s.finished:
         return
-    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol, dn=ctx.dn(s.u))
+    disks = unloaded_disks(ctx.model, s.u, s.status, ctx.tol, dn=ctx.dn(s.u), rattlers=ctx.plain_rattlers)
     if disks.size:
         seg = min(s.segment, ctx.protocol.n_segments - 1)
         ctx.branch = {"event": s.n_events - 1, "t": ctx.protocol.t_of(seg, s.dsig), "dsig": ctx.stress(s),
