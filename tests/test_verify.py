@@ -300,14 +300,22 @@ def test_rebalances_chain_through_the_logs(rebalanced, tmp_path):
     assert not status["logs"]
 
 
-def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, rebalanced, tmp_path):
+def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, tmp_path):
     """A run killed right after a rebalance that moved ``gamma`` (so its
     checkpoint's state is the rebalanced one, beyond the last piece row)
-    verifies, and so does its resume."""
-    d = tmp_path / "killed"
-    pr = _table(rebalanced / "pieces.csv")
+    verifies, and so does its resume.
+
+    The event to kill after is found in an uninterrupted run with the killed
+    run's options: a checkpoint refactors H_e, so ``checkpoint_every`` moves
+    the round-off, and with ``Tolerances.rebalance = 0`` the round-off
+    decides which events rebalance."""
+    d, full = tmp_path / "killed", tmp_path / "full"
+    protocol = pwl.system.protocol.sine(0.2 * packing50_5.pressure, 1)
+    options = replace(REBALANCE_ALWAYS, checkpoint_every=1)
+    pwl.path.runner.run(packing50_5, protocol, outdir=full, options=options)
+    pr = _table(full / "pieces.csv")
     ends = {(pr[k]["dsig1"], pr[k]["gamma1"]) for k in range(len(pr) - 1) if pr[k]["gamma1"] != pr[k + 1]["gamma0"]}
-    first = next(int(r["event"]) for r in _table(rebalanced / "events.csv")
+    first = next(int(r["event"]) for r in _table(full / "events.csv")
                  if r["kind"] == "rebalance" and (r["dsig"], r["gamma"]) in ends)
 
     def progress(state):  # (called before the event's checkpoint)
@@ -315,8 +323,7 @@ def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, rebalan
             raise _Kill
 
     with pytest.raises(_Kill):
-        pwl.path.runner.run(packing50_5, pwl.system.protocol.sine(0.2 * packing50_5.pressure, 1), outdir=d,
-                       options=replace(REBALANCE_ALWAYS, checkpoint_every=1), progress=progress)
+        pwl.path.runner.run(packing50_5, protocol, outdir=d, options=options, progress=progress)
     sc = json.loads((d / "checkpoint.json").read_text())
     assert sc["n_events"] == first + 1
     last = _table(d / "events.csv")[sc["n_events_rows"] - 1]
