@@ -18,11 +18,12 @@ memory is its own:
   those of one cycle, the reversal at its start included (best of
   ``--repeat`` runs);
 * ``seconds_per_event`` is that time over the cycle's events;
-* ``solve_floor_seconds`` is one pair of sparse triangular solves
-  (``SuperLU.solve``, the forward and back substitution of the solver's own
-  factorisation, :func:`pwl.linalg.factor.sparse_lu`) with the all-stick stiffness
-  of the prepared packing, the cost floor of an event;
-  ``per_event_over_floor`` is their ratio;
+* ``solve_floor_seconds`` is one pair of sparse triangular solves (the
+  forward and back substitution of the solver's own factor of the base
+  matrix, :func:`pwl.linalg.backends.factorize` with the backend the run
+  uses, named by ``factor``) with the all-stick stiffness of the prepared
+  packing, the cost floor of an event; ``per_event_over_floor`` is their
+  ratio;
 * ``cpu_seconds`` is the process time of the same window (best of the
   runs; the table's ``cpu s`` is Woodbury's): on a shared machine whose
   wall-clock speed swings (this project's varies 2x from minute to
@@ -94,11 +95,12 @@ import pwl.path.solver as solver_mod
 from benchmarks.naive import NAIVE_OPTIONS, naive_status_problem
 from benchmarks.startup import import_seconds
 from pwl.io.packing_json import load_packing, save_packing
-from pwl.linalg.factor import sparse_lu
+from pwl.linalg.backends import factorize
 from pwl.path.runner import run
 from pwl.path.solver import RunOptions
 from pwl.system.model import build_model
 from pwl.system.protocol import sine
+from pwl.tolerances import LU_SINGULAR_RTOL
 
 MODES = ("woodbury", "refactor", "naive")
 AMPLITUDE = 0.2
@@ -171,17 +173,18 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
     return seconds, result.summary["events"] - mark["events"], facts
 
 
-def solve_floor(packing, repeat: int) -> float:
-    """Seconds of one forward/back substitution with the all-stick factor."""
+def solve_floor(packing, repeat: int) -> tuple[float, str]:
+    """Seconds of one forward/back substitution with the solver's factor of the all-stick stiffness,
+    and that factor's backend."""
     model = build_model(packing)
-    lu = sparse_lu(model.elastic_stiffness(packing.dn < 0).tocsc())
+    lu = factorize(model.elastic_stiffness(packing.dn < 0).tocsc(), LU_SINGULAR_RTOL)
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
         for _ in range(20):
             lu.solve(model.gdot)
         best = min(best, (time.perf_counter() - t0) / 20)
-    return best
+    return best, lu.kind
 
 
 def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
@@ -190,8 +193,9 @@ def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
     runs = [time_cycle(packing, mode) for _ in range(repeat)]
     best = min(runs, key=lambda r: r[0])
     facts = {**best[2], "cpu_seconds": min(r[2]["cpu_seconds"] for r in runs)}
+    floor, kind = solve_floor(packing, repeat)
     return {"n_disks": n, "mode": mode, "seconds": best[0], "events": best[1], **facts,
-            "solve_floor_seconds": solve_floor(packing, repeat),
+            "solve_floor_seconds": floor, "factor": kind,
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
 
@@ -222,7 +226,7 @@ def combine(rows: list[dict]) -> dict:
         out[f"{mode}_failure"] = r.get("failure", None)
     if "seconds" in w:
         out.update(events=w["events"], seconds_per_event=w["seconds"] / max(w["events"], 1),
-                   solve_floor_seconds=w["solve_floor_seconds"], relaxations=w["relaxations"],
+                   solve_floor_seconds=w["solve_floor_seconds"], factor=w.get("factor"), relaxations=w["relaxations"],
                    relaxation_seconds=w["relaxation_seconds"], failure=w["failure"],
                    median_event_seconds=w["median_event_seconds"], p90_event_seconds=w["p90_event_seconds"])
         out["per_event_over_floor"] = out["seconds_per_event"] / w["solve_floor_seconds"]
@@ -317,6 +321,7 @@ def main(argv=None) -> int:
         signal.signal(signal.SIGTERM, before)
     print(table(rows))
     print(f"import pwl: {startup:.3f} s (the fastest of {IMPORT_REPEAT} fresh processes)")
+    print("factor: " + ", ".join(sorted({str(r.get("factor")) for r in rows})))
     print("BLAS: " + ", ".join(f"{b['internal_api']} {b['architecture']} x{b['num_threads']}" for b in blas_info()))
     return 0
 

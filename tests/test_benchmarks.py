@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import pwl
+from pwl.linalg.backends import choose
 from pwl.path.runner import run
 from pwl.path.solver import RunOptions
 from pwl.system.protocol import sine
@@ -47,6 +48,9 @@ def test_one_cycle_row_and_cache(tmp_path):
     assert row["woodbury_seconds"] > 0 and row["refactor_seconds"] > 0
     assert row["seconds_per_event"] == pytest.approx(row["woodbury_seconds"] / row["events"])
     assert row["per_event_over_floor"] == pytest.approx(row["seconds_per_event"] / row["solve_floor_seconds"])
+    # the floor is a solve with the run's own factor: a stress-controlled all-stick stiffness is
+    # symmetric positive definite, so the chosen backend factorises it
+    assert row["factor"] == choose()
     assert row["refactor_over_woodbury"] == pytest.approx(row["refactor_seconds"] / row["woodbury_seconds"])
     assert row["woodbury_cpu_seconds"] > 0 and row["refactor_cpu_seconds"] > 0
     assert row["refactor_over_woodbury_cpu"] == pytest.approx(row["refactor_cpu_seconds"] / row["woodbury_cpu_seconds"])
