@@ -72,7 +72,11 @@ its window had other events than Woodbury's (R/W then compares unequal
 windows).
 
 A run that exceeds ``--timeout`` seconds is recorded as ``"timeout"`` with
-the time limit, not waited for.  Benchmarks are not tests: the test suite
+the time limit, not waited for, and with what its window held when it was
+stopped: ``partial_seconds`` and ``partial_events`` (the window's time and
+events up to an event at most :data:`PROGRESS_EVERY` seconds before the stop,
+written by the child to a progress file during its first run), so that a
+cycle too long for the limit still gives its time per event so far.  Benchmarks are not tests: the test suite
 runs this module once at a tiny size (tests/test_benchmarks.py) to check its
 output, never its speed.
 """
@@ -85,6 +89,7 @@ import resource
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -106,6 +111,7 @@ MODES = ("woodbury", "refactor", "naive")
 AMPLITUDE = 0.2
 CYCLES = 1.25  # the first loading quarter, then one timed cycle
 IMPORT_REPEAT = 5  # fresh processes of ``import pwl``; the fastest is reported
+PROGRESS_EVERY = 1.0  # seconds between two writes of a run's progress file (--timeout's partial window)
 
 
 def cached_packing(n: int, cache: Path):
@@ -119,7 +125,7 @@ def cached_packing(n: int, cache: Path):
     return packing
 
 
-def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
+def time_cycle(packing, mode: str, progress_path: Path | None = None) -> tuple[float, int, dict]:
     """Seconds and events of one cycle after the first quarter, one run.
 
     The clock starts at the last event before the first extremum, so the
@@ -130,12 +136,15 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
     (a failed run's window is not a whole cycle), and the median and 90th
     percentile of the window's event times (from one progress call to the
     next: the step, the piece, the consistency step and its relaxations,
-    the logging).
+    the logging).  With ``progress_path``, the window's seconds and events so
+    far are written there (one JSON object, replaced) at the window's events,
+    at most once per :data:`PROGRESS_EVERY` seconds.
     """
     proto = sine(AMPLITUDE * packing.pressure, CYCLES)
     mark = {"t": time.perf_counter(), "cpu": time.process_time(), "events": 0, "relax": 0.0, "jumps": 0}
     spent = {"relax": 0.0, "jumps": 0}
-    last, each = [mark["t"], 0], []  # the last progress call and its event count; the window's event times
+    # the last progress call and its event count; the window's event times; the last progress write
+    last, each, written = [mark["t"], 0], [], [mark["t"]]
     real_relax = solver_mod.relax
 
     def timed_relax(*args):
@@ -153,6 +162,10 @@ def time_cycle(packing, mode: str) -> tuple[float, int, dict]:
                         relax=spent["relax"], jumps=spent["jumps"])
         elif state.n_events > last[1]:  # (not the call at the protocol's end, which is no event)
             each.append(now - last[0])
+            if progress_path is not None and now - written[0] >= PROGRESS_EVERY:
+                written[0] = now
+                progress_path.write_text(json.dumps({"partial_seconds": now - mark["t"],
+                                                     "partial_events": state.n_events - mark["events"]}))
         last[:] = [now, state.n_events]
 
     solver_mod.relax = timed_relax
@@ -187,10 +200,10 @@ def solve_floor(packing, repeat: int) -> tuple[float, str]:
     return best, lu.kind
 
 
-def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
-    """The row of one (size, mode), measured in this process."""
+def measure_one(n: int, mode: str, repeat: int, cache: Path, progress_path: Path | None = None) -> dict:
+    """The row of one (size, mode), measured in this process (the first run's progress to ``progress_path``)."""
     packing = cached_packing(n, cache)
-    runs = [time_cycle(packing, mode) for _ in range(repeat)]
+    runs = [time_cycle(packing, mode, progress_path if k == 0 else None) for k in range(repeat)]
     best = min(runs, key=lambda r: r[0])
     facts = {**best[2], "cpu_seconds": min(r[2]["cpu_seconds"] for r in runs)}
     floor, kind = solve_floor(packing, repeat)
@@ -200,15 +213,20 @@ def measure_one(n: int, mode: str, repeat: int, cache: Path) -> dict:
 
 
 def _subprocess_row(n: int, mode: str, repeat: int, cache: Path, timeout: float) -> dict:
-    cmd = [sys.executable, "-m", "benchmarks", "--one", str(n), mode,
-           "--repeat", str(repeat), "--cache", str(cache.resolve())]
-    try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=True,
-                             cwd=Path(__file__).resolve().parents[1])
-    except subprocess.TimeoutExpired:
-        return {"n_disks": n, "mode": mode, "timeout": timeout}
-    except subprocess.CalledProcessError as exc:
-        raise SystemExit(f"benchmark N={n} {mode} failed:\n{exc.stderr}") from None
+    with tempfile.TemporaryDirectory() as tmp:
+        progress = Path(tmp) / "progress.json"
+        cmd = [sys.executable, "-m", "benchmarks", "--one", str(n), mode, "--repeat", str(repeat),
+               "--cache", str(cache.resolve()), "--progress", str(progress)]
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=True,
+                                 cwd=Path(__file__).resolve().parents[1])
+        except subprocess.TimeoutExpired:
+            row = {"n_disks": n, "mode": mode, "timeout": timeout}
+            if progress.exists():
+                row.update(json.loads(progress.read_text()))
+            return row
+        except subprocess.CalledProcessError as exc:
+            raise SystemExit(f"benchmark N={n} {mode} failed:\n{exc.stderr}") from None
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -221,6 +239,8 @@ def combine(rows: list[dict]) -> dict:
         out[f"{mode}_seconds"] = r.get("seconds", None)
         out[f"{mode}_cpu_seconds"] = r.get("cpu_seconds", None)
         out[f"{mode}_timeout"] = r.get("timeout", None)
+        out[f"{mode}_partial_seconds"] = r.get("partial_seconds", None)
+        out[f"{mode}_partial_events"] = r.get("partial_events", None)
         out[f"{mode}_peak_rss_mib"] = r.get("peak_rss_mib", None)
         out[f"{mode}_events"] = r.get("events", None)
         out[f"{mode}_failure"] = r.get("failure", None)
@@ -284,7 +304,11 @@ def table(rows: list[dict]) -> str:
                          f"status LCP, or round-off, took another path): naive/pwl compares times per event")
         for mode in MODES:
             if r.get(f"{mode}_timeout"):
-                lines.append(f"{'':>6} {mode} stopped after its {r[f'{mode}_timeout']:.0f} s time limit")
+                done = ""
+                if r.get(f"{mode}_partial_events"):
+                    ps, pe = r[f"{mode}_partial_seconds"], r[f"{mode}_partial_events"]
+                    done = f": {pe} events of its window in {ps:.1f} s ({1e3 * ps / pe:.2f} ms/event)"
+                lines.append(f"{'':>6} {mode} stopped after its {r[f'{mode}_timeout']:.0f} s time limit{done}")
     return "\n".join(lines)
 
 
@@ -307,9 +331,10 @@ def main(argv=None) -> int:
                     help="directory of prepared packings (created; reused across calls)")
     ap.add_argument("-o", "--output", default=None, help="write the rows as JSON here")
     ap.add_argument("--one", nargs=2, metavar=("N", "MODE"), help=argparse.SUPPRESS)
+    ap.add_argument("--progress", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(measure_one(int(args.one[0]), args.one[1], args.repeat, args.cache)))
+        print(json.dumps(measure_one(int(args.one[0]), args.one[1], args.repeat, args.cache, args.progress)))
         return 0
     # a SIGTERM (a killed job) ends the wait on a subprocess with an exception,
     # so that subprocess.run kills the measuring child instead of leaving it running

@@ -81,6 +81,17 @@ def test_a_run_over_its_time_limit_is_recorded_not_awaited(tmp_path, capsys):
     assert "stopped after its 0 s time limit" in capsys.readouterr().out
 
 
+def test_a_stopped_run_reports_its_window_so_far(packing50, tmp_path, monkeypatch):
+    """The progress file of a run (--timeout's partial window) holds the
+    window's events and seconds so far: at the end of a whole run, its
+    window's events, in at most the run's time."""
+    monkeypatch.setattr(bench, "PROGRESS_EVERY", 0.0)  # (a write at every event of the window)
+    progress = tmp_path / "progress.json"
+    seconds, events, _ = bench.time_cycle(packing50, "woodbury", progress)
+    so_far = json.loads(progress.read_text())
+    assert so_far["partial_events"] == events and 0 < so_far["partial_seconds"] <= seconds
+
+
 def test_relaxations_in_the_window_are_counted_and_timed(packing50, monkeypatch):
     """One instability forced on the way down (tests/_forcing.py) falls in the
     cycle window; the window's relaxations are those of a plain run with the
