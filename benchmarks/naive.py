@@ -96,7 +96,10 @@ def lemke(q: np.ndarray, M: np.ndarray, max_pivots: int | None = None) -> tuple[
             return None, pivots  # a ray
         ratio = np.full(k, np.inf)
         ratio[positive] = T[positive, -1] / col[positive]
-        best = np.flatnonzero(ratio <= ratio.min() * (1 + 1e-12) + 1e-300)
+        rmin = float(ratio.min())  # (below zero by round-off where a basic value is -0 to a few ulps)
+        best = np.flatnonzero(ratio <= rmin + 1e-12 * abs(rmin) + 1e-300)
+        if not best.size:
+            return None, pivots  # (a NaN in the tableau)
         z0_row = best[basic[best] == 2 * k]  # a tie with z0 ends the method
         row = int(z0_row[0] if z0_row.size else best[0])
     return None, pivots
