@@ -412,6 +412,35 @@ def test_each_further_relaxation_of_an_instability_pushes_ten_times_further(pack
     assert solver_mod._jump_step(ctx, near, 0) == DEFAULT.jump_step * p0
 
 
+def test_a_relaxation_that_finds_no_equilibrium_is_pushed_further_before_the_run_ends(packing50, monkeypatch):
+    """The active set can miss the jump from a push of ``jump_step * P0`` (400 disks, seed 8, A = 0.5 P0
+    at -0.407 P0 finds it only from 1e-5 P0); a relaxation with no equilibrium is then tried again from a
+    push JUMP_GROWTH times further, and only the one that finds an equilibrium is logged.  Here the
+    relaxations are refused (a stub) below 1000 ``jump_step * P0``, real from there on."""
+    import pwl.path.solver as solver_mod
+
+    model, ctx, s = _rebalance_context(packing50)
+    real_relax, pushes = solver_mod.relax, []
+    p0 = model.pressure
+
+    def missing(*args):
+        pushes.append(args[-1])
+        return real_relax(*args) if args[-1] >= 999 * DEFAULT.jump_step * p0 else None
+
+    monkeypatch.setattr(solver_mod, "relax", missing)
+    pre = ctx.rates(s)
+    first = solver_mod.resolve(model, ctx.rs, solver_mod.forces(model, s.u, s.dt, s.status, pre), s.status,
+                               s.sgn, (), 1.0, DEFAULT)
+    s1, res, rows = solver_mod._jump(ctx, s, pre, replace(first, solved=False), 1.0)
+    assert pushes == pytest.approx([DEFAULT.jump_step * p0 * 10 ** k for k in range(4)], rel=1e-12)
+    assert res.solved and s1.dsig == pytest.approx(s.dsig + pushes[-1], rel=1e-12)
+    assert [r["kind"] for r in rows].count("instability") == 1
+    # no equilibrium up to the largest push: the run ends there
+    monkeypatch.setattr(solver_mod, "relax", lambda *a: None)
+    with pytest.raises(solver_mod._NoEquilibrium, match=r"up to 1\.0e-05 P0"):
+        solver_mod._jump(ctx, s, pre, replace(first, solved=False), 1.0)
+
+
 def test_a_long_event_notes_each_relaxation(packing50, monkeypatch):
     """``note`` hears of every relaxation of an instability (the progress line
     of a minutes-long event), naming the event and its load; ``progress``

@@ -556,12 +556,14 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
             ctx.note(f"event {s.n_events}: no consistent status set at dsig/P0 = {s.dsig / m.pressure:+.4f}, "
                      f"relaxation {k + 1} (at most {MAX_JUMPS})")
         ctx.costs["relaxations"] += 1
-        jump = ctx.timed("relaxation_seconds", relax, m, s.u, s.dt, s.status, s.sgn, s.dsig, direction,
-                         _jump_step(ctx, s, k))
+        step = _jump_step(ctx, s, k)
+        jump = ctx.timed("relaxation_seconds", relax, m, s.u, s.dt, s.status, s.sgn, s.dsig, direction, step)
+        if jump is None and step < _jump_step(ctx, s, k + 1):
+            continue  # the active set misses the jump from so close to the unstable state: push further
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
-                                 f"({res.reason}) and no equilibrium was found at a slightly "
-                                 "larger load", undecided=res.undecided, certified=bool(res.certificate))
+                                 f"({res.reason}) and no equilibrium was found at loads up to "
+                                 f"{step / m.pressure:.1e} P0 further", undecided=res.undecided, certified=bool(res.certificate))
         problem = _inadmissible(ctx, s, jump)
         if problem:
             raise SolverError(f"event {s.n_events}: the relaxation at dsig={s.dsig!r} reached a state that "
