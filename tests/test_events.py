@@ -3,7 +3,7 @@ checked against the forces recomputed at its load."""
 import numpy as np
 import pytest
 
-from pwl.path.events import KINDS, _roots, candidate_steps, forces, next_event
+from pwl.path.events import KINDS, Forces, _roots, candidate_steps, forces, next_event
 from pwl.path.rates import RateSolver
 from pwl.system.contacts import OPEN, STICK
 from pwl.system.model import build_model
@@ -112,3 +112,31 @@ def test_the_first_event_zeroes_its_trigger_and_nothing_has_crossed(n, seed, dir
     # and the trigger was positive before: the event is a crossing, not a start
     before = _functions(model, f0, status)
     assert all(before[kind][a] > CRIT * scale[kind] for a, kind in ev.triggers)
+
+
+def _at_cone(f, a, model, rate_minus):
+    """``f`` with contact ``a`` on its cone (Fs- = 0) and the margin rate d Fs- = ``rate_minus``."""
+    ft, dft = f.ft.copy(), f.dft.copy()
+    ft[a] = model.mu[a] * f.fn[a]
+    dft[a] = model.mu[a] * f.dfn[a] - rate_minus
+    return Forces(dn=f.dn, fn=f.fn, ft=ft, dfn=f.dfn, dft=dft)
+
+
+def test_a_contact_kept_sticking_on_its_cone_is_not_triggered_again_at_once():
+    # The status problem accepts a margin rate w >= -rate * max(1, max|q|) with
+    # q the margin rates over Kt of the critical contacts (pwl.linalg.lcp); a
+    # contact it kept sticking at zero margin with a rate inside that band must
+    # not give a root at step 0, and one outside it must.
+    model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
+    cand = np.flatnonzero((status == STICK) & model.frictional & (f0.fn > 0))
+    a = int(cand[np.argmax(np.abs(f0.dfn[cand]))])  # the fastest normal force: the widest band
+    # the only contact at zero margin, and none slides: q is contact a's, whose
+    # larger rate is d Fs+ = 2 mu dFn - d Fs- (the band's width is far below it)
+    q_max = abs(2.0 * model.mu[a] * f0.dfn[a]) / model.kt[a]
+    band = DEFAULT.rate * model.kt[a] * max(1.0, q_max)
+    fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
+    assert band > 2 * fscale  # a rate between them: the piece's own rate scale takes it as a root
+    inside = candidate_steps(model, _at_cone(f0, a, model, -0.5 * (band + fscale)), status, rates, DEFAULT)
+    assert inside["slip_minus"][a] == np.inf
+    outside = candidate_steps(model, _at_cone(f0, a, model, -2.0 * band), status, rates, DEFAULT)
+    assert outside["slip_minus"][a] == 0.0

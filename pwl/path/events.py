@@ -17,7 +17,14 @@ zero (``inf`` where it never does):
 
 A root counts only when the function is decreasing faster than
 ``Tolerances.rate`` times its scale: a contact made consistent at the last
-event (rate zero up to round-off) cannot re-trigger at once.
+event (rate zero up to round-off) cannot re-trigger at once.  For a friction
+root at the state itself (a sticking contact whose margin is within
+``Tolerances.critical`` of zero) that scale is the one the status problem
+judges the same rate by: its friction LCP accepts a margin rate ``w >= -rate
+max(1, max|q|)``, with ``q`` the margin rates over ``Kt`` of the critical
+contacts (:mod:`pwl.linalg.lcp`), and the scale here is that maximum over every
+sliding or zero-margin contact, never smaller, so a contact the status problem
+kept sticking is not triggered again at the same load.
 :func:`next_event` picks the smallest step, the protocol's turning point
 included, and every candidate within ``Tolerances.event_tie * P0`` of it
 (ties are one event).
@@ -29,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pwl.path.rates import Rates
-from pwl.system.contacts import OPEN, STICK
+from pwl.system.contacts import OPEN, SLIP, STICK
 from pwl.system.model import Model
 from pwl.tolerances import SCALE_FLOOR, Tolerances
 
@@ -82,11 +89,32 @@ def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
     d_plus, d_minus = model.mu * f.dfn + f.dft, model.mu * f.dfn - f.dft
     fscale = tol.rate * max(np.abs(f.dfn[closed]).mean() if closed.any() else 0.0, SCALE_FLOOR)
     gscale = tol.rate * max(np.abs(rates.vn).mean(), SCALE_FLOOR)
+    ffloor = _friction_floor(model, status, np.minimum(fs_plus, fs_minus), d_plus, d_minus, fscale, tol)
     # the four kinds as the rows of one array, in one pass
     # (np.array of a list: np.stack's Python-level checks cost more than the copy)
     steps = _roots(np.array([fs_plus, fs_minus, f.fn, f.dn]), np.array([d_plus, d_minus, f.dfn, rates.vn]),
-                   np.array([[fscale], [fscale], [fscale], [gscale]]), np.array([stick, stick, closed, ~closed]))
+                   np.array([ffloor, ffloor, np.full_like(ffloor, fscale), np.full_like(ffloor, gscale)]),
+                   np.array([stick, stick, closed, ~closed]))
     return dict(zip(KINDS, steps))
+
+
+def _friction_floor(model: Model, status: np.ndarray, margin: np.ndarray, d_plus: np.ndarray,
+                    d_minus: np.ndarray, fscale: float, tol: Tolerances) -> np.ndarray:
+    """Per contact, the rate below which a friction margin's decrease is a root, shape (M,).
+
+    ``fscale`` for a margin away from zero; for one within ``Tolerances.critical``
+    of zero, the status problem's acceptance (module docstring) in force units:
+    ``rate * Kt * max(1, max |d margin| / Kt)`` over the sliding and zero-margin contacts.
+    """
+    fr = (status != OPEN) & model.frictional
+    at_zero = fr & (margin <= tol.critical * model.force_scale)
+    floor = np.full(margin.shape, fscale)
+    if not at_zero.any():
+        return floor
+    judged = at_zero | (fr & (status == SLIP))
+    q_max = float((np.maximum(np.abs(d_plus[judged]), np.abs(d_minus[judged])) / model.kt[judged]).max())
+    floor[at_zero] = np.maximum(fscale, tol.rate * model.kt[at_zero] * max(1.0, q_max))
+    return floor
 
 
 @dataclass(frozen=True)
