@@ -114,29 +114,60 @@ def test_the_first_event_zeroes_its_trigger_and_nothing_has_crossed(n, seed, dir
     assert all(before[kind][a] > CRIT * scale[kind] for a, kind in ev.triggers)
 
 
-def _at_cone(f, a, model, rate_minus):
-    """``f`` with contact ``a`` on its cone (Fs- = 0) and the margin rate d Fs- = ``rate_minus``."""
-    ft, dft = f.ft.copy(), f.dft.copy()
-    ft[a] = model.mu[a] * f.fn[a]
-    dft[a] = model.mu[a] * f.dfn[a] - rate_minus
-    return Forces(dn=f.dn, fn=f.fn, ft=ft, dfn=f.dfn, dft=dft)
+def _at_zero(f, a, model, fn=None, rate_minus=None, dfn=None):
+    """``f`` with contact ``a`` on its cone (Fs- = 0, d Fs- = ``rate_minus``) or at zero normal
+    force (Fn = Ft = 0, dFn = ``dfn``)."""
+    fn_, ft, dfn_, dft = f.fn.copy(), f.ft.copy(), f.dfn.copy(), f.dft.copy()
+    if rate_minus is not None:
+        ft[a] = model.mu[a] * f.fn[a]
+        dft[a] = model.mu[a] * f.dfn[a] - rate_minus
+    if dfn is not None:
+        fn_[a], ft[a], dfn_[a] = 0.0, 0.0, dfn
+    return Forces(dn=f.dn, fn=fn_, ft=ft, dfn=dfn_, dft=dft)
+
+
+def _band(model, f, a):
+    """The status problem's acceptance in force units for contact ``a`` alone at zero (the
+    module doc of pwl.path.events): ``rate * (Kt, Kn) * max(1, q_max)``, q_max over its rows."""
+    q_max = max(1.0, abs(2.0 * model.mu[a] * f.dfn[a]) / model.kt[a], abs(f.dfn[a]) / model.kn[a])
+    return DEFAULT.rate * model.kt[a] * q_max, DEFAULT.rate * model.kn[a] * q_max
+
+
+def _fastest_sticking(model, status, f0):
+    cand = np.flatnonzero((status == STICK) & model.frictional & (f0.fn > 0))
+    return int(cand[np.argmax(np.abs(f0.dfn[cand]))])  # the fastest normal force: the widest band
 
 
 def test_a_contact_kept_sticking_on_its_cone_is_not_triggered_again_at_once():
     # The status problem accepts a margin rate w >= -rate * max(1, max|q|) with
-    # q the margin rates over Kt of the critical contacts (pwl.linalg.lcp); a
-    # contact it kept sticking at zero margin with a rate inside that band must
-    # not give a root at step 0, and one outside it must.
+    # q the margin rates over Kt (and Kn) of the critical contacts (pwl.linalg.lcp);
+    # a contact it kept sticking at zero margin with a rate inside that band must
+    # not give a root at step 0, and one outside it must.  Contact a is the only
+    # one at zero margin and none slides: q is a's, whose larger friction rate is
+    # d Fs+ = 2 mu dFn - d Fs- (the band's width is far below it).
     model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
-    cand = np.flatnonzero((status == STICK) & model.frictional & (f0.fn > 0))
-    a = int(cand[np.argmax(np.abs(f0.dfn[cand]))])  # the fastest normal force: the widest band
-    # the only contact at zero margin, and none slides: q is contact a's, whose
-    # larger rate is d Fs+ = 2 mu dFn - d Fs- (the band's width is far below it)
-    q_max = abs(2.0 * model.mu[a] * f0.dfn[a]) / model.kt[a]
-    band = DEFAULT.rate * model.kt[a] * max(1.0, q_max)
+    a = _fastest_sticking(model, status, f0)
+    band, _ = _band(model, f0, a)
     fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
     assert band > 2 * fscale  # a rate between them: the piece's own rate scale takes it as a root
-    inside = candidate_steps(model, _at_cone(f0, a, model, -0.5 * (band + fscale)), status, rates, DEFAULT)
+    inside = candidate_steps(model, _at_zero(f0, a, model, rate_minus=-0.5 * (band + fscale)), status, rates, DEFAULT)
     assert inside["slip_minus"][a] == np.inf
-    outside = candidate_steps(model, _at_cone(f0, a, model, -2.0 * band), status, rates, DEFAULT)
+    outside = candidate_steps(model, _at_zero(f0, a, model, rate_minus=-2.0 * band), status, rates, DEFAULT)
     assert outside["slip_minus"][a] == 0.0
+
+
+def test_a_contact_kept_closed_at_zero_force_is_not_opened_again_at_once():
+    # The same for the normal force of a closed contact a at Fn = 0 (an apex
+    # contact the status problem kept closed), the band set by a second
+    # critical contact b on its cone with fast rates (margin rate zero).
+    model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
+    b = _fastest_sticking(model, status, f0)
+    _, band = _band(model, f0, b)
+    a = int(np.flatnonzero((status == STICK) & model.frictional & (np.arange(status.size) != b))[0])
+    band *= model.kn[a] / model.kn[b]
+    fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
+    assert band > 2 * fscale
+    on_cone = _at_zero(f0, b, model, rate_minus=0.0)
+    for dfn, root in ((-0.5 * (band + fscale), np.inf), (-2.0 * band, 0.0)):
+        f = _at_zero(on_cone, a, model, dfn=dfn)
+        assert candidate_steps(model, f, status, rates, DEFAULT)["open"][a] == root, dfn

@@ -17,14 +17,16 @@ zero (``inf`` where it never does):
 
 A root counts only when the function is decreasing faster than
 ``Tolerances.rate`` times its scale: a contact made consistent at the last
-event (rate zero up to round-off) cannot re-trigger at once.  For a friction
-root at the state itself (a sticking contact whose margin is within
-``Tolerances.critical`` of zero) that scale is the one the status problem
-judges the same rate by: its friction LCP accepts a margin rate ``w >= -rate
-max(1, max|q|)``, with ``q`` the margin rates over ``Kt`` of the critical
-contacts (:mod:`pwl.linalg.lcp`), and the scale here is that maximum over every
-sliding or zero-margin contact, never smaller, so a contact the status problem
-kept sticking is not triggered again at the same load.
+event (rate zero up to round-off) cannot re-trigger at once.  For a root at
+the state itself (a sticking contact whose friction margin, or a closed
+contact whose normal force, is within ``Tolerances.critical`` of zero: a
+contact the event's status problem decided) that scale is the one the status
+problem judges the same rate by: its LCPs accept a margin rate ``w >= -rate
+max(1, max|q|)``, with ``q`` the margin rates of the critical contacts in
+displacement units (``dFs / Kt``, ``dFn / Kn``; :mod:`pwl.linalg.lcp`,
+:mod:`pwl.path.mixed`), and the scale here is that maximum over every sliding,
+zero-margin or zero-force contact, never smaller, so a contact the status
+problem kept sticking or closed is not triggered again at the same load.
 :func:`next_event` picks the smallest step, the protocol's turning point
 included, and every candidate within ``Tolerances.event_tie * P0`` of it
 (ties are one event).
@@ -89,32 +91,40 @@ def candidate_steps(model: Model, f: Forces, status: np.ndarray, rates: Rates,
     d_plus, d_minus = model.mu * f.dfn + f.dft, model.mu * f.dfn - f.dft
     fscale = tol.rate * max(np.abs(f.dfn[closed]).mean() if closed.any() else 0.0, SCALE_FLOOR)
     gscale = tol.rate * max(np.abs(rates.vn).mean(), SCALE_FLOOR)
-    ffloor = _friction_floor(model, status, np.minimum(fs_plus, fs_minus), d_plus, d_minus, fscale, tol)
+    ffloor, nfloor = _critical_floors(model, f, status, np.minimum(fs_plus, fs_minus), d_plus, d_minus, fscale, tol)
     # the four kinds as the rows of one array, in one pass
     # (np.array of a list: np.stack's Python-level checks cost more than the copy)
     steps = _roots(np.array([fs_plus, fs_minus, f.fn, f.dn]), np.array([d_plus, d_minus, f.dfn, rates.vn]),
-                   np.array([ffloor, ffloor, np.full_like(ffloor, fscale), np.full_like(ffloor, gscale)]),
+                   np.array([ffloor, ffloor, nfloor, np.full_like(ffloor, gscale)]),
                    np.array([stick, stick, closed, ~closed]))
     return dict(zip(KINDS, steps))
 
 
-def _friction_floor(model: Model, status: np.ndarray, margin: np.ndarray, d_plus: np.ndarray,
-                    d_minus: np.ndarray, fscale: float, tol: Tolerances) -> np.ndarray:
-    """Per contact, the rate below which a friction margin's decrease is a root, shape (M,).
+def _critical_floors(model: Model, f: Forces, status: np.ndarray, margin: np.ndarray, d_plus: np.ndarray,
+                     d_minus: np.ndarray, fscale: float, tol: Tolerances) -> tuple[np.ndarray, np.ndarray]:
+    """Per contact, the rates below which a friction margin's and a normal force's decrease are a
+    root, shape (M,) each.
 
-    ``fscale`` for a margin away from zero; for one within ``Tolerances.critical``
-    of zero, the status problem's acceptance (module docstring) in force units:
-    ``rate * Kt * max(1, max |d margin| / Kt)`` over the sliding and zero-margin contacts.
+    ``fscale`` away from zero; for a friction margin or a normal force within
+    ``Tolerances.critical`` of zero, the status problem's acceptance (module docstring) in force
+    units: ``rate * K * max(1, q_max)``, ``K`` the contact's ``Kt`` or ``Kn``, ``q_max`` the largest
+    ``|d margin| / Kt`` and ``|dFn| / Kn`` over the sliding, zero-margin and zero-force contacts.
     """
-    fr = (status != OPEN) & model.frictional
-    at_zero = fr & (margin <= tol.critical * model.force_scale)
-    floor = np.full(margin.shape, fscale)
-    if not at_zero.any():
-        return floor
-    judged = at_zero | (fr & (status == SLIP))
-    q_max = float((np.maximum(np.abs(d_plus[judged]), np.abs(d_minus[judged])) / model.kt[judged]).max())
-    floor[at_zero] = np.maximum(fscale, tol.rate * model.kt[at_zero] * max(1.0, q_max))
-    return floor
+    closed = status != OPEN
+    fr = closed & model.frictional
+    crit = tol.critical * model.force_scale
+    zero_fs = fr & (margin <= crit)
+    zero_fn = closed & (f.fn <= crit)
+    ffloor, nfloor = np.full(margin.shape, fscale), np.full(margin.shape, fscale)
+    if not (zero_fs.any() or zero_fn.any()):
+        return ffloor, nfloor
+    judged = zero_fs | zero_fn | (fr & (status == SLIP))
+    jf, jn = judged & model.frictional, judged
+    q_max = max(float((np.maximum(np.abs(d_plus[jf]), np.abs(d_minus[jf])) / model.kt[jf]).max(initial=0.0)),
+                float((np.abs(f.dfn[jn]) / model.kn[jn]).max(initial=0.0)), 1.0)
+    ffloor[zero_fs] = np.maximum(fscale, tol.rate * model.kt[zero_fs] * q_max)
+    nfloor[zero_fn] = np.maximum(fscale, tol.rate * model.kn[zero_fn] * q_max)
+    return ffloor, nfloor
 
 
 @dataclass(frozen=True)
