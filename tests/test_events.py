@@ -126,11 +126,19 @@ def _at_zero(f, a, model, fn=None, rate_minus=None, dfn=None):
     return Forces(dn=f.dn, fn=fn_, ft=ft, dfn=dfn_, dft=dft)
 
 
-def _band(model, f, a):
-    """The status problem's acceptance in force units for contact ``a`` alone at zero (the
-    module doc of pwl.path.events): ``rate * (Kt, Kn) * max(1, q_max)``, q_max over its rows."""
-    q_max = max(1.0, abs(2.0 * model.mu[a] * f.dfn[a]) / model.kt[a], abs(f.dfn[a]) / model.kn[a])
-    return DEFAULT.rate * model.kt[a] * q_max, DEFAULT.rate * model.kn[a] * q_max
+def _band(model, f, status, a):
+    """The status problem's acceptance in force units for contact ``a`` at zero (the module doc
+    of pwl.path.events): ``rate * (Kt, Kn) * max(1, q_max)``, q_max the largest friction-margin
+    rate over Kt and normal force rate over Kn of the closed contacts, computed here from the
+    forces by their definitions (Fs+- = mu Fn +- Ft)."""
+    closed = status != OPEN
+    fr = closed & model.frictional
+    q = [1.0]
+    for c in np.flatnonzero(closed):
+        q.append(abs(f.dfn[c]) / model.kn[c])
+        if fr[c]:
+            q += [abs(model.mu[c] * f.dfn[c] + f.dft[c]) / model.kt[c], abs(model.mu[c] * f.dfn[c] - f.dft[c]) / model.kt[c]]
+    return DEFAULT.rate * model.kt[a] * max(q), DEFAULT.rate * model.kn[a] * max(q)
 
 
 def _fastest_sticking(model, status, f0):
@@ -142,12 +150,10 @@ def test_a_contact_kept_sticking_on_its_cone_is_not_triggered_again_at_once():
     # The status problem accepts a margin rate w >= -rate * max(1, max|q|) with
     # q the margin rates over Kt (and Kn) of the critical contacts (pwl.linalg.lcp);
     # a contact it kept sticking at zero margin with a rate inside that band must
-    # not give a root at step 0, and one outside it must.  Contact a is the only
-    # one at zero margin and none slides: q is a's, whose larger friction rate is
-    # d Fs+ = 2 mu dFn - d Fs- (the band's width is far below it).
+    # not give a root at step 0, and one outside it must.
     model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
     a = _fastest_sticking(model, status, f0)
-    band, _ = _band(model, f0, a)
+    band, _ = _band(model, _at_zero(f0, a, model, rate_minus=0.0), status, a)
     fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
     assert band > 2 * fscale  # a rate between them: the piece's own rate scale takes it as a root
     inside = candidate_steps(model, _at_zero(f0, a, model, rate_minus=-0.5 * (band + fscale)), status, rates, DEFAULT)
@@ -158,16 +164,12 @@ def test_a_contact_kept_sticking_on_its_cone_is_not_triggered_again_at_once():
 
 def test_a_contact_kept_closed_at_zero_force_is_not_opened_again_at_once():
     # The same for the normal force of a closed contact a at Fn = 0 (an apex
-    # contact the status problem kept closed), the band set by a second
-    # critical contact b on its cone with fast rates (margin rate zero).
+    # contact the status problem kept closed).
     model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
-    b = _fastest_sticking(model, status, f0)
-    _, band = _band(model, f0, b)
-    a = int(np.flatnonzero((status == STICK) & model.frictional & (np.arange(status.size) != b))[0])
-    band *= model.kn[a] / model.kn[b]
+    a = _fastest_sticking(model, status, f0)
+    _, band = _band(model, _at_zero(f0, a, model, dfn=0.0), status, a)
     fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
     assert band > 2 * fscale
-    on_cone = _at_zero(f0, b, model, rate_minus=0.0)
     for dfn, root in ((-0.5 * (band + fscale), np.inf), (-2.0 * band, 0.0)):
-        f = _at_zero(on_cone, a, model, dfn=dfn)
+        f = _at_zero(f0, a, model, dfn=dfn)
         assert candidate_steps(model, f, status, rates, DEFAULT)["open"][a] == root, dfn

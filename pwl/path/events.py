@@ -20,13 +20,15 @@ A root counts only when the function is decreasing faster than
 event (rate zero up to round-off) cannot re-trigger at once.  For a root at
 the state itself (a sticking contact whose friction margin, or a closed
 contact whose normal force, is within ``Tolerances.critical`` of zero: a
-contact the event's status problem decided) that scale is the one the status
-problem judges the same rate by: its LCPs accept a margin rate ``w >= -rate
-max(1, max|q|)``, with ``q`` the margin rates of the critical contacts in
+contact the event's status problem decided) the scale is the one the status
+problem judges a rate by, never smaller: its LCPs accept a margin rate ``w >=
+-rate max(1, max|q|)``, ``q`` the margin rates of the critical contacts in
 displacement units (``dFs / Kt``, ``dFn / Kn``; :mod:`pwl.linalg.lcp`,
-:mod:`pwl.path.mixed`), and the scale here is that maximum over every sliding,
-zero-margin or zero-force contact, never smaller, so a contact the status
-problem kept sticking or closed is not triggered again at the same load.
+:mod:`pwl.path.mixed`) with every critical contact sticking, which the
+piece's rates after the decision do not give.  The scale here takes for
+``max|q|`` the largest such rate over every closed contact of the piece, so
+a contact the status problem kept sticking or closed is not triggered again
+at the same load by a rate that is round-off of the piece's fastest one.
 :func:`next_event` picks the smallest step, the protocol's turning point
 included, and every candidate within ``Tolerances.event_tie * P0`` of it
 (ties are one event).
@@ -108,7 +110,7 @@ def _critical_floors(model: Model, f: Forces, status: np.ndarray, margin: np.nda
     ``fscale`` away from zero; for a friction margin or a normal force within
     ``Tolerances.critical`` of zero, the status problem's acceptance (module docstring) in force
     units: ``rate * K * max(1, q_max)``, ``K`` the contact's ``Kt`` or ``Kn``, ``q_max`` the largest
-    ``|d margin| / Kt`` and ``|dFn| / Kn`` over the sliding, zero-margin and zero-force contacts.
+    ``|d margin| / Kt`` and ``|dFn| / Kn`` over the closed contacts.
     """
     closed = status != OPEN
     fr = closed & model.frictional
@@ -118,10 +120,8 @@ def _critical_floors(model: Model, f: Forces, status: np.ndarray, margin: np.nda
     ffloor, nfloor = np.full(margin.shape, fscale), np.full(margin.shape, fscale)
     if not (zero_fs.any() or zero_fn.any()):
         return ffloor, nfloor
-    judged = zero_fs | zero_fn | (fr & (status == SLIP))
-    jf, jn = judged & model.frictional, judged
-    q_max = max(float((np.maximum(np.abs(d_plus[jf]), np.abs(d_minus[jf])) / model.kt[jf]).max(initial=0.0)),
-                float((np.abs(f.dfn[jn]) / model.kn[jn]).max(initial=0.0)), 1.0)
+    q_max = max(float((np.maximum(np.abs(d_plus[fr]), np.abs(d_minus[fr])) / model.kt[fr]).max(initial=0.0)),
+                float((np.abs(f.dfn[closed]) / model.kn[closed]).max(initial=0.0)), 1.0)
     ffloor[zero_fs] = np.maximum(fscale, tol.rate * model.kt[zero_fs] * q_max)
     nfloor[zero_fn] = np.maximum(fscale, tol.rate * model.kn[zero_fn] * q_max)
     return ffloor, nfloor
