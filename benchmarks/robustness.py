@@ -10,10 +10,10 @@ once (with one BLAS thread) into ``WORKDIR/packings/``; for each amplitude
 and thread count, ``pwl run PACKING --amplitude A --cycles C`` runs in a
 fresh process with ``OPENBLAS_NUM_THREADS`` set, into
 ``WORKDIR/runs/<seed>_<A>_t<threads>/``.  Each row records the exit code
-and its meaning (``pwl --help``), ``summary.json``'s ``failure_kind`` and
-``failure``, the events, the instabilities (and of them the unproved ones,
-whose ``method`` is ``none``: no certificate that the status problem has
-no solution) and the smallest energy one released relative to the initial
+and its meaning (``pwl --help``), the CLI's last ``pwl: ...`` message,
+``summary.json``'s ``failure_kind`` and ``failure``, the events, the
+instabilities (and of them the unproved ones, whose ``method`` is ``none``:
+no certificate that the status problem has no solution) and the smallest energy one released relative to the initial
 elastic energy, the tangent stiffness ``k_before / Kn`` of a ``failure``
 row, the event of the first branch point (``summary.json``'s
 ``first_branch_point``), the events per completed cycle, and the load ``t``
@@ -82,14 +82,19 @@ def _row(packing: Path, seed: int, amplitude: float, cycles: float, threads: int
         shutil.rmtree(out)
     env = {**os.environ, "OPENBLAS_NUM_THREADS": str(threads)}
     t0 = time.perf_counter()
+    message = ""
     try:
-        code = subprocess.run([sys.executable, "-m", "pwl", "run", str(packing), "--amplitude", str(amplitude),
+        proc = subprocess.run([sys.executable, "-m", "pwl", "run", str(packing), "--amplitude", str(amplitude),
                                "--cycles", str(cycles), "-o", str(out), "-q"], env=env, timeout=timeout,
-                              capture_output=True, text=True).returncode
+                              capture_output=True, text=True)
+        code = proc.returncode
+        # the CLI's one-line message of a run that did not complete (its warnings come before it)
+        message = next((ln for ln in reversed(proc.stderr.splitlines()) if ln.startswith("pwl:")), "")
     except subprocess.TimeoutExpired:
         code = 124
     row: dict = {"seed": seed, "amplitude": amplitude, "threads": threads, "exit": code,
-                 "outcome": EXITS.get(code, f"exit {code}"), "seconds": round(time.perf_counter() - t0, 2)}
+                 "outcome": EXITS.get(code, f"exit {code}"), "message": message,
+                 "seconds": round(time.perf_counter() - t0, 2)}
     if (out / "summary.json").exists():
         s = json.loads((out / "summary.json").read_text())
         branch = s.get("first_branch_point")

@@ -137,7 +137,7 @@ def _band(model, f, status, a):
     for c in np.flatnonzero(closed):
         q.append(abs(f.dfn[c]) / model.kn[c])
         if fr[c]:
-            q += [abs(model.mu[c] * f.dfn[c] + f.dft[c]) / model.kt[c], abs(model.mu[c] * f.dfn[c] - f.dft[c]) / model.kt[c]]
+            q += [abs(model.mu[c] * f.dfn[c] + s * f.dft[c]) / model.kt[c] for s in (1.0, -1.0)]
     return DEFAULT.rate * model.kt[a] * max(q), DEFAULT.rate * model.kn[a] * max(q)
 
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pwl.path.rates import Rates
-from pwl.system.contacts import OPEN, SLIP, STICK
+from pwl.system.contacts import OPEN, STICK
 from pwl.system.model import Model
 from pwl.tolerances import SCALE_FLOOR, Tolerances
 
