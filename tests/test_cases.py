@@ -160,21 +160,22 @@ def test_case3_all_sliding_disk_has_a_free_rotation(packing50):
 
 
 def test_case4_joint_normal_change_or_instability(seed25_7):
-    """A 25-disk packing (seed 7) has both outcomes of case (4) within two cycles.
-
-    (It was 100 disks, seed 3, until a disk on two frictional contacts whose
-    chord leaves a friction cone counted as a rattler: that packing's
-    instability went with it.  Seed 7 has two, at -0.089 and -0.131 P0 on
-    the second cycle, releasing 7.3e-3 and 3.6e-3 of the initial elastic
-    energy.)"""
+    """A 25-disk packing (seed 7) has both outcomes of case (4) within two cycles:
+    events whose consistent statuses change several apex contacts together, and
+    two instabilities, at -0.089 and -0.131 P0 on the second cycle, releasing
+    7.3e-3 and 3.6e-3 of the initial elastic energy."""
     result, _, resolutions, bad, _ = seed25_7
     assert bad == []
     joint = [r for r in resolutions if r.solved and r.flips >= 2]
     assert joint, "expected an event solved only by changing several apex contacts together"
     for r in joint:
-        # the natural guess and every single flip of the enumerated apex contacts
-        # (those not on a disk that stays a rattler) were tried first and failed
-        assert r.assignments > 1 + r.apex.size - r.n_local
+        if r.method.startswith("mixed-"):
+            # the mixed LCP decides every apex contact at once: its assignment is the one tried
+            assert r.assignments == 1
+        else:
+            # the natural guess and every single flip of the enumerated apex contacts
+            # (those not on a disk that stays a rattler) were tried first and failed
+            assert r.assignments > 1 + r.apex.size - r.n_local
     # ... and an event where no joint set exists either: a genuine instability
     assert any(not r.solved for r in resolutions)
     s = result.summary

@@ -1,4 +1,4 @@
-"""pwl.path.consistency's search over the normal assignments of the apex contacts.
+"""pwl.path.consistency's search over the normal assignments of the apex contacts (its stages after the mixed LCP).
 
 The statuses it finds are checked against a dense solve of Eq. 17 at every
 event in tests/test_solver.py and on the hand-built cases of
@@ -45,7 +45,7 @@ def _failing_search(packing, n_apex, monkeypatch):
     tries, decided = [], []
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
 
-    def lcp_fails(step, apex_closed, warm):
+    def lcp_fails(step, apex_closed, warm, from_warm=False):
         (decided if step.milp else tries).append(apex_closed.copy())
         return None, failed, "ray", None
 
@@ -107,7 +107,7 @@ def _cold_search(packing, monkeypatch, natural_solves_warm: bool):
     failed = LCPResult(np.zeros(1), np.zeros(1), np.zeros(1, bool), False, "none", 3, (0, 0, 0), "ray")
     solved = LCPResult(np.ones(1), np.zeros(1), np.ones(1, bool), True, "lemke", 2, (0, 0), "")
 
-    def lcp(step, apex_closed, warm):
+    def lcp(step, apex_closed, warm, from_warm=False):
         apex, local = step.apex, step.local
         coupled = apex_closed[~local]
         if step.milp:  # (the MILP stage, after every pivoting route: not counted here)

@@ -34,11 +34,13 @@ event is then an instability).  Apex contacts of disks that
 stay rattlers whatever the assignment (:func:`_local`) change no rate and no
 ``H_e``: they are not enumerated but set from the rates of each try.
 
-When the search finds no consistent set, the event's status problem is
-posed as one mixed LCP of the releases and slips of every critical contact
-(:mod:`pwl.path.mixed`, :func:`_decide_mixed`); its solution's assignment is
-checked as the search's are, and where it has none, the proof of that (an
-enumeration of its bases or a MILP) is the unsolved step's ``certificate``.
+Where an apex contact is coupled to the structure, the event's status
+problem is first posed as one mixed LCP of the releases and slips of every
+critical contact (:mod:`pwl.path.mixed`, :func:`_decide_mixed`); its
+solution's assignment is checked as the search's are (from its own sliding
+set), and the search above runs only where that gives no consistent set.
+Where the mixed LCP has no solution, the proof of that (an enumeration of
+its bases or a MILP) is the unsolved step's ``certificate``.
 When no consistent set is found, :class:`Resolution` has ``solved = False``:
 the quasi-static path does not continue (an instability, proved or not).
 
@@ -293,7 +295,7 @@ def _warm_start(warm: Warm | None, a: np.ndarray, s: np.ndarray) -> list[np.ndar
 
 
 def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndarray,
-         warm: Warm | None) -> tuple[Found | None, LCPResult, np.ndarray | None]:
+         warm: Warm | None, from_warm: bool = False) -> tuple[Found | None, LCPResult, np.ndarray | None]:
     """Solve the friction LCP for one normal assignment; None if inconsistent.
 
     ``fric``, ``branch``: the critical friction variables that stay in the
@@ -308,6 +310,11 @@ def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndar
     contact closed the friction LCP (k = 220) made the least-index pivoting
     cycle and Lemke end on a ray, though it has solutions; from the sliding
     set of the assignment with one apex contact open, one pivot reaches one.
+    With ``from_warm``, pivoting starts from that set rather than from the
+    current statuses: the assignment of a solved mixed LCP comes with the
+    sliding set that solves it (:func:`_decide_mixed`), and the friction LCP
+    of that assignment may have other solutions, found first from the
+    statuses, whose normal rates contradict it.
     """
     model, rs, status, sgn, apex, local, tol = (step.model, step.rs, step.status, step.sgn, step.apex,
                                                  step.local, step.tol)
@@ -315,6 +322,8 @@ def _try(step: _Step, fric: np.ndarray, branch: np.ndarray, apex_closed: np.ndar
     a, s = _variables(model, fric, branch, apex, apex_closed, rs.effective)
     q, M = rs.lcp_data(a, s, direction)
     start = (status[a] == SLIP) & (sgn[a] == s)
+    if from_warm and warm:
+        start = _warm_start(warm, a, s)[0]
     res = solve_lcp(q, M, start, tol=tol.rate, max_pivots=tol.max_pivots,
                     enumerate_max=tol.enumerate_max, restarts=_warm_start(warm, a, s),
                     milp=step.milp and a.size <= MILP_MAX_K)
@@ -385,7 +394,12 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
             triggers: Triggers, direction: float, tol: Tolerances) -> Resolution:
     """Make the statuses of all critical contacts consistent (see module doc).
 
-    The assignments come from :func:`_search`.  One whose friction LCP
+    Where an apex contact is coupled to the structure, the event's mixed LCP
+    (:func:`_decide_mixed`) is tried first: one problem for every critical
+    contact, whose solution's assignment is then checked.  Where it has no
+    accepted solution (undecided, rejected by the rattlers' rules, or not
+    built: a singular ``H_e`` with every apex contact closed), the search
+    over normal assignments follows.  The assignments come from :func:`_search`.  One whose friction LCP
     failed before any friction LCP of the event had a solution had no warm
     start (:func:`_try`, :func:`_warm_start`).  When no assignment is
     consistent, the first ``MAX_LCP_FAILURES`` of those are tried once more,
@@ -410,10 +424,12 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     closed_now = status[apex] != OPEN
     step = _Step(model, rs, status, sgn, fric, branch, apex, _natural(apex, closed_now, triggers),
                  _local(model, status, apex), np.union1d(fric, apex), direction, tol)
-    found, cold, first = _search_pass(step)
-    if found is None and first is not None:
-        found = _retry_cold(step, cold, first)
+    found = _decide_mixed(step) if (~step.local).any() else None
     if found is None:
+        found, cold, first = _search_pass(step)
+        if found is None and first is not None:
+            found = _retry_cold(step, cold, first)
+    if found is None and step.mixed is None:
         found = _decide_mixed(step)
     if found is None and step.undecided:
         found = _decide_undecided(step)
@@ -474,8 +490,8 @@ class _Step:
         """The tried assignments whose friction LCP is neither solved nor proved unsolvable."""
         return len({c.tobytes() for c in self.undecided}) - self.proved
 
-    def attempt(self, coupled: np.ndarray,
-                warm: Warm) -> tuple[Resolution | None, LCPResult | None, np.ndarray | None]:
+    def attempt(self, coupled: np.ndarray, warm: Warm,
+                from_warm: bool = False) -> tuple[Resolution | None, LCPResult | None, np.ndarray | None]:
         """Try one assignment of the coupled apex contacts (``warm``: :func:`_try`).
 
         Returns (Resolution or None, LCPResult or None, bad): bad marks the
@@ -485,7 +501,7 @@ class _Step:
         apex_closed = self.natural.copy()
         apex_closed[~self.local] = coupled
         self.rs.set_closed(self.apex, apex_closed)
-        found, res, why, bad = _try_assignment(self, apex_closed, warm)
+        found, res, why, bad = _try_assignment(self, apex_closed, warm, from_warm)
         bad = None if bad is None else bad[~self.local]
         self.bad_of[coupled.tobytes()] = bad
         self.pivots += res.pivots if res is not None else 0
@@ -592,7 +608,7 @@ def _decide_mixed(step: _Step) -> Resolution | None:
     coupled = np.array([closed.get(int(a), bool(n)) for a, n in zip(step.apex[~step.local].tolist(),
                                                                    step.natural[~step.local].tolist())], dtype=bool)
     sliding = {(int(c), float(b)) for c, b in zip(contacts.tolist(), slip.tolist()) if b != 0.0}
-    found, _, _ = step.attempt(coupled, {"sliding": sliding})
+    found, _, _ = step.attempt(coupled, {"sliding": sliding}, from_warm=True)
     if found is not None:
         return replace(found, method=f"mixed-{found.method}")
     return None
@@ -608,8 +624,8 @@ def _retry_cold(step: _Step, cold: list[np.ndarray], first: set[tuple[int, float
     return None
 
 
-def _try_assignment(step: _Step, apex_closed: np.ndarray,
-                    warm: Warm) -> tuple[Found | None, LCPResult | None, str, np.ndarray | None]:
+def _try_assignment(step: _Step, apex_closed: np.ndarray, warm: Warm,
+                    from_warm: bool = False) -> tuple[Found | None, LCPResult | None, str, np.ndarray | None]:
     """One normal assignment: decouple dynamic rattlers, then the friction LCP (``warm``: :func:`_try`)."""
     rs = step.rs
     lost = (step.status != OPEN) & ~rs.effective
@@ -618,7 +634,7 @@ def _try_assignment(step: _Step, apex_closed: np.ndarray,
         return None, None, "a loaded contact would be decoupled from a new rattler", None
     keep = rs.effective[step.fric]
     try:
-        found, res, bad = _try(step, step.fric[keep], step.branch[keep], apex_closed, warm)
+        found, res, bad = _try(step, step.fric[keep], step.branch[keep], apex_closed, warm, from_warm)
     except np.linalg.LinAlgError as exc:
         return None, None, f"singular stiffness for this assignment ({exc})", None
     return found, res, "" if found is not None else (res.reason or "inconsistent normal rates"), bad

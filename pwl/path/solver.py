@@ -563,7 +563,8 @@ def _jump(ctx: Context, s: State, pre: Rates, res: Resolution, direction: float)
         if jump is None:
             raise _NoEquilibrium(f"event {s.n_events}: no consistent status set at dsig={s.dsig!r} "
                                  f"({res.reason}) and no equilibrium was found at loads up to "
-                                 f"{step / m.pressure:.1e} P0 further", undecided=res.undecided, certified=bool(res.certificate))
+                                 f"{step / m.pressure:.1e} P0 further", undecided=res.undecided,
+                                 certified=bool(res.certificate))
         problem = _inadmissible(ctx, s, jump)
         if problem:
             raise SolverError(f"event {s.n_events}: the relaxation at dsig={s.dsig!r} reached a state that "
