@@ -3,7 +3,7 @@ checked against the forces recomputed at its load."""
 import numpy as np
 import pytest
 
-from pwl.path.events import KINDS, CandidateSteps, _roots, candidate_steps, forces, next_event
+from pwl.path.events import KINDS, CandidateSteps, Forces, _roots, candidate_steps, forces, next_event
 from pwl.path.rates import RateSolver
 from pwl.system.contacts import OPEN, STICK
 from pwl.system.model import build_model
@@ -159,3 +159,64 @@ def test_forces_like_another_state_of_the_piece_equal_fresh_forces(packing50):
     for name in ("dn", "fn", "ft", "dfn", "dft"):
         assert np.array_equal(getattr(like, name), getattr(fresh, name))
     assert not np.array_equal(fresh.fn, f0.fn)  # (the state part is the second state's)
+
+
+def _at_zero(f, a, model, fn=None, rate_minus=None, dfn=None):
+    """``f`` with contact ``a`` on its cone (Fs- = 0, d Fs- = ``rate_minus``) or at zero normal
+    force (Fn = Ft = 0, dFn = ``dfn``)."""
+    fn_, ft, dfn_, dft = f.fn.copy(), f.ft.copy(), f.dfn.copy(), f.dft.copy()
+    if rate_minus is not None:
+        ft[a] = model.mu[a] * f.fn[a]
+        dft[a] = model.mu[a] * f.dfn[a] - rate_minus
+    if dfn is not None:
+        fn_[a], ft[a], dfn_[a] = 0.0, 0.0, dfn
+    return Forces(dn=f.dn, fn=fn_, ft=ft, dfn=dfn_, dft=dft)
+
+
+def _band(model, f, status, a):
+    """The status problem's acceptance in force units for contact ``a`` at zero (the module doc
+    of pwl.path.events): ``rate * (Kt, Kn) * max(1, q_max)``, q_max the largest friction-margin
+    rate over Kt and normal force rate over Kn of the closed contacts, computed here from the
+    forces by their definitions (Fs+- = mu Fn +- Ft)."""
+    closed = status != OPEN
+    fr = closed & model.frictional
+    q = [1.0]
+    for c in np.flatnonzero(closed):
+        q.append(abs(f.dfn[c]) / model.kn[c])
+        if fr[c]:
+            q += [abs(model.mu[c] * f.dfn[c] + s * f.dft[c]) / model.kt[c] for s in (1.0, -1.0)]
+    return DEFAULT.rate * model.kt[a] * max(q), DEFAULT.rate * model.kn[a] * max(q)
+
+
+def _fastest_sticking(model, status, f0):
+    cand = np.flatnonzero((status == STICK) & model.frictional & (f0.fn > 0))
+    return int(cand[np.argmax(np.abs(f0.dfn[cand]))])  # the fastest normal force: the widest band
+
+
+def test_a_contact_kept_sticking_on_its_cone_is_not_triggered_again_at_once():
+    # The status problem accepts a margin rate w >= -rate * max(1, max|q|) with
+    # q the margin rates over Kt (and Kn) of the critical contacts (pwl.linalg.lcp);
+    # a contact it kept sticking at zero margin with a rate inside that band must
+    # not give a root at step 0, and one outside it must.
+    model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
+    a = _fastest_sticking(model, status, f0)
+    band, _ = _band(model, _at_zero(f0, a, model, rate_minus=0.0), status, a)
+    fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
+    assert band > 2 * fscale  # a rate between them: the piece's own rate scale takes it as a root
+    inside = candidate_steps(model, _at_zero(f0, a, model, rate_minus=-0.5 * (band + fscale)), status, rates, DEFAULT)
+    assert inside["slip_minus"][a] == np.inf
+    outside = candidate_steps(model, _at_zero(f0, a, model, rate_minus=-2.0 * band), status, rates, DEFAULT)
+    assert outside["slip_minus"][a] == 0.0
+
+
+def test_a_contact_kept_closed_at_zero_force_is_not_opened_again_at_once():
+    # The same for the normal force of a closed contact a at Fn = 0 (an apex
+    # contact the status problem kept closed).
+    model, status, rates, _, _, f0 = _first_piece(prepared(30, seed=3), 1.0)
+    a = _fastest_sticking(model, status, f0)
+    _, band = _band(model, _at_zero(f0, a, model, dfn=0.0), status, a)
+    fscale = DEFAULT.rate * np.abs(f0.dfn[status != OPEN]).mean()
+    assert band > 2 * fscale
+    for dfn, root in ((-0.5 * (band + fscale), np.inf), (-2.0 * band, 0.0)):
+        f = _at_zero(f0, a, model, dfn=dfn)
+        assert candidate_steps(model, f, status, rates, DEFAULT)["open"][a] == root, dfn
