@@ -1,4 +1,4 @@
-"""pwl.path.consistency's search over the normal assignments of the apex contacts (its stages after the mixed LCP).
+"""pwl.path.consistency's search over the normal assignments of the apex contacts.
 
 The statuses it finds are checked against a dense solve of Eq. 17 at every
 event in tests/test_solver.py and on the hand-built cases of

@@ -34,13 +34,16 @@ event is then an instability).  Apex contacts of disks that
 stay rattlers whatever the assignment (:func:`_local`) change no rate and no
 ``H_e``: they are not enumerated but set from the rates of each try.
 
-Where an apex contact is coupled to the structure, the event's status
-problem is first posed as one mixed LCP of the releases and slips of every
-critical contact (:mod:`pwl.path.mixed`, :func:`_decide_mixed`); its
-solution's assignment is checked as the search's are (from its own sliding
-set), and the search above runs only where that gives no consistent set.
-Where the mixed LCP has no solution, the proof of that (an enumeration of
-its bases or a MILP) is the unsolved step's ``certificate``.
+When the search finds no consistent set, the event's status problem is
+posed as one mixed LCP of the releases and slips of every critical contact
+(:mod:`pwl.path.mixed`, :func:`_decide_mixed`); its solution's assignment is
+checked as the search's are (its friction LCP started from the mixed
+solution's sliding set), and where it has none, the proof of that (an
+enumeration of its bases or a MILP) is the unsolved step's ``certificate``.
+The search comes first because it holds the rule for ties: where several
+status sets are consistent (an apex contact that may stay closed or open
+at a reversal), the one nearest the natural guess is taken; the mixed LCP's
+pivoting lands on any of them.
 When no consistent set is found, :class:`Resolution` has ``solved = False``:
 the quasi-static path does not continue (an instability, proved or not).
 
@@ -394,12 +397,7 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
             triggers: Triggers, direction: float, tol: Tolerances) -> Resolution:
     """Make the statuses of all critical contacts consistent (see module doc).
 
-    Where an apex contact is coupled to the structure, the event's mixed LCP
-    (:func:`_decide_mixed`) is tried first: one problem for every critical
-    contact, whose solution's assignment is then checked.  Where it has no
-    accepted solution (undecided, rejected by the rattlers' rules, or not
-    built: a singular ``H_e`` with every apex contact closed), the search
-    over normal assignments follows.  The assignments come from :func:`_search`.  One whose friction LCP
+    The assignments come from :func:`_search`.  One whose friction LCP
     failed before any friction LCP of the event had a solution had no warm
     start (:func:`_try`, :func:`_warm_start`).  When no assignment is
     consistent, the first ``MAX_LCP_FAILURES`` of those are tried once more,
@@ -424,12 +422,10 @@ def resolve(model: Model, rs: RateSolver, f: Forces, status: np.ndarray, sgn: np
     closed_now = status[apex] != OPEN
     step = _Step(model, rs, status, sgn, fric, branch, apex, _natural(apex, closed_now, triggers),
                  _local(model, status, apex), np.union1d(fric, apex), direction, tol)
-    found = _decide_mixed(step) if (~step.local).any() else None
+    found, cold, first = _search_pass(step)
+    if found is None and first is not None:
+        found = _retry_cold(step, cold, first)
     if found is None:
-        found, cold, first = _search_pass(step)
-        if found is None and first is not None:
-            found = _retry_cold(step, cold, first)
-    if found is None and step.mixed is None:
         found = _decide_mixed(step)
     if found is None and step.undecided:
         found = _decide_undecided(step)
