@@ -514,7 +514,7 @@ def _cmd_demo(args) -> int:
 
 
 def _add_demo(sub) -> None:
-    p = sub.add_parser("demo", help="the paper's study on built-in defaults: prepare, cycle, verify",
+    p = sub.add_parser("demo", help="the paper's study on built-in defaults: prepare, cycle, verify, plot, report",
                        description="Prepare the default 400-disk packing, run dsig = 0.2 P0 sin(2 pi t), "
                                    "verify the run's invariants and draw the paper's figures.")
     p.add_argument("-o", "--output", default="pwl-demo", help="output directory (default pwl-demo)")
