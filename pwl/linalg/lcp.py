@@ -803,7 +803,8 @@ def all_solutions(q: npt.ArrayLike, M: npt.ArrayLike, tol: float = LCP_TOL) -> l
 
 def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = None, *, tol: float = LCP_TOL,
               max_pivots: int = DEFAULT.max_pivots, enumerate_max: int = 20,
-              restarts: Sequence[npt.ArrayLike] = (), milp: bool = False) -> LCPResult:
+              restarts: Sequence[npt.ArrayLike] = (), milp: bool = False,
+              milp_nodes: int = MILP_NODE_LIMIT) -> LCPResult:
     """Solve ``z >= 0, w = q + M z >= 0, z^T w = 0``.
 
     Parameters
@@ -833,6 +834,9 @@ def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = 
         When everything above failed, decide the problem as a mixed-integer
         program (:func:`lcp_milp`): a solution (method ``"milp"``), or a
         proof that none exists (``certificate="milp"``), or undecided.
+    milp_nodes : int, default MILP_NODE_LIMIT
+        The MILP's branch-and-bound nodes at most (a work cap independent of
+        the machine's speed).
 
     Returns
     -------
@@ -874,7 +878,7 @@ def solve_lcp(q: npt.ArrayLike, M: npt.ArrayLike, start: npt.ArrayLike | None = 
                                   + ", ".join(reasons))
     if not milp:
         return res
-    return _milp_stage(q, M, start, tol, res)
+    return _milp_stage(q, M, start, tol, res, milp_nodes)
 
 
 def lcp_milp(q: npt.ArrayLike, M: npt.ArrayLike, *, node_limit: int = MILP_NODE_LIMIT
@@ -955,9 +959,10 @@ def _stdout_silenced() -> Iterator[None]:
         os.close(saved)
 
 
-def _milp_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, failed: LCPResult) -> LCPResult:
-    """Last resort of :func:`solve_lcp`: :func:`lcp_milp`, its candidate checked exactly."""
-    verdict, z, bound = lcp_milp(q, M)
+def _milp_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, failed: LCPResult,
+                node_limit: int = MILP_NODE_LIMIT) -> LCPResult:
+    """Last resort of :func:`solve_lcp`: :func:`lcp_milp` with ``node_limit``, its candidate checked exactly."""
+    verdict, z, bound = lcp_milp(q, M, node_limit=node_limit)
     if verdict == "solution":
         assert z is not None  # (a "solution" verdict carries its candidate)
         basis = z > LCP_SCREEN_TOL * max(1.0, float(np.abs(z).max()))
@@ -969,7 +974,7 @@ def _milp_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, fai
     if verdict == "infeasible":
         return replace(failed, method="milp", certificate="milp",
                        reason=f"no solution (MILP: max t = {bound:.1e} <= {LCP_MILP_TMIN:g}); {failed.reason}")
-    return replace(failed, reason=f"{failed.reason}; milp: undecided (node limit {MILP_NODE_LIMIT})")
+    return replace(failed, reason=f"{failed.reason}; milp: undecided (node limit {node_limit})")
 
 
 def _enumeration_stage(q: np.ndarray, M: np.ndarray, start: np.ndarray, tol: float, enumerate_max: int,

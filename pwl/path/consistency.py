@@ -87,6 +87,12 @@ MAX_LCP_FAILURES = 32
 MAX_MILP_ASSIGNMENTS = 4
 #: ... whose friction LCP has at most this many variables.
 MILP_MAX_K = 40
+#: The event's mixed LCP (:func:`_decide_mixed`), one per event and reached only where the
+#: search found no consistent set, is decided by the MILP up to this many variables ...
+MIXED_MILP_MAX_K = 100
+#: ... with this many branch-and-bound nodes at most: a 44-variable mixed LCP of 400 disks
+#: (seed 1, A = 0.5 P0) is undecided at 1000 nodes (2.6 s) and solved within 20000 (3.4 s).
+MIXED_MILP_NODES = 20000
 
 #: The triggers of an event: ``(contact, kind)`` (:attr:`pwl.path.events.Event.triggers`).
 Triggers = Sequence[tuple[int, str]]
@@ -595,7 +601,8 @@ def _decide_mixed(step: _Step) -> Resolution | None:
     start = np.where(lcp.kind == mixed.NORMAL, step.status[c] == OPEN,
                      (step.status[c] == SLIP) & (step.sgn[c] == lcp.kind))
     res = solve_lcp(lcp.q, lcp.M, start, tol=tol.rate, max_pivots=tol.max_pivots,
-                    enumerate_max=tol.enumerate_max, milp=lcp.q.size <= MILP_MAX_K)
+                    enumerate_max=tol.enumerate_max, milp=lcp.q.size <= MIXED_MILP_MAX_K,
+                    milp_nodes=MIXED_MILP_NODES)
     step.mixed = res
     if not res.solved:
         return None
