@@ -1,10 +1,22 @@
-"""Helpers of the tests that damage run directories."""
+"""Helpers of the tests that kill, resume and damage run directories."""
 from __future__ import annotations
 
 import csv
 import hashlib
 import json
 from pathlib import Path
+
+
+class Kill(Exception):
+    """Raised by :func:`kill_at`'s callback: the run stops where a kill would stop it."""
+
+
+def kill_at(n_events: int):
+    """A ``progress`` callback for ``run`` that raises :class:`Kill` once the run has ``n_events`` events."""
+    def progress(state) -> None:
+        if state.n_events == n_events:
+            raise Kill()
+    return progress
 
 
 def csv_rows(path) -> list[dict[str, str]]:

@@ -44,6 +44,7 @@ from pwl.path.runner import run
 from pwl.system.protocol import sine, turning_points
 
 from _packings import prepared
+from _rundirs import Kill, kill_at
 
 
 def _one_line_error(capsys, argv: list[str]) -> str:
@@ -215,12 +216,7 @@ def test_info_and_run_print_the_same_residual(tmp_path, capsys):
 
 
 def test_report_on_an_unfinished_run_points_to_resume(tmp_path, capsys):
-    class Kill(Exception):
-        pass
-
-    def kill(state):
-        if state.n_events == 2:
-            raise Kill
+    kill = kill_at(2)
 
     packing = prepared(30, seed=1)
     out = tmp_path / "killed"

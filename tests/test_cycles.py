@@ -33,14 +33,10 @@ from pwl.system.protocol import sine, turning_points
 from pwl.tolerances import CYCLE_BALANCE, ENERGY_MATCH, ROW_MATCH
 
 from _packings import prepared
-from _rundirs import csv_rows
+from _rundirs import Kill, csv_rows, kill_at
 
 CYCLES = 3
 OPTIONS = RunOptions(checkpoint_every=4)
-
-
-class _Kill(Exception):
-    pass
 
 
 @pytest.fixture(scope="module")
@@ -222,17 +218,15 @@ def test_state_distance_is_that_of_the_prefix_runs_final_states(runs, packing):
     assert float(rows[1]["du_trans"]) > 0
 
 
-@pytest.mark.parametrize("kill_at", [3, 21, 40])
-def test_resumed_run_writes_the_same_cycles(packing, runs, tmp_path, kill_at):
+@pytest.mark.parametrize("at", [3, 21, 40])
+def test_resumed_run_writes_the_same_cycles(packing, runs, tmp_path, at):
     """(d) killed at an event (in cycle 0, 1 or 2) and resumed: cycles.csv byte for byte as uninterrupted."""
     outdir, main, _ = runs
     assert main.summary["events"] > 40
 
-    def killer(state):
-        if state.n_events == kill_at:
-            raise _Kill()
+    killer = kill_at(at)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path / "b", options=OPTIONS, progress=killer)
     resume(tmp_path / "b")
     for name in ("events.csv", "pieces.csv", "cycles.csv"):
@@ -241,11 +235,9 @@ def test_resumed_run_writes_the_same_cycles(packing, runs, tmp_path, kill_at):
 
 def test_resume_refuses_an_edited_cycles_log(packing, tmp_path):
     """(d) the checkpoint's record of cycles.csv is checked as the other logs' are."""
-    def killer(state):
-        if state.n_events == 40:
-            raise _Kill()
+    killer = kill_at(40)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path, options=OPTIONS, progress=killer)
     assert json.loads((tmp_path / "checkpoint.json").read_text())["logs"]["cycles.csv"]["rows"] == 1
     path = tmp_path / "cycles.csv"
@@ -302,11 +294,9 @@ def test_run_without_cycles_in_its_checkpoint_resumes_without_them(packing, runs
     """A run killed before cycles.csv existed (no ``cycles`` in its checkpoint) resumes, writing the same logs."""
     outdir, _, _ = runs
 
-    def killer(state):
-        if state.n_events == 21:
-            raise _Kill()
+    killer = kill_at(21)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path, options=OPTIONS, progress=killer)
     (tmp_path / "cycles.csv").unlink()
     ck = json.loads((tmp_path / "checkpoint.json").read_text())
@@ -357,14 +347,12 @@ def test_resume_from_the_checkpoint_at_a_reversal_keeps_its_ms(packing, runs, tm
     outdir, _, _ = runs
     first = next(int(e["event"]) for e in csv_rows(outdir / "events.csv") if e["kind"] == "reversal")
 
-    def killer(state):
-        if state.n_events == first + 2:  # the event after the reversal
-            raise _Kill()
+    killer = kill_at(first + 2)  # the event after the reversal
 
     # checkpoints at turning points only (a checkpoint refreshes the factor: the reference takes the same ones)
     options = RunOptions(checkpoint_every=1000)
     run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path / "ref", options=options)
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing, sine(0.2 * packing.pressure, CYCLES), outdir=tmp_path / "b", options=options, progress=killer)
     assert json.loads((tmp_path / "b" / "checkpoint.json").read_text())["cycles"]["after_reversal"] == 0
     resume(tmp_path / "b")

@@ -32,14 +32,10 @@ from pwl.path.solver import RunOptions
 from pwl.system.protocol import sine
 
 from _packings import prepared
-from _rundirs import reseal
+from _rundirs import Kill, kill_at, reseal
 
 OPTIONS = RunOptions(checkpoint_every=3)
 TEXT = {"kind", "cause", "status", "j", "method"}
-
-
-class _Kill(Exception):
-    pass
 
 
 @pytest.fixture(scope="module")
@@ -50,11 +46,9 @@ def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("runs")
     run(packing, proto, outdir=base / "whole", options=OPTIONS)
 
-    def kill(state):
-        if state.n_events == 12:
-            raise _Kill
+    kill = kill_at(12)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing, proto, outdir=base / "killed", options=OPTIONS, progress=kill)
     return base / "whole", base / "killed"
 

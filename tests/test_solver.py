@@ -28,6 +28,7 @@ from pwl.tolerances import DEFAULT
 from _dense import dense_c, dense_rates, violations
 from _forcing import force_no_consistent_set
 from _packings import prepared, spread_sliders
+from _rundirs import Kill, kill_at
 
 
 def _checked_run(packing, protocol, every_event=True, **kw):
@@ -163,20 +164,14 @@ def test_woodbury_and_refactor_agree_400():
         assert ea["dsig"] == pytest.approx(eb["dsig"], rel=1e-10, abs=1e-10 * p.pressure)
 
 
-class _Kill(Exception):
-    pass
-
-
 def test_resume_is_bit_identical(packing50, tmp_path):
     proto = sine(0.2 * packing50.pressure, 1)
     opts = RunOptions(checkpoint_every=4)
     run(packing50, proto, outdir=tmp_path / "a", options=opts)
 
-    def killer(state):
-        if state.n_events == 11:
-            raise _Kill()
+    killer = kill_at(11)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing50, proto, outdir=tmp_path / "b", options=opts, progress=killer)
     resume(tmp_path / "b")
     for name in ("events.csv", "pieces.csv"):

@@ -22,14 +22,10 @@ from pwl.path.runner import resume, run
 from pwl.path.solver import RunOptions
 from pwl.system.protocol import sine
 
-from _rundirs import csv_rows
+from _rundirs import Kill, csv_rows, kill_at
 
 AMPLITUDE, MAX_CYCLES = 0.05, 40
 OPTIONS = RunOptions(checkpoint_every=4)
-
-
-class _Kill(Exception):
-    pass
 
 
 @pytest.fixture(scope="module")
@@ -79,13 +75,11 @@ def test_until_settled_run_verifies_and_resumes_to_the_same_bytes(packing, settl
     outdir, result = settled
     report = verify_run(outdir)
     assert report.ok, report.first_failure
-    kill_at = result.summary["events"] // 2
+    at = result.summary["events"] // 2
 
-    def killer(state):
-        if state.n_events == kill_at:
-            raise _Kill()
+    killer = kill_at(at)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         run(packing, sine(AMPLITUDE * packing.pressure, MAX_CYCLES), outdir=tmp_path / "b", options=OPTIONS,
             progress=killer, until_settled=HOLD)
     again = resume(tmp_path / "b")

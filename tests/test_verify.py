@@ -20,7 +20,7 @@ from pwl.path.solver import RunOptions
 from pwl.tolerances import Tolerances
 
 from _packings import prepared
-from _rundirs import reseal
+from _rundirs import Kill, kill_at, reseal
 
 NAMES = [name for name, _ in CHECKS]
 
@@ -220,19 +220,13 @@ def test_a_damaged_file_is_an_input_error(copy, damage, capsys):
     assert "pwl: error:" in err and "Traceback" not in err
 
 
-class _Kill(Exception):
-    pass
-
-
 def test_a_killed_run_and_its_resume_verify(packing40, tmp_path):
     """Logs longer than the checkpoint (a killed run) still verify; so does the resumed run."""
     d = tmp_path / "killed"
 
-    def progress(state):
-        if state.n_events == 8:
-            raise _Kill
+    progress = kill_at(8)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         pwl.path.runner.run(packing40, pwl.system.protocol.sine(0.2 * packing40.pressure, 1), outdir=d,
                        options=RunOptions(checkpoint_every=3), progress=progress)
     sc = json.loads((d / "checkpoint.json").read_text())
@@ -318,11 +312,9 @@ def test_a_killed_run_with_rebalances_and_its_resume_verify(packing50_5, tmp_pat
     first = next(int(r["event"]) for r in _table(full / "events.csv")
                  if r["kind"] == "rebalance" and (r["dsig"], r["gamma"]) in ends)
 
-    def progress(state):  # (called before the event's checkpoint)
-        if state.n_events == first + 2:
-            raise _Kill
+    progress = kill_at(first + 2)  # (called before the event's checkpoint)
 
-    with pytest.raises(_Kill):
+    with pytest.raises(Kill):
         pwl.path.runner.run(packing50_5, protocol, outdir=d, options=options, progress=progress)
     sc = json.loads((d / "checkpoint.json").read_text())
     assert sc["n_events"] == first + 1

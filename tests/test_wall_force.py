@@ -36,6 +36,8 @@ from pwl.system.model import build_model
 from pwl.system.protocol import sine
 from pwl.tolerances import Tolerances
 
+from _rundirs import Kill, kill_at
+
 CURRENT = RunOptions(wall_force="current")
 
 
@@ -204,12 +206,7 @@ def test_a_resumed_run_keeps_the_option(packing50, tmp_path):
     opts = replace(CURRENT, checkpoint_every=4)
     run(packing50, proto, outdir=tmp_path / "a", options=opts)
 
-    class Kill(Exception):
-        pass
-
-    def killer(state):
-        if state.n_events == 11:
-            raise Kill()
+    killer = kill_at(11)
 
     with pytest.raises(Kill):
         run(packing50, proto, outdir=tmp_path / "b", options=opts, progress=killer)
