@@ -25,6 +25,8 @@ from pwl.system.contacts import Status
 from pwl.system.model import build_model
 from pwl.system.protocol import sine
 
+from _forcing import force_tresca_route
+
 
 @pytest.fixture(scope="module")
 def loaded_state(packing50):
@@ -40,13 +42,7 @@ def test_relax_restores_an_admissible_equilibrium(packing50, loaded_state, monke
     statuses, and (forced here by failing the first) the convex Tresca route
     whose statuses the active-set iteration then polishes."""
     if route == "tresca":
-        real, calls = relax_module._active_set, []
-
-        def first_fails(*args, **kw):
-            calls.append(kw.get("du_pin") is not None)
-            return None if len(calls) == 1 else real(*args, **kw)
-
-        monkeypatch.setattr(relax_module, "_active_set", first_fails)
+        calls = force_tresca_route(monkeypatch)
     p, s = packing50, loaded_state
     weak = replace(p, material=replace(p.material, mu=0.6 * p.material.mu))
     m = build_model(weak)

@@ -24,7 +24,6 @@ import numpy as np
 import pytest
 
 import pwl
-import pwl.path.relax as relax_module
 import pwl.path.solver as solver
 from pwl.analysis.verify import verify_run
 from pwl.errors import PwlInputError
@@ -36,6 +35,7 @@ from pwl.system.model import build_model
 from pwl.system.protocol import sine
 from pwl.tolerances import Tolerances
 
+from _forcing import force_tresca_route
 from _rundirs import Kill, kill_at
 
 CURRENT = RunOptions(wall_force="current")
@@ -243,13 +243,7 @@ def test_relax_lands_on_an_equilibrium_of_the_current_box(packing50, monkeypatch
     """As test_relax.py's check, with the potential ``E - f.u`` of the dead load replaced by Pi of the
     module docstring (P0 on the current box area) and the residual formed by hand."""
     if route == "tresca":
-        real, calls = relax_module._active_set, []
-
-        def first_fails(*args, **kw):
-            calls.append(kw.get("du_pin") is not None)
-            return None if len(calls) == 1 else real(*args, **kw)
-
-        monkeypatch.setattr(relax_module, "_active_set", first_fails)
+        calls = force_tresca_route(monkeypatch)
     states = []
     run(packing50, sine(0.2 * packing50.pressure, 0.25), options=CURRENT, progress=states.append)
     s = states[-1]
@@ -257,6 +251,8 @@ def test_relax_lands_on_an_equilibrium_of_the_current_box(packing50, monkeypatch
     m = build_model(weak, wall_force="current")
     jump = relax(m, s.u, s.dt, s.status, s.sgn, s.dsig, 1.0, 0.0)
     assert jump is not None
+    if route == "tresca":
+        assert calls == [False, True]  # the polish started from the Tresca statuses
     r, t = m.dofs.right, m.dofs.top
     dn1 = m.dn0 + m.cnT @ jump.u
     cl = jump.status != Status.OPEN
